@@ -1,0 +1,37 @@
+# circumnav_ros: `make demo`, `make test`, `make bench` work on a fresh machine with only
+# Python 3.11 and pip: each runs `setup` first (a .venv with pinned wheels; quick when done).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+# DDS stays on loopback for every process started from here (tests, demo, benchmarks).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 57
+export MPLBACKEND := Agg
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: setup demo test bench lint clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt setup.py package.xml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+demo: setup
+	$(PY) -m circumnav_ros.demo $(DEMO_ARGS)
+
+test: setup
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+bench: setup
+	$(PY) -m circumnav_ros.bench $(BENCH_ARGS)
+
+lint: setup
+	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info demo_out

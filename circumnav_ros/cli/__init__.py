@@ -1,0 +1,55 @@
+"""
+The ``circumnav`` command: one subcommand per module of this package.
+
+A module here that defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
+``run(args) -> int`` is a subcommand. Errors a user can fix print one line on stderr and
+exit with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from typing import Sequence
+
+
+class UsageError(Exception):
+    """A problem with the user's input: printed as one line, exit status 2."""
+
+
+def _subcommands() -> list:
+    mods = []
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
+        if info.name.startswith('_'):
+            continue
+        mod = importlib.import_module(f'{__name__}.{info.name}')
+        if hasattr(mod, 'NAME') and hasattr(mod, 'run'):
+            mods.append(mod)
+    return mods
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the ``circumnav`` argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog='circumnav', description='Range-only target circumnavigation tools (offline).')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    for mod in _subcommands():
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``circumnav`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args))
+    except (UsageError, ValueError, OSError) as exc:
+        print(f'circumnav {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

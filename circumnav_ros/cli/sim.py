@@ -1,0 +1,86 @@
+"""``circumnav sim``: the offline sampled-data closed loop (controller + unicycle)."""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+from circumnav_ros import config
+from circumnav_ros.core.certificate import certificate, initial_v
+from circumnav_ros.core.closed_loop import simulate, summarize, Trajectory
+from circumnav_ros.core.lyapunov import transformed_errors
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.closed_loop import Scenario
+
+NAME = 'sim'
+HELP = 'simulate controller + robot offline and print a summary'
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``sim`` options."""
+    p.add_argument('--config', required=True, help='params file (config/*.yaml)')
+    p.add_argument('--duration', type=float, default=60.0, help='simulated time, s (60)')
+    p.add_argument('--rate', type=float, default=None,
+                   help='range sample rate, Hz (default: the file\'s range_rate_hz)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='override a controller parameter (repeatable)')
+    p.add_argument('--csv', type=Path, help='write the samples to this CSV file')
+    p.add_argument('--plot', type=Path, help='write the four-panel PNG here')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+
+
+def true_certificate(params: ControllerParams, scenario: Scenario):
+    """Theorem 3/4 certificate for the simulated start (heading known)."""
+    d = params.desired_radius
+    ebx, eby = transformed_errors(scenario.initial_x, scenario.initial_y, scenario.initial_yaw,
+                                  scenario.target_x, scenario.target_y, d)
+    r0 = scenario.initial_range
+    if params.z_init == 'steady':
+        beta0 = 0.0
+    else:
+        beta0 = -params.kappa * params.initial_z + 0.5 * r0 * r0
+    if params.law == 'range_rate':
+        beta0 = 0.0
+    return certificate(initial_v(ebx * ebx + eby * eby, r0, beta0, params), params)
+
+
+def write_csv(path: Path, traj: Trajectory) -> None:
+    """Write one row per sample with the trajectory's field names as header."""
+    with open(path, 'w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(traj._fields)
+        w.writerows(zip(*(a.tolist() for a in traj)))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the simulation; exit 1 when the barrier was crossed or it did not converge."""
+    overrides = dict(config.parse_assignment(s) for s in args.set)
+    params, scenario = config.load(args.config, overrides)
+    scenario = replace(scenario, duration=args.duration,
+                       range_rate_hz=args.rate or scenario.range_rate_hz)
+    traj = simulate(params, scenario)
+    summary = summarize(traj, params)
+    cert = true_certificate(params, scenario)
+    summary['certified_range'] = [cert.range_low, cert.range_high]
+    summary['rate'] = scenario.range_rate_hz
+    summary['duration'] = scenario.duration
+    if args.csv:
+        write_csv(args.csv, traj)
+    if args.plot:
+        from circumnav_ros.plotting import four_panels
+        four_panels(args.plot, traj.t, traj.range, traj.angular, params,
+                    xy=(traj.x, traj.y), target=(scenario.target_x, scenario.target_y),
+                    e_r_bounds=(cert.e_r_low, cert.e_r_high),
+                    title=f'{Path(args.config).name}: {scenario.range_rate_hz:g} Hz')
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for key, value in summary.items():
+            if isinstance(value, float):
+                value = f'{value:.6g}'
+            print(f'{key:>16}: {value}')
+    ok = summary['barrier_held'] and summary['converged']
+    return 0 if ok and all(math.isfinite(v) for v in summary['certified_range']) else 1

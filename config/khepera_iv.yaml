@@ -1,0 +1,38 @@
+# The paper's experiment (section V.B) on a Khepera IV: gains 3, 1, 4; v = 0.5 m/s;
+# wheel base 0.1054 m, wheel limit 0.814 m/s; range at 100 Hz.
+controller:
+  ros__parameters:
+    linear_speed: 0.5
+    desired_radius: 0.75
+    safe_radius: 0.5
+    sensing_radius: 1.4
+    k1: 3.0
+    k2: 1.0
+    kappa: 4.0
+    design_function: linear
+    design_power: 3
+    law: range_only
+    z_init: steady
+    initial_z: 0.0
+    z_clock: arc_length
+    barrier_margin: 0.0
+    saturation: scale
+    wheel_base: 0.1054
+    max_wheel_speed: 0.814
+    max_turn_rate: 0.0
+    range_timeout: 0.5
+sim_robot:
+  ros__parameters:
+    initial_x: 1.05
+    initial_y: 0.2
+    initial_yaw: 1.5707963267948966  # 90 deg
+    target_x: 0.0
+    target_y: 0.0
+    range_rate_hz: 100.0
+    noise_std: 0.001
+    dropout: 0.0
+    latency: 0.0
+    limit_wheels: true
+    wheel_base: 0.1054
+    max_wheel_speed: 0.814
+    seed: 0

@@ -1,0 +1,38 @@
+# The paper's simulation (section V.A): range-only law, Omega(s) = s, unbounded turn rate.
+# Same file for `ros2 run circumnav_ros <node> --ros-args --params-file` and `circumnav sim`.
+controller:
+  ros__parameters:
+    linear_speed: 0.5
+    desired_radius: 0.75
+    safe_radius: 0.5
+    sensing_radius: 1.4
+    k1: 14.0
+    k2: 0.5
+    kappa: 7.0
+    design_function: linear
+    design_power: 3
+    law: range_only
+    z_init: value
+    initial_z: 0.0
+    z_clock: time
+    barrier_margin: 0.0
+    saturation: none
+    wheel_base: 0.1054
+    max_wheel_speed: 0.814
+    max_turn_rate: 0.0
+    range_timeout: 0.5
+sim_robot:
+  ros__parameters:
+    initial_x: 1.3
+    initial_y: 0.25
+    initial_yaw: 0.4363323129985824  # 25 deg
+    target_x: 0.0
+    target_y: 0.0
+    range_rate_hz: 1000.0
+    noise_std: 0.0
+    dropout: 0.0
+    latency: 0.0
+    limit_wheels: false
+    wheel_base: 0.1054
+    max_wheel_speed: 0.814
+    seed: 0

@@ -1,0 +1,108 @@
+"""Barrier (eq. eta, Vr), the turn-rate laws (control_1, control_2a) and the ZOH z update."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from circumnav_ros.core.barrier import barriers, eta, inside, potential
+from circumnav_ros.core.law import beta, output, turn_rate, z_step
+
+DA, DB = 0.25, 0.65  # paper: d = 0.75, r_i = 0.5, r_o = 1.4
+
+
+def test_barriers_of_the_paper():
+    assert barriers(0.75, 0.5, 1.4) == pytest.approx((0.25, 0.65))
+    assert barriers(0.75, 0.5, 1.4, margin=0.01) == pytest.approx((0.24, 0.64))
+
+
+@pytest.mark.parametrize('e_r, expected', [
+    (0.0, 1.0 / DA ** 2),            # e_r exactly 0 takes the inner branch (sigma = 0)
+    (1e-12, 1.0 / DB ** 2),
+    (-0.1, 1.0 / (DA ** 2 - 0.01)),
+    (0.3, 1.0 / (DB ** 2 - 0.09)),
+    (-DA, math.inf),                 # at the barriers
+    (DB, math.inf),
+    (-0.3, math.inf),                # beyond them
+    (0.7, math.inf),
+])
+def test_eta(e_r, expected):
+    assert eta(e_r, DA, DB) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize('e_r, expected', [
+    (0.0, 0.0),
+    (-0.1, 0.5 * math.log(DA ** 2 / (DA ** 2 - 0.01))),
+    (0.3, 0.5 * math.log(DB ** 2 / (DB ** 2 - 0.09))),
+    (-DA, math.inf),
+    (DB, math.inf),
+])
+def test_potential(e_r, expected):
+    assert potential(e_r, DA, DB) == pytest.approx(expected, rel=1e-12)
+
+
+def test_inside_is_open():
+    assert inside(0.75, 0.5, 1.4)
+    assert not inside(0.5, 0.5, 1.4) and not inside(1.4, 0.5, 1.4)
+
+
+LAW = [
+    # r,    s,    expected omega (v = 0.5, d = 0.75, k1 = 14, k2 = 0.5, Omega = s)
+    (0.75, 0.0, 0.5 / 0.75),
+    (0.75, 0.1, 0.5 / 0.75 + 0.5 * 14 * 0.1),
+    (1.0, 0.0, 0.5 / 0.75 + 0.5 * 0.5 * (0.25 / 1.0) / (DB ** 2 - 0.0625)),
+    (0.6, -0.2, 0.5 / 0.75 - 0.5 * 14 * 0.2 + 0.5 * 0.5 * (-0.15 / 0.6) / (DA ** 2 - 0.0225)),
+]
+
+
+@pytest.mark.parametrize('r, s, expected', LAW)
+def test_turn_rate(r, s, expected):
+    got = turn_rate(r, s, 0.5, 0.75, 14.0, 0.5, lambda x: x, DA, DB)
+    assert got == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize('r, sign', [(1.41, 1.0), (1.5, 1.0), (0.49, -1.0),
+                                     (0.45, -1.0)])
+def test_turn_rate_beyond_a_barrier_is_infinite(r, sign):
+    assert turn_rate(r, 0.0, 0.5, 0.75, 14.0, 0.5, lambda x: x, DA, DB) == sign * math.inf
+
+
+def test_output_and_beta():
+    assert output(2.0) == 2.0
+    assert beta(0.1, 1.0, 7.0) == pytest.approx(-0.7 + 0.5)
+
+
+@pytest.mark.parametrize('z, y, kappa, dt', [
+    (0.0, 0.8, 7.0, 1e-3),
+    (1.0, 0.2, 4.0, 0.01),
+    (-3.0, 0.5, 0.1, 2.5),
+    (0.2, 0.3, 7.0, 1e-12),   # tiny dt: z barely moves, no cancellation
+])
+def test_z_step_is_the_exact_zoh_solution(z, y, kappa, dt):
+    # closed form of z' = -kappa z + y with y constant
+    exact = y / kappa + (z - y / kappa) * math.exp(-kappa * dt)
+    assert z_step(z, y, kappa, dt) == pytest.approx(exact, rel=1e-13, abs=1e-15)
+
+
+def test_z_step_composes():
+    one = z_step(0.0, 0.8, 7.0, 0.02)
+    two = z_step(z_step(0.0, 0.8, 7.0, 0.01), 0.8, 7.0, 0.01)
+    assert one == pytest.approx(two, rel=1e-14)
+
+
+def test_z_step_large_dt_reaches_steady_state():
+    assert z_step(5.0, 0.8, 7.0, 1e3) == pytest.approx(0.8 / 7.0, rel=1e-15)
+
+
+@pytest.mark.parametrize('z, y, kappa, dt', [
+    (0.0, 0.8, 7.0, 0.0),
+    (0.0, 0.8, 7.0, -0.01),
+    (0.0, 0.8, 7.0, math.nan),
+    (0.0, 0.8, 7.0, math.inf),
+    (math.nan, 0.8, 7.0, 0.01),
+    (0.0, math.inf, 7.0, 0.01),
+    (0.0, 0.8, 0.0, 0.01),
+])
+def test_z_step_rejects_bad_input(z, y, kappa, dt):
+    with pytest.raises(ValueError, match='z_step needs'):
+        z_step(z, y, kappa, dt)

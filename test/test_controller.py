@@ -1,0 +1,118 @@
+"""RangeController: input rules, z handling, barrier stop, retune."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from circumnav_ros.core.controller import (classify_range, Command, RangeController,
+                                           Rejection)
+from circumnav_ros.core.params import ControllerParams
+
+
+@pytest.mark.parametrize('r, lo, hi, reason', [
+    (math.nan, 0.0, 0.0, 'nan'),
+    (-math.inf, 0.0, 0.0, 'too_close'),
+    (math.inf, 0.0, 0.0, 'no_return'),
+    (-0.1, 0.0, 0.0, 'negative'),
+    (0.7, 0.0, 0.0, None),            # both limits 0: not filled by the driver
+    (0.7, 0.1, 5.0, None),
+    (0.05, 0.1, 5.0, 'out_of_limits'),
+    (6.0, 0.1, 5.0, 'out_of_limits'),
+    (5.0, 0.1, 5.0, None),
+])
+def test_classify_range(r, lo, hi, reason):
+    assert classify_range(r, lo, hi) == reason
+
+
+def test_first_sample_steady_z_and_nominal_circle():
+    c = RangeController(ControllerParams())
+    cmd = c.update(0.0, 0.75)
+    assert isinstance(cmd, Command)
+    assert cmd.beta == 0.0 and cmd.z == pytest.approx(0.5 * 0.75 ** 2 / 4.0)
+    assert cmd.angular == pytest.approx(0.5 / 0.75)
+    assert cmd.wheel_right - cmd.wheel_left == pytest.approx(0.1054 * cmd.angular)
+
+
+def test_z_follows_the_zoh_update():
+    p = ControllerParams(z_init='value', initial_z=0.0, saturation='none')
+    c = RangeController(p)
+    c.update(0.0, 1.0)
+    cmd = c.update(0.01, 0.9)
+    decay = math.exp(-p.kappa * 0.01)
+    assert cmd.z == pytest.approx((1 - decay) * 0.5 / p.kappa)
+    assert cmd.beta == pytest.approx(-p.kappa * cmd.z + 0.5 * 0.81)
+
+
+@pytest.mark.parametrize('stamp, r, reason', [
+    (1.0, math.nan, 'nan'),
+    (1.0, math.inf, 'no_return'),
+    (1.0, -math.inf, 'too_close'),
+    (1.0, -1.0, 'negative'),
+    (0.5, 0.8, 'stale_stamp'),        # older
+    (0.5 + 0.0, 0.8, 'stale_stamp'),  # duplicate
+    (math.nan, 0.8, 'bad_stamp'),
+    (math.inf, 0.8, 'bad_stamp'),
+])
+def test_rejections_change_nothing(stamp, r, reason):
+    c = RangeController(ControllerParams())
+    c.update(0.5, 0.8)
+    before = (c.z, c.last_stamp)
+    got = c.update(stamp, r)
+    assert isinstance(got, Rejection) and got.reason == reason
+    assert (c.z, c.last_stamp) == before
+
+
+@pytest.mark.parametrize('r', [0.5, 0.3, 1.4, 2.0])
+def test_at_or_beyond_a_barrier_stops_and_resets(r):
+    c = RangeController(ControllerParams())
+    c.update(0.0, 0.8)
+    cmd = c.update(0.01, r)
+    assert isinstance(cmd, Command) and cmd.stopped
+    assert (cmd.linear, cmd.angular, cmd.wheel_left, cmd.wheel_right) == (0.0, 0.0, 0.0, 0.0)
+    assert not c.started
+    back = c.update(0.02, 0.8)
+    assert not back.stopped and back.beta == 0.0  # z re-initialised
+
+
+def test_gap_longer_than_timeout_reinitialises_z():
+    p = ControllerParams(z_init='value', initial_z=0.0)
+    c = RangeController(p)
+    c.update(0.0, 0.8)
+    c.update(0.01, 0.8)
+    assert c.z != 0.0
+    cmd = c.update(0.01 + p.range_timeout + 0.01, 0.8)
+    assert cmd.z == 0.0
+
+
+def test_range_rate_law_needs_range_rate():
+    c = RangeController(ControllerParams(law='range_rate'))
+    assert c.update(0.0, 0.8).reason == 'no_range_rate'
+    assert c.update(0.0, 0.8, math.nan).reason == 'no_range_rate'
+    cmd = c.update(0.0, 0.75, 0.1)
+    assert cmd.beta == pytest.approx(0.075)  # s = r rdot (eq. control_1)
+
+
+def test_commands_are_finite_within_wheel_limits_everywhere():
+    c = RangeController(ControllerParams(barrier_margin=0.02))
+    t = 0.0
+    for k in range(2000):
+        t += 0.01
+        r = 0.5 + 0.9 * ((k * 0.6180339887) % 1.0)
+        cmd = c.update(t, r)
+        assert all(math.isfinite(v) for v in (cmd.linear, cmd.angular, cmd.wheel_left,
+                                              cmd.wheel_right))
+        assert max(abs(cmd.wheel_left), abs(cmd.wheel_right)) <= 0.814 + 1e-9
+
+
+def test_retune_takes_effect_and_keeps_z():
+    c = RangeController(ControllerParams())
+    c.update(0.0, 0.8)
+    z = c.z
+    c.retune(ControllerParams().with_changes(k2=2.0))
+    before = RangeController(ControllerParams())
+    before.update(0.0, 0.8)
+    old = before.update(0.01, 0.9)
+    cmd = c.update(0.01, 0.9)
+    assert c.params.k2 == 2.0 and cmd.z == old.z == z
+    assert cmd.angular_nominal > old.angular_nominal  # larger k2, same e_r > 0

@@ -1,0 +1,116 @@
+"""The one definition of controller parameters: defaults, rules, YAML files."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from circumnav_ros import config
+from circumnav_ros.core.params import ControllerParams, describe, from_mapping, names
+from conftest import CONFIG
+
+
+def test_defaults_are_valid_and_described():
+    p = ControllerParams()
+    spec = describe()
+    assert tuple(spec) == names()
+    for name, item in spec.items():
+        assert item['description'], name
+        assert isinstance(getattr(p, name), item['type']), name
+
+
+INVALID = [
+    ({'safe_radius': 0.0}, 'safe_radius: must be > 0'),
+    ({'safe_radius': -0.1}, 'safe_radius: must be > 0'),
+    ({'safe_radius': 0.8}, 'safe_radius: must be < desired_radius'),
+    ({'sensing_radius': 0.7}, 'sensing_radius: must be > desired_radius'),
+    ({'desired_radius': 2.0}, 'sensing_radius: must be > desired_radius'),
+    ({'k1': 0.0}, 'k1: must be > 0'),
+    ({'k2': -1.0}, 'k2: must be > 0'),
+    ({'kappa': 0.0}, 'kappa: must be > 0'),
+    ({'linear_speed': 0.0}, 'linear_speed: must be non-zero'),
+    ({'linear_speed': math.inf}, 'linear_speed: must be a finite number'),
+    ({'linear_speed': math.nan}, 'linear_speed: must be a finite number'),
+    ({'wheel_base': 0.0}, 'wheel_base: must be > 0'),
+    ({'max_wheel_speed': -0.8}, 'max_wheel_speed: must be > 0'),
+    ({'range_timeout': 0.0}, 'range_timeout: must be > 0'),
+    ({'design_function': 'cubic'}, 'design_function: must be one of'),
+    ({'design_power': 2}, 'design_power: must be an odd integer'),
+    ({'design_power': 0}, 'design_power: must be an odd integer'),
+    ({'design_power': 3.0}, 'design_power: must be an integer'),
+    ({'law': 'bearing'}, 'law: must be one of'),
+    ({'saturation': 'soft'}, 'saturation: must be one of'),
+    ({'z_clock': 'wall'}, 'z_clock: must be one of'),
+    ({'z_init': 'zero'}, 'z_init: must be one of'),
+    ({'initial_z': math.nan}, 'initial_z: must be a finite number'),
+    ({'barrier_margin': 0.3}, 'barrier_margin: must be smaller'),
+    ({'barrier_margin': -0.01}, 'barrier_margin: must be >= 0'),
+    ({'max_turn_rate': -1.0}, 'max_turn_rate: must be >= 0'),
+    ({'saturation': 'clip', 'linear_speed': 0.9}, 'linear_speed: |v| must be <'),
+    ({'k1': 'fast'}, 'k1: must be a finite number'),
+    ({'k1': True}, 'k1: must be a finite number'),
+]
+
+
+@pytest.mark.parametrize('changes, message', INVALID)
+def test_invalid_sets_are_rejected_with_the_rule(changes, message):
+    with pytest.raises(ValueError, match=message.replace('|', r'\|')):
+        ControllerParams().with_changes(**changes)
+
+
+def test_a_rejected_change_leaves_the_original():
+    p = ControllerParams()
+    with pytest.raises(ValueError):
+        p.with_changes(k1=5.0, safe_radius=0.9)
+    assert p.k1 == ControllerParams().k1 and p.safe_radius == 0.5
+
+
+def test_unknown_names_are_rejected():
+    with pytest.raises(ValueError, match='unknown parameter'):
+        from_mapping({'k3': 1.0})
+
+
+def test_integer_values_of_float_parameters_are_accepted():
+    assert from_mapping({'k1': 14}).k1 == 14.0
+
+
+@pytest.mark.parametrize('name', ['paper_sim.yaml', 'khepera_iv.yaml'])
+def test_params_files_list_every_controller_parameter(name):
+    sections = config.read_sections(CONFIG / name)
+    assert set(sections['controller']) == set(names())
+    for key, value in sections['controller'].items():
+        if describe()[key]['type'] is float:
+            assert isinstance(value, float), f'{name}: {key} must be written as a float'
+    config.load(CONFIG / name)
+
+
+def test_paper_file_is_the_paper():
+    p, sc = config.load(CONFIG / 'paper_sim.yaml')
+    assert (p.k1, p.k2, p.kappa) == (14.0, 0.5, 7.0)
+    assert (p.safe_radius, p.desired_radius, p.sensing_radius) == (0.5, 0.75, 1.4)
+    assert (sc.initial_x, sc.initial_y) == (1.3, 0.25)
+    assert math.degrees(sc.initial_yaw) == pytest.approx(25.0)
+    assert p.initial_z == 0.0 and p.saturation == 'none'
+
+
+def test_experiment_file_is_the_experiment():
+    p, sc = config.load(CONFIG / 'khepera_iv.yaml')
+    assert (p.k1, p.k2, p.kappa) == (3.0, 1.0, 4.0)
+    assert (sc.initial_x, sc.initial_y) == (1.05, 0.2)
+    assert math.degrees(sc.initial_yaw) == pytest.approx(90.0)
+    assert (p.wheel_base, p.max_wheel_speed) == (0.1054, 0.814)
+
+
+def test_config_errors_name_the_file_and_parameter(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('controller:\n  ros__parameters:\n    k1: -1.0\n')
+    with pytest.raises(config.ConfigError, match='bad.yaml: controller: k1: must be > 0'):
+        config.load(bad)
+    bad.write_text('controller: [1, 2]\n')
+    with pytest.raises(config.ConfigError, match='no ros__parameters'):
+        config.load(bad)
+    with pytest.raises(config.ConfigError, match='cannot read'):
+        config.load(tmp_path / 'missing.yaml')
+    bad.write_text('sim_robot:\n  ros__parameters:\n    wheels: 3\n')
+    with pytest.raises(config.ConfigError, match='unknown parameter.*wheels'):
+        config.load(bad)
