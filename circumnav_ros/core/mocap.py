@@ -1,0 +1,39 @@
+"""
+Range from motion-capture poses: the conversion shared by the ``mocap_range`` node and
+``circumnav mocap-range``.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+
+class PoseSample(NamedTuple):
+    """A planar position (m) with its stamp (s)."""
+
+    stamp: float
+    x: float
+    y: float
+
+
+def planar_range(robot: PoseSample, target: PoseSample) -> float:
+    """Return the horizontal distance between robot and target (m), as the paper's r."""
+    return math.hypot(robot.x - target.x, robot.y - target.y)
+
+
+def range_from_poses(robot: PoseSample, target: PoseSample | None,
+                     max_target_age: float) -> tuple[float | None, str | None]:
+    """
+    Return (range, None) or (None, reason) for one robot pose.
+
+    Reasons: ``no_target`` (no target pose yet), ``stale_target`` (the target pose is older
+    than ``max_target_age`` s relative to the robot pose; 0 or less disables the check, as
+    for a fixed target), ``bad_pose`` (a non-finite coordinate or stamp).
+    """
+    if target is None:
+        return None, 'no_target'
+    if not all(math.isfinite(v) for v in (*robot, *target)):
+        return None, 'bad_pose'
+    if max_target_age > 0.0 and abs(robot.stamp - target.stamp) > max_target_age:
+        return None, 'stale_target'
+    return planar_range(robot, target), None
