@@ -1,7 +1,4 @@
-"""
-Range from motion-capture poses: the conversion shared by the ``mocap_range`` node and
-``circumnav mocap-range``.
-"""
+"""Range from motion-capture poses: shared by ``mocap_range`` and ``circumnav mocap-range``."""
 from __future__ import annotations
 
 import math
