@@ -8,6 +8,6 @@ from conftest import ROOT
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    rc, errors = main_with_errors(argv=[str(ROOT / 'circumnav_ros'), str(ROOT / 'test'),
-                                        str(ROOT / 'launch'), str(ROOT / 'setup.py')])
+    paths = [ROOT / 'circumnav_ros', ROOT / 'test', ROOT / 'launch', ROOT / 'setup.py']
+    rc, errors = main_with_errors(argv=[str(p) for p in paths if p.exists()])
     assert rc == 0, f'{len(errors)} code style errors:\n' + '\n'.join(errors)
