@@ -15,11 +15,12 @@ controller:
     z_init: steady
     initial_z: 0.0
     z_clock: arc_length
-    barrier_margin: 0.0
+    barrier_margin: 0.005
     saturation: scale
     wheel_base: 0.1054
     max_wheel_speed: 0.814
-    max_turn_rate: 0.0
+    max_turn_rate: 2.0
+    step_guard: 0.3
     range_timeout: 0.5
 sim_robot:
   ros__parameters:

@@ -20,6 +20,7 @@ controller:
     wheel_base: 0.1054
     max_wheel_speed: 0.814
     max_turn_rate: 0.0
+    step_guard: 0.0
     range_timeout: 0.5
 sim_robot:
   ros__parameters:

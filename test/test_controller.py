@@ -30,7 +30,11 @@ def test_first_sample_steady_z_and_nominal_circle():
     cmd = c.update(0.0, 0.75)
     assert isinstance(cmd, Command)
     assert cmd.beta == 0.0 and cmd.z == pytest.approx(0.5 * 0.75 ** 2 / 4.0)
-    assert cmd.angular == pytest.approx(0.5 / 0.75)
+    assert cmd.angular_nominal == pytest.approx(0.5 / 0.75)
+    assert cmd.angular / cmd.linear == pytest.approx(1.0 / 0.75)  # curvature 1/d kept
+    assert cmd.factor < 1.0  # step guard: sample period unknown, range_timeout assumed
+    nxt = c.update(0.01, 0.75)
+    assert nxt.factor == 1.0 and nxt.angular == pytest.approx(0.5 / 0.75)
     assert cmd.wheel_right - cmd.wheel_left == pytest.approx(0.1054 * cmd.angular)
 
 

@@ -20,6 +20,8 @@ REASONS = ('nan', 'too_close', 'no_return', 'negative', 'out_of_limits', 'stale_
 
 # e_r is clamped this close to a law barrier that lies inside the annulus (barrier_margin > 0)
 _CLAMP = 1.0 - 1e-6
+# step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
+_GAP_FLOOR = 1e-4
 
 
 class Command(NamedTuple):
@@ -92,6 +94,8 @@ class RangeController:
         self._r_o = params.sensing_radius
         self._da = params.delta_a
         self._db = params.delta_b
+        self._lo = params.desired_radius - params.delta_a
+        self._hi = params.desired_radius + params.delta_b
         self._arc = params.z_clock == 'arc_length'
         self._rate = params.law == 'range_rate'
 
@@ -166,10 +170,19 @@ class RangeController:
             omega_nom = math.copysign(math.inf, omega_nom) if not math.isnan(omega_nom) \
                 else math.inf
         lin, ang, factor = saturate(v, omega_nom, p.wheel_base, p.max_wheel_speed, p.saturation)
-        cap = p.max_turn_rate
-        if cap > 0.0 and p.saturation == 'scale' and abs(ang) > cap:
-            extra = cap / abs(ang)
-            lin, ang, factor = lin * extra, ang * extra, factor * extra
+        if p.saturation == 'scale':
+            extra = 1.0
+            cap = p.max_turn_rate
+            if cap > 0.0 and abs(ang) > cap:
+                extra = cap / abs(ang)
+            if p.step_guard > 0.0:
+                period = dt if self.started and dt <= p.range_timeout else p.range_timeout
+                gap = max(min(r - self._lo, self._hi - r), _GAP_FLOOR)
+                room = p.step_guard * gap / period
+                if abs(lin) * extra > room:
+                    extra = room / abs(lin)
+            if extra < 1.0:
+                lin, ang, factor = lin * extra, ang * extra, factor * extra
         if not math.isfinite(ang):
             # saturation none with an overflowing Omega: stop rather than send inf
             lin, ang, factor = 0.0, 0.0, 0.0

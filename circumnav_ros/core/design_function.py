@@ -9,16 +9,19 @@ from __future__ import annotations
 import math
 from typing import Callable, NamedTuple
 
+import numpy as np
+
 from circumnav_ros.core.params import DESIGN_FUNCTIONS
 
 
 class DesignFunction(NamedTuple):
-    """Omega, its integral I(s) = int_0^s Omega, and the inverse of I on s >= 0."""
+    """Omega, its integral I(s) = int_0^s Omega, the inverse of I on s >= 0, Omega on arrays."""
 
     name: str
     value: Callable[[float], float]
     integral: Callable[[float], float]
     inverse_integral: Callable[[float], float]
+    array_value: Callable[[np.ndarray], np.ndarray]
 
 
 def _arctan_integral(s: float) -> float:
@@ -66,8 +69,12 @@ def _power(n: int) -> DesignFunction:
         except OverflowError:
             return math.inf
 
+    def array_value(s: np.ndarray) -> np.ndarray:
+        with np.errstate(over='ignore'):
+            return np.power(s, n)
+
     return DesignFunction('power', value, integral,
-                          lambda c: (max(c, 0.0) * (n + 1)) ** (1.0 / (n + 1)))
+                          lambda c: (max(c, 0.0) * (n + 1)) ** (1.0 / (n + 1)), array_value)
 
 
 def design_function(name: str, power: int = 3) -> DesignFunction:
@@ -90,18 +97,19 @@ def design_function(name: str, power: int = 3) -> DesignFunction:
     """
     if name == 'linear':
         return DesignFunction(name, lambda s: s, lambda s: 0.5 * s * s,
-                              lambda c: math.sqrt(2.0 * max(c, 0.0)))
+                              lambda c: math.sqrt(2.0 * max(c, 0.0)), lambda s: s)
     if name == 'power':
         if not isinstance(power, int) or power < 1 or power % 2 == 0:
             raise ValueError(f'design_power: must be an odd integer >= 1 (got {power!r})')
         return _power(power)
     if name == 'tanh':
-        return DesignFunction(name, math.tanh, _cosh_log, _tanh_inverse)
+        return DesignFunction(name, math.tanh, _cosh_log, _tanh_inverse, np.tanh)
     if name == 'arctan':
-        return DesignFunction(name, math.atan, _arctan_integral, _arctan_inverse)
+        return DesignFunction(name, math.atan, _arctan_integral, _arctan_inverse, np.arctan)
     if name == 'algebraic':
         return DesignFunction(name, lambda s: s / math.sqrt(1.0 + s * s),
                               lambda s: math.sqrt(1.0 + s * s) - 1.0,
-                              lambda c: math.sqrt(max(c, 0.0) * (max(c, 0.0) + 2.0)))
+                              lambda c: math.sqrt(max(c, 0.0) * (max(c, 0.0) + 2.0)),
+                              lambda s: s / np.sqrt(1.0 + s * s))
     raise ValueError(f'design_function: must be one of {", ".join(DESIGN_FUNCTIONS)} '
                      f'(got {name!r})')

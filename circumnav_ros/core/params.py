@@ -47,7 +47,7 @@ class ControllerParams:
                         '', choices=Z_INITS)
     z_clock: str = _spec('arc_length', 'arc_length: z advances with the saturation factor '
                          '(time-rescaled law); time: the paper\'s z dot', '', choices=Z_CLOCKS)
-    barrier_margin: float = _spec(0.0, 'barriers moved inwards by this much in the law', 'm',
+    barrier_margin: float = _spec(0.005, 'barriers moved inwards by this much in the law', 'm',
                                   0.0, 10.0)
     law: str = _spec('range_only', 'range_only (eq. control_2) or range_rate (eq. control_1)',
                      '', choices=LAWS)
@@ -56,8 +56,11 @@ class ControllerParams:
     max_wheel_speed: float = _spec(0.814, 'wheel speed limit (Khepera IV)', 'm/s', 0.0, 100.0)
     saturation: str = _spec('scale', 'scale: v and omega by one factor; clip: omega only; none',
                             '', choices=SATURATIONS)
-    max_turn_rate: float = _spec(0.0, 'scale: also scale v and omega so |omega| <= this '
+    max_turn_rate: float = _spec(2.0, 'scale: also scale v and omega so |omega| <= this '
                                  '(0: wheel limit only)', 'rad/s', 0.0, 1.0e4)
+    step_guard: float = _spec(0.3, 'scale: also slow down so that one sample period moves the '
+                              'robot at most this fraction of its gap to the law\'s nearest '
+                              'barrier (0: off)', '', 0.0, 1.0)
     range_timeout: float = _spec(0.5, 'stop when no range arrives for this long', 's',
                                  0.0, 60.0)
 
@@ -121,6 +124,8 @@ def validation_errors(p: ControllerParams) -> list[str]:
         bad('sensing_radius', f'must be > desired_radius ({p.desired_radius})')
     if p.design_power < 1 or p.design_power % 2 == 0:
         bad('design_power', 'must be an odd integer >= 1')
+    if not 0.0 <= p.step_guard < 1.0:
+        bad('step_guard', 'must be in [0, 1)')
     if p.max_turn_rate < 0.0:
         bad('max_turn_rate', 'must be >= 0')
     if p.barrier_margin < 0.0:

@@ -1,0 +1,65 @@
+"""Batch closed-loop throughput (control steps per second) beside scipy's solve_ivp."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from circumnav_ros.bench import Row
+from circumnav_ros.core.batch import grid_starts, Sensing, simulate_batch
+from circumnav_ros.core.params import ControllerParams
+
+
+def _solve_ivp_seconds(params: ControllerParams, starts, duration: float) -> float | None:
+    """Time the continuous-time paper law per trajectory with solve_ivp (rtol 1e-8)."""
+    try:
+        from scipy.integrate import solve_ivp
+    except ImportError:
+        return None
+    d, v, k1, k2, kappa = (params.desired_radius, params.linear_speed, params.k1, params.k2,
+                           params.kappa)
+    da, db = params.delta_a, params.delta_b
+
+    def rhs(_t, s):
+        x, y, th, z = s
+        r = math.hypot(x, y)
+        e = r - d
+        delta = db if e > 0.0 else da
+        beta = -kappa * z + 0.5 * r * r
+        w = v / d + v * k1 * beta + v * k2 * (e / r) / max(delta * delta - e * e, 1e-12)
+        return [v * math.cos(th), v * math.sin(th), w, beta]
+
+    start = time.perf_counter()
+    for x0, th0 in zip(starts.x, starts.yaw):
+        solve_ivp(rhs, (0.0, duration), [x0, 0.0, th0, 0.5 * x0 * x0 / kappa], rtol=1e-8)
+    return (time.perf_counter() - start) / len(starts.x)
+
+
+def rows(quick: bool) -> list[Row]:
+    """10,000 starts x 60 s at 100 Hz (quick: 1,000 x 10 s)."""
+    n_r, n_h, duration = (10, 100, 10.0) if quick else (100, 100, 60.0)
+    params = ControllerParams(k1=14.0, k2=0.5, kappa=7.0)
+    starts = grid_starts(0.51, 1.39, n_r, n_h)
+    start = time.perf_counter()
+    out = simulate_batch(params, starts, Sensing(rate=100.0, noise_std=0.001,
+                                                 duration=duration), chunk=2500)
+    batch_s = time.perf_counter() - start
+    steps = out.steps * len(starts.x)
+    per_traj_batch = batch_s / len(starts.x)
+    sub = grid_starts(0.6, 1.3, 4, 5)
+    ivp = _solve_ivp_seconds(params.with_changes(barrier_margin=0.0), sub, duration)
+    rows_ = [Row(f'batch closed loop ({len(starts.x)} runs x {duration:g} s, 100 Hz)',
+                 steps / batch_s, 'steps/s', float('nan'), '-', '>= 1e7 steps/s',
+                 steps / batch_s >= 1e7)]
+    if ivp is not None:
+        rows_.append(Row('batch speed-up over solve_ivp per trajectory', ivp / per_traj_batch,
+                         'x', ivp, 'solve_ivp rtol 1e-8, s per trajectory (20 starts)',
+                         '>= 100x', ivp / per_traj_batch >= 100.0))
+    return rows_
+
+
+if __name__ == '__main__':
+    for r in rows(False):
+        print(r)
+    print(np.__version__)

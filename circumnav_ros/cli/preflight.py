@@ -1,0 +1,113 @@
+"""``circumnav preflight``: will this configuration stay safe on the robot? A Monte-Carlo grid."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from circumnav_ros import config
+from circumnav_ros.cli import UsageError
+from circumnav_ros.core import preflight
+from circumnav_ros.core.batch import Sensing
+
+NAME = 'preflight'
+HELP = 'simulate a grid of starts (range x heading) per design mode and report safety'
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``preflight`` options."""
+    p.add_argument('--config', required=True, help='params file (config/*.yaml)')
+    p.add_argument('--ranges', type=int, default=12, help='start ranges in (r_i+1cm, r_o-1cm)')
+    p.add_argument('--headings', type=int, default=48, help='start headings in [0, 2 pi)')
+    p.add_argument('--rate', type=float, default=100.0, help='range sample rate, Hz (100)')
+    p.add_argument('--noise', type=float, default=0.001, help='range noise sigma, m (0.001)')
+    p.add_argument('--dropout', type=float, default=0.0, help='dropout probability (0)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='simulated time per run, s (default 60, or 120 when k1 < 10)')
+    p.add_argument('--modes', default=','.join(preflight.MODES),
+                   help=f'comma-separated modes ({", ".join(preflight.MODES)})')
+    p.add_argument('--plot', type=Path, help='write the (range x heading) outcome maps here')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+
+
+def _fmt(value, spec: str) -> str:
+    return '-' if value is None else format(value, spec)
+
+
+def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
+    """Write one (start range x heading) outcome map per mode."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
+    cmap = ListedColormap(['#d62728', '#ffbf00', '#2ca02c'])
+    for ax, res in zip(axes[0], results):
+        o = res.outcomes
+        code = np.where(~o.barrier_held, 0, np.where(o.converged, 2, 1))
+        starts = preflight.start_grid(res.params, n_ranges, n_headings)
+        ax.imshow(code.reshape(n_ranges, n_headings), cmap=cmap, vmin=0, vmax=2,
+                  aspect='auto', origin='lower', interpolation='nearest',
+                  extent=(0.0, 360.0, starts.x[0], starts.x[-1]))
+        ax.set_title(f'{res.mode}: {np.mean(o.barrier_held):.0%} safe, '
+                     f'{np.mean(o.converged):.0%} conv.', fontsize=9)
+        ax.set_xlabel('start heading (deg, 0 = away from target)')
+        ax.set_ylabel('start range (m)')
+    fig.suptitle('red: barrier crossed, amber: safe, not converged, green: converged')
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the grid; exit 0 when the configuration's own mode is 100 % safe, else 1."""
+    base, _ = config.load(args.config)
+    modes = tuple(m.strip() for m in args.modes.split(',') if m.strip())
+    unknown = [m for m in modes if m not in preflight.MODES]
+    if unknown or not modes:
+        raise UsageError(f'--modes: unknown mode(s) {", ".join(unknown) or "(none)"}; '
+                         f'choose from {", ".join(preflight.MODES)}')
+    if args.ranges < 1 or args.headings < 1:
+        raise UsageError('--ranges and --headings must be >= 1')
+    if not args.rate > 0.0 or not args.noise >= 0.0 or not 0.0 <= args.dropout < 1.0:
+        raise UsageError('--rate must be > 0, --noise >= 0, --dropout in [0, 1)')
+    duration = args.duration or (60.0 if base.k1 >= 10.0 else 120.0)
+    if not duration > 0.0:
+        raise UsageError('--duration must be > 0')
+    sensing = Sensing(rate=args.rate, noise_std=args.noise, dropout=args.dropout,
+                      duration=duration, wheel_base=base.wheel_base,
+                      max_wheel_speed=base.max_wheel_speed)
+    results = preflight.run(base, modes, args.ranges, args.headings, sensing)
+    rows = [preflight.summarize(r, args.ranges, args.headings) for r in results]
+    default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
+    starts = preflight.start_grid(base, args.ranges, 1)
+    env = preflight.envelopes(default_params, starts.x)
+    report = {'config': str(args.config), 'rate': args.rate, 'noise': args.noise,
+              'dropout': args.dropout, 'duration': duration, 'ranges': args.ranges,
+              'headings': args.headings, 'default_mode': preflight.DEFAULT_MODE,
+              'rows': rows, 'certified_envelope': env}
+    if args.plot:
+        plot_maps(args.plot, results, args.ranges, args.headings)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f'{args.config}: {args.ranges} x {args.headings} starts, {args.rate:g} Hz, '
+              f'noise {args.noise * 1000:g} mm, {duration:g} s')
+        print(f'{"mode":<8} {"safe":>7} {"conv.":>7} {"worst margin":>13} '
+              f'{"worst start (r, hdg)":>21} {"t50":>6} {"t95":>6} {"max wheel":>10}')
+        for r in rows:
+            ws = r['worst_start']
+            print(f'{r["mode"]:<8} {r["safe_fraction"]:>7.1%} {r["converged_fraction"]:>7.1%} '
+                  f'{r["worst_margin"] * 1000:>10.1f} mm '
+                  f'{ws["range"]:>11.3f} m {np.degrees(ws["heading"]):>5.0f} deg '
+                  f'{_fmt(r["converge_time_p50"], "6.1f")} {_fmt(r["converge_time_p95"], "6.1f")}'
+                  f' {r["max_wheel_speed"]:>8.3f} m/s')
+        lows = [e['range_low'] for e in env]
+        highs = [e['range_high'] for e in env]
+        print(f'certified envelope ({preflight.DEFAULT_MODE}, worst heading, Theorem 4): '
+              f'[{min(lows):.4f}, {max(highs):.4f}] m over the start ranges')
+    own = rows[modes.index('config')] if 'config' in modes else None
+    return 0 if own is None or own['safe_fraction'] == 1.0 else 1

@@ -1,0 +1,127 @@
+"""
+Monte-Carlo preflight: a grid of starts (range x heading) per design mode, in batch.
+
+A mode is the controller's design (saturation, z clock and initialisation, margins, guards)
+applied on top of a configuration's gains, radii and speed:
+
+- ``paper``: the law as written, unbounded turn rate (wheels not limited), z(0) = 0;
+- ``clip``: the paper's law, omega clipped to the wheel limit;
+- ``scale``: the paper's law, v and omega scaled together to the wheel limit;
+- ``guarded``: the package's default design (``ControllerParams()`` defaults);
+- ``config``: the configuration exactly as given.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from circumnav_ros.core.batch import grid_starts, Outcomes, Sensing, simulate_batch
+from circumnav_ros.core.certificate import worst_case
+from circumnav_ros.core.controller import RangeController
+from circumnav_ros.core.params import ControllerParams
+
+DESIGN_FIELDS = ('saturation', 'z_clock', 'z_init', 'initial_z', 'barrier_margin',
+                 'max_turn_rate', 'step_guard')
+_PAPER = dict(saturation='none', z_clock='time', z_init='value', initial_z=0.0,
+              barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0)
+DEFAULT_MODE = 'guarded'
+MODES = ('paper', 'clip', 'scale', DEFAULT_MODE, 'config')
+START_MARGIN = 0.01  # m: starts span (r_i + 1 cm, r_o - 1 cm)
+
+
+class ModeResult(NamedTuple):
+    """The parameters a mode ran with, and its outcomes over the grid."""
+
+    mode: str
+    params: ControllerParams
+    limit_wheels: bool
+    outcomes: Outcomes
+
+
+def mode_params(base: ControllerParams, mode: str) -> tuple[ControllerParams, bool]:
+    """Return (parameters, wheels limited) of ``mode`` on top of ``base``."""
+    if mode == 'config':
+        return base, True
+    if mode == DEFAULT_MODE:
+        defaults = ControllerParams()
+        return base.with_changes(**{f: getattr(defaults, f) for f in DESIGN_FIELDS}), True
+    if mode == 'paper':
+        return base.with_changes(**_PAPER), False
+    if mode in ('clip', 'scale'):
+        return base.with_changes(**dict(_PAPER, saturation=mode)), True
+    raise ValueError(f'mode: must be one of {", ".join(MODES)} (got {mode!r})')
+
+
+def start_grid(params: ControllerParams, n_ranges: int, n_headings: int):
+    """Return the preflight starts for ``params``' radii."""
+    return grid_starts(params.safe_radius + START_MARGIN, params.sensing_radius - START_MARGIN,
+                       n_ranges, n_headings)
+
+
+def run(base: ControllerParams, modes: tuple[str, ...], n_ranges: int, n_headings: int,
+        sensing: Sensing) -> list[ModeResult]:
+    """Simulate every mode over the same grid (same seeds, so the same noise)."""
+    if n_ranges < 1 or n_headings < 1:
+        raise ValueError('ranges and headings: must be >= 1')
+    starts = start_grid(base, n_ranges, n_headings)
+    out = []
+    for mode in modes:
+        params, limit = mode_params(base, mode)
+        out.append(ModeResult(mode, params, limit,
+                              simulate_batch(params, starts, sensing._replace(
+                                  limit_wheels=limit))))
+    return out
+
+
+def summarize(result: ModeResult, n_ranges: int, n_headings: int) -> dict[str, Any]:
+    """One table row: the keys of ``circumnav preflight --json`` rows."""
+    o = result.outcomes
+    starts = start_grid(result.params, n_ranges, n_headings)
+    worst = int(np.argmin(o.margin))
+    times = o.converged_time[o.converged]
+    return {
+        'mode': result.mode,
+        'runs': int(len(o.margin)),
+        'safe_fraction': float(np.mean(o.barrier_held)),
+        'converged_fraction': float(np.mean(o.converged)),
+        'worst_margin': float(o.margin[worst]),
+        'worst_start': {'range': float(starts.x[worst]), 'heading': float(starts.yaw[worst])},
+        'converge_time_p50': float(np.percentile(times, 50)) if times.size else None,
+        'converge_time_p95': float(np.percentile(times, 95)) if times.size else None,
+        'max_wheel_speed': float(o.max_wheel_speed.max()),
+        'max_abs_omega': float(o.max_abs_omega.max()),
+    }
+
+
+def envelopes(params: ControllerParams, ranges: np.ndarray) -> list[dict[str, Any]]:
+    """Theorem 4's certified range envelope for the worst heading at each start range."""
+    ctrl = RangeController(params)
+    out = []
+    for r0 in ranges:
+        cert = worst_case(float(r0), ctrl.initial_z(float(r0)), params)
+        out.append({'start_range': float(r0), 'range_low': cert.range_low,
+                    'range_high': cert.range_high, 'upsilon': cert.upsilon,
+                    'covers': bool(cert.covers)})
+    return out
+
+
+def quick_check(params: ControllerParams, rate: float, n_ranges: int = 4, n_headings: int = 12,
+                duration: float = 10.0, noise_std: float = 0.001) -> list[str]:
+    """
+    Return warnings for ``params`` at ``rate`` Hz from a small, short preflight grid.
+
+    Safety is decided in the first seconds, so a short run suffices to flag a configuration
+    that the grid marks unsafe; an empty list means no start of the grid crossed a barrier.
+    """
+    if not (rate > 0.0 and math.isfinite(rate)):
+        return [f'preflight: no usable sample rate ({rate!r} Hz)']
+    sensing = Sensing(rate=rate, noise_std=noise_std, duration=duration,
+                      wheel_base=params.wheel_base, max_wheel_speed=params.max_wheel_speed)
+    o = run(params, ('config',), n_ranges, n_headings, sensing)[0].outcomes
+    unsafe = int(np.sum(~o.barrier_held))
+    if unsafe:
+        return [f'preflight: {unsafe} of {len(o.margin)} grid starts cross a barrier at '
+                f'{rate:.0f} Hz (worst margin {o.margin.min() * 1000:.1f} mm)']
+    return []

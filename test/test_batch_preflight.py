@@ -1,0 +1,106 @@
+"""Batch simulator against the scalar loop, and the preflight's modes and figures."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from circumnav_ros.cli import main
+from circumnav_ros.core import preflight
+from circumnav_ros.core.batch import grid_starts, Sensing, simulate_batch
+from circumnav_ros.core.closed_loop import Scenario, simulate, summarize
+from circumnav_ros.core.params import ControllerParams
+from conftest import CONFIG
+
+PAPER_GAINS = dict(k1=14.0, k2=0.5, kappa=7.0)
+EXPERIMENT_GAINS = dict(k1=3.0, k2=1.0, kappa=4.0)
+
+
+@pytest.mark.parametrize('mode', ['paper', 'clip', 'scale', 'guarded'])
+def test_batch_agrees_with_the_scalar_loop_run_by_run(mode):
+    params, limit = preflight.mode_params(ControllerParams(**PAPER_GAINS), mode)
+    starts = grid_starts(0.51, 1.39, 3, 5)
+    sensing = Sensing(rate=100.0, noise_std=0.002, dropout=0.05, duration=15.0,
+                      limit_wheels=limit)
+    batch = simulate_batch(params, starts, sensing, chunk=4)
+    for i in range(len(starts.x)):
+        sc = Scenario(initial_x=float(starts.x[i]), initial_y=0.0,
+                      initial_yaw=float(starts.yaw[i]), range_rate_hz=100.0, noise_std=0.002,
+                      dropout=0.05, duration=15.0, limit_wheels=limit,
+                      seed=int(starts.seed[i]))
+        s = summarize(simulate(params, sc), params)
+        assert batch.barrier_held[i] == s['barrier_held']
+        # rounding differs (numpy vs math); a run that hit a barrier ran through a
+        # near-singular eta, where it grows, so it is compared more loosely
+        tol = 1e-6 if s['barrier_held'] else 1e-4
+        assert batch.inner_margin[i] == pytest.approx(s['min_range'] - 0.5, abs=tol)
+        assert batch.outer_margin[i] == pytest.approx(1.4 - s['max_range'], abs=tol)
+        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=tol)
+        assert batch.converged[i] == s['converged']
+        assert batch.max_wheel_speed[i] == pytest.approx(s['max_wheel_speed'], rel=1e-9)
+
+
+def test_paper_mode_matches_design_table():
+    """DESIGN.md section 2: the law as written at 100 Hz keeps about 70 % of starts inside."""
+    base = ControllerParams(**PAPER_GAINS)
+    res = preflight.run(base, ('paper', 'clip'), 12, 48, Sensing(rate=100.0, noise_std=0.001,
+                                                                 duration=60.0))
+    paper, clip = (preflight.summarize(r, 12, 48) for r in res)
+    assert paper['safe_fraction'] == pytest.approx(0.70, abs=0.03)
+    assert paper['converged_fraction'] == pytest.approx(0.70, abs=0.03)
+    assert clip['safe_fraction'] == pytest.approx(0.60, abs=0.03)
+
+
+@pytest.mark.parametrize('gains', [PAPER_GAINS, EXPERIMENT_GAINS])
+def test_default_design_keeps_every_start_inside(gains):
+    base = ControllerParams(**gains)
+    res = preflight.run(base, ('guarded',), 6, 24, Sensing(rate=100.0, noise_std=0.001,
+                                                           duration=20.0))[0]
+    assert res.outcomes.barrier_held.all(), res.outcomes.margin.min()
+    assert res.outcomes.margin.min() > 0.001
+    assert res.outcomes.max_wheel_speed.max() <= 0.814 + 1e-9
+
+
+def test_trajectories_stay_inside_their_certified_envelope():
+    params = ControllerParams(**EXPERIMENT_GAINS)
+    for r0, heading in [(0.6, 1.0), (0.9, 2.5), (1.2, 4.0)]:
+        traj = simulate(params, Scenario(initial_x=r0, initial_y=0.0, initial_yaw=heading,
+                                         range_rate_hz=100.0, duration=60.0))
+        env = preflight.envelopes(params, np.array([r0]))[0]
+        assert env['covers']
+        assert env['range_low'] <= traj.range.min() and traj.range.max() <= env['range_high']
+
+
+def test_quick_check_flags_the_paper_law_and_passes_the_default():
+    paper, _ = preflight.mode_params(ControllerParams(**PAPER_GAINS), 'clip')
+    warnings = preflight.quick_check(paper, 100.0)
+    assert warnings and 'cross a barrier' in warnings[0]
+    assert preflight.quick_check(ControllerParams(**PAPER_GAINS), 100.0) == []
+    assert 'no usable sample rate' in preflight.quick_check(ControllerParams(), 0.0)[0]
+
+
+def test_preflight_cli_json(capsys, tmp_path):
+    png = tmp_path / 'map.png'
+    status = main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), '--ranges', '3',
+                   '--headings', '8', '--duration', '10', '--json', '--plot', str(png)])
+    out = json.loads(capsys.readouterr().out)
+    assert out['default_mode'] == 'guarded'
+    assert [r['mode'] for r in out['rows']] == list(preflight.MODES)
+    for row in out['rows']:
+        assert {'mode', 'safe_fraction', 'converged_fraction', 'worst_margin'} <= set(row)
+        assert 0.0 <= row['safe_fraction'] <= 1.0
+    config_row = out['rows'][-1]
+    assert status == (0 if config_row['safe_fraction'] == 1.0 else 1)
+    assert len(out['certified_envelope']) == 3
+    assert png.read_bytes()[:4] == b'\x89PNG'
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--modes', 'magic'], 'unknown mode'),
+    (['--ranges', '0'], '--ranges'),
+    (['--rate', '0'], '--rate'),
+])
+def test_preflight_cli_errors(capsys, args, message):
+    assert main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), *args]) == 2
+    assert message in capsys.readouterr().err
