@@ -1,0 +1,277 @@
+"""Small bags in tmp_path: every storage format, every bad input, the round trip."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from rosbags.typesys import get_typestore, Stores
+
+from circumnav_ros.bags import cdr
+from circumnav_ros.bags.reader import Bag
+from circumnav_ros.bags.replay import STATE_LABELS
+from circumnav_ros.cli import main
+from circumnav_ros.core.closed_loop import Scenario, simulate
+from circumnav_ros.core.controller import Command
+from circumnav_ros.replay import control, RangeSample, replay_commands
+from bag_support import ramp, range_msg, tree, write_bag
+from conftest import CONFIG
+
+PAPER = str(CONFIG / 'paper_sim.yaml')
+
+
+def replay(tmp_path, bag, *extra):
+    """Run ``circumnav replay`` with JSON; return (status, summary or None, out)."""
+    out = tmp_path / 'out'
+    status = main(['replay', str(bag), '--config', PAPER, '--out', str(out), '--json',
+                   *extra])
+    return status, out
+
+
+@pytest.mark.parametrize('storage, store, name, version', [
+    ('mcap', Stores.ROS2_JAZZY, 'b', 9),
+    ('sqlite3', Stores.ROS2_JAZZY, 'b', 9),
+    ('mcap', Stores.ROS2_HUMBLE, 'b', 8),
+    ('sqlite3', Stores.ROS2_HUMBLE, 'b', 8),
+    ('ros1', Stores.ROS1_NOETIC, 'b.bag', 0),
+])
+def test_each_storage_format_replays_the_same(capsys, tmp_path, storage, store, name,
+                                              version):
+    bag = write_bag(tmp_path / name, {'/range': ramp()}, storage, store, version=version)
+    status, out = replay(tmp_path, bag)
+    s = json.loads(capsys.readouterr().out)
+    assert status == 0 and s['read'] == s['accepted'] == 50
+    expected = replay_commands([RangeSample(ns // 10**9 + ns % 10**9 * 1e-9, f32(r))
+                                for ns, r in ramp()], _paper_params())
+    with Bag(out) as b:
+        omega = [m.angular.z for _, _, m in b.messages(['/cmd_vel'])]
+        state = [m for _, _, m in b.messages(['/controller_state'])]
+    np.testing.assert_allclose(omega, [c.angular for c in expected], rtol=0, atol=1e-12)
+    assert state[0].layout.dim[0].label == ','.join(STATE_LABELS)
+    np.testing.assert_allclose(state[-1].data[0], expected[-1].range, atol=1e-7)
+
+
+def f32(value: float) -> float:
+    """Round to float32, as a Range message carries it."""
+    return float(np.float32(value))
+
+
+def _paper_params():
+    from circumnav_ros import config
+    return config.load(PAPER)[0]
+
+
+def test_codecs_equal_the_typestore():
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    assert cdr.TWIST.encode((0.25, 0, 0, 0, 0, -1.5)) == bytes(ts.serialize_cdr(
+        ts.types['geometry_msgs/msg/Twist'](
+            linear=ts.types['geometry_msgs/msg/Vector3'](x=0.25, y=0.0, z=0.0),
+            angular=ts.types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=-1.5)),
+        'geometry_msgs/msg/Twist'))
+    for labels in (('left', 'right'), STATE_LABELS, ('a',)):
+        values = [0.5 + k for k in range(len(labels))]
+        raw = cdr.float64_array_layout(ts, labels).encode(values)
+        msg = ts.deserialize_cdr(raw, 'std_msgs/msg/Float64MultiArray')
+        assert list(msg.data) == values and msg.layout.dim[0].size == len(labels)
+        assert raw == bytes(ts.serialize_cdr(msg, 'std_msgs/msg/Float64MultiArray'))
+
+
+def test_replay_is_lazy():
+    def endless():
+        k = 0
+        while True:
+            yield RangeSample(k * 0.01, 0.8)
+            k += 1
+    results = control(endless(), _paper_params())
+    first = [next(results) for _ in range(3)]
+    assert all(isinstance(c, Command) for c in first)
+
+
+def test_round_trip_recording_reproduces_recorded_commands(capsys, tmp_path):
+    # a closed-loop run's ranges as float32 Range messages, and the commands the core
+    # gives for exactly those messages (what a live node publishes), 1 ms after each range
+    params = _paper_params()
+    traj = simulate(params, Scenario(duration=5.0, range_rate_hz=100.0))
+    t0 = 1_700_000_000_000_000_000
+    ns = [t0 + int(round(t * 1e9)) for t in traj.t]
+    live = replay_commands([RangeSample(n // 10**9 + n % 10**9 * 1e-9, f32(r))
+                            for n, r in zip(ns, traj.measured)], params)
+    assert len({round(c.angular, 3) for c in live}) > 100
+    cmds = [(n + 1_000_000, c.linear, c.angular) for n, c in zip(ns, live)]
+    bag = write_bag(tmp_path / 'rec', {'/range': list(zip(ns, traj.measured))},
+                    commands=cmds)
+    status, out = replay(tmp_path, bag)
+    s = json.loads(capsys.readouterr().out)
+    assert status == 0 and s['accepted'] == len(ns) == len(live)
+    assert s['recorded_omega_rms_diff'] <= 1e-9
+
+
+@pytest.mark.parametrize('make, message', [
+    (lambda p: p / 'missing', 'no such file'),
+    (lambda p: (p / 'x.txt').write_text('hi') and p / 'x.txt', 'not a bag'),
+    (lambda p: (p / 'd').mkdir() or p / 'd', 'not a bag (no metadata.yaml)'),
+    (lambda p: _truncated(p, 'sqlite3'), 'bag'),
+    (lambda p: _truncated(p, 'mcap'), 'bag'),
+    (lambda p: _garbage_db3(p), 'not a readable bag'),
+    (lambda p: write_bag(p / 'e', {'/range': []}), 'empty bag'),
+    (lambda p: _no_range(p), 'no Range topic'),
+    (lambda p: write_bag(p / 'two', {'/a': ramp(3), '/b': ramp(3)}),
+     '2 Range topics, choose one with --range-topic: /a, /b'),
+])
+def test_bad_input_is_one_line_exit_2_and_no_output(capsys, tmp_path, make, message):
+    src = tmp_path / 'src'
+    src.mkdir()
+    bag = make(src)
+    before = tree(bag) if bag.exists() else None
+    work = tmp_path / 'work'
+    work.mkdir()
+    png, csv = work / 'p.png', work / 'c.csv'
+    status = main(['replay', str(bag), '--config', PAPER, '--out', str(work / 'out'),
+                   '--plot', str(png), '--csv', str(csv)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1, err
+    assert err[0].startswith('circumnav replay: error:') and message in err[0]
+    assert list(work.iterdir()) == []
+    if before is not None:
+        assert tree(bag) == before
+
+
+def test_unknown_topic_and_wrong_type(capsys, tmp_path):
+    bag = write_bag(tmp_path / 'b', {'/range': ramp(3)}, commands=[(1, 0.1, 0.2)])
+    assert replay(tmp_path, bag, '--range-topic', '/nope')[0] == 2
+    assert 'no topic /nope (topics: /cmd_vel, /range)' in capsys.readouterr().err
+    assert replay(tmp_path, bag, '--range-topic', '/cmd_vel')[0] == 2
+    assert 'is geometry_msgs/msg/Twist, not Range' in capsys.readouterr().err
+    assert not (tmp_path / 'out').exists()
+
+
+def test_output_never_overwrites_or_lands_in_the_input(capsys, tmp_path):
+    bag = write_bag(tmp_path / 'b', {'/range': ramp(3)})
+    before = tree(bag)
+    (tmp_path / 'out').mkdir()
+    assert replay(tmp_path, bag)[0] == 2
+    assert 'exists already' in capsys.readouterr().err
+    assert main(['replay', str(bag), '--config', PAPER, '--out', str(bag / 'x')]) == 2
+    assert 'inside the input bag' in capsys.readouterr().err
+    assert tree(bag) == before
+
+
+def test_rejections_are_counted_not_written(capsys, tmp_path):
+    samples = ramp(10)
+    samples[3] = (samples[3][0], float('inf'))
+    samples[5] = (samples[5][0], float('nan'))
+    samples[7] = (samples[6][0], 0.8)  # same stamp as the one before: stale
+    bag = write_bag(tmp_path / 'b', {'/range': samples})
+    status, out = replay(tmp_path, bag, '--csv', str(tmp_path / 'c.csv'),
+                         '--plot', str(tmp_path / 'p.png'))
+    s = json.loads(capsys.readouterr().out)
+    assert s['rejected'] == {'nan': 1, 'no_return': 1, 'stale_stamp': 1}
+    assert s['accepted'] == 7 and s['written'] == 21
+    assert len((tmp_path / 'c.csv').read_text().splitlines()) == 8
+    assert (tmp_path / 'p.png').stat().st_size > 10_000
+
+
+def test_plot_of_a_replay_output(capsys, tmp_path):
+    bag = write_bag(tmp_path / 'b', {'/range': ramp()})
+    _, out = replay(tmp_path, bag)
+    capsys.readouterr()
+    png = tmp_path / 'p.png'
+    assert main(['plot', str(out), '--out', str(png), '--json']) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s['range_topic'] == '/controller_state' and s['ranges'] == 50
+    assert png.read_bytes()[:4] == b'\x89PNG'
+
+
+def test_plot_without_commands_is_an_error(capsys, tmp_path):
+    bag = write_bag(tmp_path / 'b', {'/range': ramp()})
+    assert main(['plot', str(bag), '--out', str(tmp_path / 'p.png')]) == 2
+    assert 'no cmd_vel' in capsys.readouterr().err
+    assert not (tmp_path / 'p.png').exists()
+
+
+def _truncated(p, storage):
+    bag = write_bag(p / f't_{storage}', {'/range': ramp(3000)}, storage)
+    data = next(f for f in bag.iterdir() if f.suffix in ('.db3', '.mcap'))
+    content = data.read_bytes()
+    data.write_bytes(content[:len(content) // 2])
+    return bag
+
+
+def _garbage_db3(p):
+    bag = write_bag(p / 'g', {'/range': ramp(3)}, 'sqlite3')
+    db = next(bag.glob('*.db3'))
+    db.write_bytes(b'not a database' * 100)
+    return bag
+
+
+def _no_range(p):
+    from rosbags.rosbag2 import Writer
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(p / 'n', version=9) as w:
+        c = w.add_connection('/chatter', 'std_msgs/msg/String', typestore=ts)
+        w.write(c, 1, ts.serialize_cdr(ts.types['std_msgs/msg/String'](data='x'),
+                                       'std_msgs/msg/String'))
+    return p / 'n'
+
+
+def test_topics_of_unknown_types_are_skipped(capsys, tmp_path):
+    # a bag without embedded definitions (as Galactic/Humble record) with a custom type
+    import sqlite3
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import get_types_from_msg
+    custom = get_typestore(Stores.ROS2_JAZZY)
+    custom.register(get_types_from_msg('int32 a', 'custom_msgs/msg/Foo'))
+    path = tmp_path / 'u'
+    with Writer(path, version=9) as w:
+        c = w.add_connection('/weird', 'custom_msgs/msg/Foo', typestore=custom)
+        w.write(c, 5, b'\x00\x01\x00\x00\x01\x00\x00\x00')
+        c = w.add_connection('/range', 'sensor_msgs/msg/Range', typestore=custom)
+        for ns, r in ramp(5):
+            w.write(c, ns, custom.serialize_cdr(range_msg(custom, ns, r),
+                                                'sensor_msgs/msg/Range'))
+    with sqlite3.connect(next(path.glob('*.db3'))) as db:
+        db.execute('DELETE FROM message_definitions')
+    with Bag(path) as bag:
+        assert bag.store == 'ros2_jazzy' and list(bag.topics) == ['/range']
+    status, _ = replay(tmp_path, path)
+    assert status == 0 and json.loads(capsys.readouterr().out)['accepted'] == 5
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--robot-topic', '/nope', '--target-xy', '0', '0'], 'no topic /nope'),
+    (['--robot-topic', '/range', '--target-xy', '0', '0'], 'is sensor_msgs/msg/Range'),
+])
+def test_mocap_range_errors(capsys, tmp_path, args, message):
+    bag = write_bag(tmp_path / 'b', {'/range': ramp(3)})
+    out = tmp_path / 'out'
+    assert main(['mocap-range', str(bag), *args, '--out', str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and err[0].startswith('circumnav mocap-range:')
+    assert not out.exists()
+
+
+def test_mocap_range_fixed_target(capsys, tmp_path):
+    from rosbags.rosbag2 import Writer
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    t = ts.types
+    path = tmp_path / 'p'
+    with Writer(path, version=9) as w:
+        c = w.add_connection('/pose', 'geometry_msgs/msg/PoseStamped', typestore=ts)
+        for k in range(10):
+            msg = t['geometry_msgs/msg/PoseStamped'](
+                header=t['std_msgs/msg/Header'](
+                    stamp=t['builtin_interfaces/msg/Time'](sec=k, nanosec=0), frame_id='w'),
+                pose=t['geometry_msgs/msg/Pose'](
+                    position=t['geometry_msgs/msg/Point'](x=3.0, y=4.0 + k, z=1.0),
+                    orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
+                                                                  w=1.0)))
+            w.write(c, k * 10**9, ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
+    out = tmp_path / 'out'
+    assert main(['mocap-range', str(path), '--robot-topic', '/pose', '--target-xy', '0', '0',
+                 '--out', str(out), '--json']) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s['written'] == 10 and s['min_range'] == 5.0
+    with Bag(out) as bag:
+        msgs = [m for _, _, m in bag.messages(['/range'])]
+    assert [m.range for m in msgs[:2]] == [5.0, pytest.approx(np.hypot(3, 5), rel=1e-7)]
+    assert msgs[3].header.stamp.sec == 3 and msgs[0].header.frame_id == 'base_link'
