@@ -14,7 +14,7 @@ controller:
     law: range_only
     z_init: steady
     initial_z: 0.0
-    z_clock: arc_length
+    z_clock: adaptive
     barrier_margin: 0.005
     saturation: scale
     wheel_base: 0.1054

@@ -148,3 +148,16 @@ def test_noise_and_dropouts_are_seeded():
 def test_invalid_scenarios(changes, message):
     with pytest.raises(ValueError, match=message):
         Scenario(**changes)
+
+
+def test_v2_is_non_increasing_under_the_guarded_design():
+    """docs/design.md: scaling v, omega and the z clock together keeps dV2/dt <= 0."""
+    from circumnav_ros import config
+    from conftest import CONFIG
+    p, sc = config.load(CONFIG / 'khepera_iv.yaml')
+    assert p.saturation == 'scale' and p.z_clock == 'adaptive' and p.step_guard > 0.0
+    traj = simulate(p, replace(sc, range_rate_hz=1000.0, noise_std=0.0, duration=30.0))
+    assert np.nanmin(traj.factor) < 0.9  # the rescaling was active
+    values = _v2_along(p, sc, traj)[1:]  # from the first held command on
+    assert np.diff(values).max() < 1e-4 * values[0]
+    assert values[-1] < 0.1 * values[0]

@@ -120,3 +120,16 @@ def test_retune_takes_effect_and_keeps_z():
     cmd = c.update(0.01, 0.9)
     assert c.params.k2 == 2.0 and cmd.z == old.z == z
     assert cmd.angular_nominal > old.angular_nominal  # larger k2, same e_r > 0
+
+
+@pytest.mark.parametrize('clock', ['time', 'arc_length', 'adaptive'])
+def test_z_clock_sets_the_zoh_interval(clock):
+    p = ControllerParams(z_clock=clock, z_init='value', initial_z=0.0)
+    c = RangeController(p)
+    first = c.update(0.0, 0.6)   # near the inner barrier: scaled, turning fast
+    second = c.update(0.01, 0.6)
+    h = {'time': 0.01, 'arc_length': 0.01 * first.factor,
+         'adaptive': 0.01 * max(first.factor, abs(first.angular) / p.kappa)}[clock]
+    decay = math.exp(-p.kappa * h)
+    assert first.factor < 1.0
+    assert second.z == pytest.approx((1.0 - decay) * 0.5 * 0.36 / p.kappa, rel=1e-12)

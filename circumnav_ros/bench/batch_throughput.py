@@ -12,7 +12,7 @@ from circumnav_ros.core.params import ControllerParams
 
 
 def _solve_ivp_seconds(params: ControllerParams, starts, duration: float) -> float | None:
-    """Time the continuous-time paper law per trajectory with solve_ivp (rtol 1e-8)."""
+    """Time the continuous-time law (eq. control_2, same radii and gains) with solve_ivp."""
     try:
         from scipy.integrate import solve_ivp
     except ImportError:
@@ -37,29 +37,24 @@ def _solve_ivp_seconds(params: ControllerParams, starts, duration: float) -> flo
 
 
 def rows(quick: bool) -> list[Row]:
-    """10,000 starts x 60 s at 100 Hz (quick: 1,000 x 10 s)."""
+    """10,000 starts x 60 s at 100 Hz (quick: 1,000 x 10 s), beside solve_ivp on 10 of them."""
     n_r, n_h, duration = (10, 100, 10.0) if quick else (100, 100, 60.0)
     params = ControllerParams(k1=14.0, k2=0.5, kappa=7.0)
-    starts = grid_starts(0.51, 1.39, n_r, n_h)
+    starts = grid_starts(params.safe_radius + 0.01, params.sensing_radius - 0.01, n_r, n_h)
     start = time.perf_counter()
     out = simulate_batch(params, starts, Sensing(rate=100.0, noise_std=0.001,
-                                                 duration=duration), chunk=2500)
+                                                 duration=duration), chunk=5000)
     batch_s = time.perf_counter() - start
     steps = out.steps * len(starts.x)
     per_traj_batch = batch_s / len(starts.x)
-    sub = grid_starts(0.6, 1.3, 4, 5)
-    ivp = _solve_ivp_seconds(params.with_changes(barrier_margin=0.0), sub, duration)
+    pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
+    sub = type(starts)(*(a[pick] for a in starts))
+    ivp = _solve_ivp_seconds(params, sub, duration)
     rows_ = [Row(f'batch closed loop ({len(starts.x)} runs x {duration:g} s, 100 Hz)',
                  steps / batch_s, 'steps/s', float('nan'), '-', '>= 1e7 steps/s',
                  steps / batch_s >= 1e7)]
     if ivp is not None:
         rows_.append(Row('batch speed-up over solve_ivp per trajectory', ivp / per_traj_batch,
-                         'x', ivp, 'solve_ivp rtol 1e-8, s per trajectory (20 starts)',
-                         '>= 100x', ivp / per_traj_batch >= 100.0))
+                         'x', ivp, 'solve_ivp (rtol 1e-8) of the same law, s/trajectory, '
+                         '10 of the starts', '>= 100x', ivp / per_traj_batch >= 100.0))
     return rows_
-
-
-if __name__ == '__main__':
-    for r in rows(False):
-        print(r)
-    print(np.__version__)

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE
+from circumnav_ros.core.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE, noise_streams
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 
@@ -71,19 +71,26 @@ def grid_starts(r_low: float, r_high: float, n_ranges: int, n_headings: int,
     return Starts(rr.ravel(), np.zeros(n), hh.ravel(), seed + np.arange(n))
 
 
-def _arc(x, y, yaw, v, w, dt):
+def _arc(x, y, c, s, v, w, dt):
+    """
+    Integrate exact unicycle arcs (as ``kinematics.arc_step``) for arrays.
+
+    The heading is carried as (c, s) = (cos, sin) of yaw, rotated by each step.
+    """
     dth = w * dt
+    sin_d, cos_d = np.sin(dth), np.cos(dth)
     small = np.abs(dth) < 1e-6
-    safe = np.where(small, 1.0, dth)
-    sinc = np.where(small, 1.0 - dth * dth / 6.0, np.sin(safe) / safe)
-    cosc = np.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - np.cos(safe)) / safe)
-    c, s = np.cos(yaw), np.sin(yaw)
+    if small.any():
+        safe = np.where(small, 1.0, dth)
+        sinc = np.where(small, 1.0 - dth * dth / 6.0, sin_d / safe)
+        cosc = np.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - cos_d) / safe)
+    else:
+        sinc = sin_d / dth
+        cosc = (1.0 - cos_d) / dth
     dist = v * dt
     x = x + dist * (sinc * c - cosc * s)
     y = y + dist * (sinc * s + cosc * c)
-    yaw = yaw + dth
-    yaw = yaw - 2.0 * np.pi * np.round(yaw / (2.0 * np.pi))
-    return x, y, yaw
+    return x, y, c * cos_d - s * sin_d, s * cos_d + c * sin_d
 
 
 def simulate_batch(params: ControllerParams, starts: Starts, sensing: Sensing,
@@ -114,30 +121,63 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Sensing,
                       for f in Outcomes._fields[:-1]), steps)
 
 
+class _Draws:
+    """Per-run noise and dropout streams, drawn in blocks of steps (as ``noise_streams``)."""
+
+    def __init__(self, seeds: np.ndarray, s: Sensing, n_steps: int, block: int = 1024) -> None:
+        self.s, self.n_steps, self.block = s, n_steps, block
+        self.noise = None if s.noise_std == 0.0 else []
+        self.drop = None if s.dropout == 0.0 else []
+        for seed in seeds:
+            noise_rng, drop_rng = noise_streams(int(seed))
+            if self.noise is not None:
+                self.noise.append(noise_rng)
+            if self.drop is not None:
+                self.drop.append(drop_rng)
+        self.start = -block
+        self.noise_block = self.drop_block = None
+
+    def at(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Return (noise, dropped) of step k for every run (None when absent)."""
+        if k >= self.start + self.block:
+            self.start = k
+            size = min(self.block, self.n_steps - k)
+            if self.noise is not None:
+                buf = np.empty((len(self.noise), size))
+                for i, g in enumerate(self.noise):
+                    g.standard_normal(size, out=buf[i])
+                self.noise_block = np.ascontiguousarray(buf.T) * self.s.noise_std
+            if self.drop is not None:
+                buf = np.empty((len(self.drop), size))
+                for i, g in enumerate(self.drop):
+                    g.random(size, out=buf[i])
+                self.drop_block = np.ascontiguousarray(buf.T) < self.s.dropout
+        i = k - self.start
+        return (None if self.noise_block is None else self.noise_block[i],
+                None if self.drop_block is None else self.drop_block[i])
+
+
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Sensing) -> Outcomes:
     n_steps = int(round(s.duration * s.rate)) + 1
     dt = 1.0 / s.rate
     m = len(starts.x)
-    noise = np.empty((m, n_steps))
-    dropped = np.empty((m, n_steps), dtype=bool)
-    for i, seed in enumerate(starts.seed):
-        rng = np.random.default_rng(int(seed))
-        noise[i] = rng.standard_normal(n_steps) * s.noise_std
-        dropped[i] = rng.random(n_steps) < s.dropout
+    draws = _Draws(starts.seed, s, n_steps)
     omega_fn = design_function(p.design_function, p.design_power).array_value
     d, v, kappa = p.desired_radius, p.linear_speed, p.kappa
     r_i, r_o, da, db = p.safe_radius, p.sensing_radius, p.delta_a, p.delta_b
     lo_b, hi_b = d - da, d + db
     half_l = 0.5 * p.wheel_base
-    arc, rate_law = p.z_clock == 'arc_length', p.law == 'range_rate'
+    rate_law = p.law == 'range_rate'
     hw_half = 0.5 * s.wheel_base
+    vk1, vk2, vd = v * p.k1, v * p.k2, v / d
+    timeout = p.range_timeout
 
-    x, y, yaw = starts.x.astype(float), starts.y.astype(float), starts.yaw.astype(float)
+    x, y = starts.x.astype(float), starts.y.astype(float)
     z = np.full(m, np.nan)
     started = np.zeros(m, dtype=bool)
     last_stamp = np.full(m, -np.inf)
     last_y = np.full(m, np.nan)
-    last_factor = np.ones(m)
+    last_clock = np.ones(m)
     last_ok = np.zeros(m)
     v_held, w_held = np.zeros(m), np.zeros(m)
     inner = np.full(m, np.inf)
@@ -146,92 +186,123 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Sensing) -> Outcomes
     max_wheel = np.zeros(m)
     max_w = np.zeros(m)
     r = np.zeros(m)
-    for k in range(n_steps):
-        t = k * dt
-        ex, ey = x, y
-        r = np.hypot(ex, ey)
-        np.minimum(inner, r - r_i, out=inner)
-        np.minimum(outer, r_o - r, out=outer)
-        last_out[np.abs(r - d) >= CONVERGED_TOLERANCE] = k
-        meas = r + noise[:, k]
-        accepted = ~dropped[:, k] & (meas >= 0.0)
-        at_barrier = accepted & ~((r_i < meas) & (meas < r_o))
-        live = accepted & ~at_barrier
-        dtk = t - last_stamp
-        fresh = ~started | (dtk > p.range_timeout)
-        yv = 0.5 * meas * meas
-        z0 = yv / kappa if p.z_init == 'steady' else np.full(m, p.initial_z)
-        h = dtk * last_factor if arc else dtk
-        with np.errstate(invalid='ignore', over='ignore'):
-            decay = np.exp(-kappa * np.where(fresh, 0.0, h))
-            z_new = np.where(fresh, z0, decay * z + (1.0 - decay) * last_y / kappa)
-        if rate_law:
-            rdot = v * (ex * np.cos(yaw) + ey * np.sin(yaw)) / r
-            sig = meas * rdot
-        else:
-            sig = -kappa * z_new + yv
-        e_r = meas - d
-        pos = e_r > 0.0
-        delta = np.where(pos, db, da)
-        e = np.where(pos, np.minimum(e_r, db * _CLAMP), np.maximum(e_r, -da * _CLAMP))
-        with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-            w_nom = v / d + v * p.k1 * omega_fn(sig) + v * p.k2 * (e / meas) / (
-                delta * delta - e * e)
-        w_nom = np.where(np.isnan(w_nom), np.inf, w_nom)
-        lin = np.full(m, v)
-        ang = w_nom.copy()
-        factor = np.ones(m)
-        if p.saturation == 'scale':
-            inf = np.isinf(ang)
-            with np.errstate(invalid='ignore'):
-                fastest = abs(v) + half_l * np.abs(ang)
-                over = fastest > p.max_wheel_speed
-                f = np.where(over, p.max_wheel_speed / fastest, 1.0)
-            f = np.where(inf, 0.0, f)
-            lin = lin * f
-            ang = np.where(inf, np.sign(ang) * p.max_wheel_speed / half_l, ang * f)
-            factor = f
-            extra = np.ones(m)
-            if p.max_turn_rate > 0.0:
-                big = np.abs(ang) > p.max_turn_rate
-                extra = np.where(big, p.max_turn_rate / np.where(big, np.abs(ang), 1.0), 1.0)
-            if p.step_guard > 0.0:
-                period = np.where(started & (dtk <= p.range_timeout), dtk, p.range_timeout)
-                gap = np.maximum(np.minimum(meas - lo_b, hi_b - meas), _GAP_FLOOR)
-                room = p.step_guard * gap / period
-                slow = np.abs(lin) * extra > room
-                extra = np.where(slow, room / np.where(slow, np.abs(lin), 1.0), extra)
-            lin, ang, factor = lin * extra, ang * extra, factor * extra
-        elif p.saturation == 'clip':
-            limit = max(p.max_wheel_speed - abs(v), 0.0) / half_l
-            ang = np.clip(ang, -limit, limit)
-        bad = ~np.isfinite(ang)
-        lin = np.where(bad, 0.0, lin)
-        ang = np.where(bad, 0.0, ang)
-        factor = np.where(bad, 0.0, factor)
-        # controller state
-        z = np.where(live, z_new, np.where(at_barrier, np.nan, z))
-        started = np.where(live, True, np.where(at_barrier, False, started))
-        last_stamp = np.where(accepted, t, last_stamp)
-        last_y = np.where(live, yv, np.where(at_barrier, np.nan, last_y))
-        last_factor = np.where(live, factor, np.where(at_barrier, 1.0, last_factor))
-        # the command the robot holds
-        timed_out = ~accepted & (t - last_ok > p.range_timeout)
-        v_new = np.where(live, lin, np.where(at_barrier | timed_out, 0.0, v_held))
-        w_new = np.where(live, ang, np.where(at_barrier | timed_out, 0.0, w_held))
-        last_ok = np.where(accepted, t, last_ok)
-        if s.limit_wheels:
-            left = np.clip(v_new - hw_half * w_new, -s.max_wheel_speed, s.max_wheel_speed)
-            right = np.clip(v_new + hw_half * w_new, -s.max_wheel_speed, s.max_wheel_speed)
-            v_new, w_new = 0.5 * (left + right), (right - left) / s.wheel_base
-        np.maximum(max_wheel, np.abs(v_new) + half_l * np.abs(w_new), out=max_wheel)
-        np.maximum(max_w, np.abs(w_new), out=max_w)
-        if s.latency > 0.0:
-            x, y, yaw = _arc(x, y, yaw, v_held, w_held, s.latency)
-            x, y, yaw = _arc(x, y, yaw, v_new, w_new, dt - s.latency)
-        else:
-            x, y, yaw = _arc(x, y, yaw, v_new, w_new, dt)
-        v_held, w_held = v_new, w_new
+    ones = np.ones(m)
+    c, sn = np.cos(starts.yaw), np.sin(starts.yaw)
+    prev_all_live = False
+    old = np.seterr(all='ignore')
+    try:
+        for k in range(n_steps):
+            t = k * dt
+            r = np.sqrt(x * x + y * y)
+            np.minimum(inner, r - r_i, out=inner)
+            np.minimum(outer, r_o - r, out=outer)
+            np.copyto(last_out, k, where=np.abs(r - d) >= CONVERGED_TOLERANCE)
+            noise, dropped = draws.at(k)
+            meas = r if noise is None else r + noise
+            accepted = meas >= 0.0
+            if dropped is not None:
+                accepted &= ~dropped
+            at_barrier = accepted & ((meas <= r_i) | (meas >= r_o))
+            live = accepted & ~at_barrier
+            all_live = bool(live.all())
+            # steady: every run was live at the previous sample, so dt and state are uniform
+            steady = k > 0 and prev_all_live and dt <= timeout
+            dtk = dt if steady else t - last_stamp
+            yv = 0.5 * meas * meas
+            decay = np.exp((-kappa * dtk) * last_clock)
+            z_new = decay * z + (1.0 - decay) * (last_y / kappa)
+            fresh = None if steady else ~started | (dtk > timeout)
+            if fresh is not None and fresh.any():
+                z0 = yv / kappa if p.z_init == 'steady' else np.full(m, p.initial_z)
+                z_new = np.where(fresh, z0, z_new)
+            if rate_law:
+                sig = meas * (v * (x * c + y * sn) / r)
+            else:
+                sig = yv - kappa * z_new
+            e_r = meas - d
+            pos = e_r > 0.0
+            e = np.minimum(np.maximum(e_r, -da * _CLAMP), db * _CLAMP)
+            w_nom = vk1 * omega_fn(sig)
+            w_nom += vd
+            w_nom += vk2 * (e / meas) / (np.where(pos, db * db, da * da) - e * e)
+            w_nom[np.isnan(w_nom)] = np.inf
+            lin = np.full(m, v)
+            ang = w_nom
+            factor = ones
+            if p.saturation == 'scale':
+                abs_ang = np.abs(ang)
+                f = np.minimum(1.0, p.max_wheel_speed / (abs(v) + half_l * abs_ang))
+                inf = np.isinf(ang)
+                if inf.any():
+                    f[inf] = 0.0
+                    ang = np.where(inf, np.sign(ang) * p.max_wheel_speed / half_l, ang * f)
+                else:
+                    ang = ang * f
+                lin = v * f
+                factor = f
+                extra = ones
+                if p.max_turn_rate > 0.0:
+                    extra = np.minimum(1.0, p.max_turn_rate / (abs_ang * f))
+                if p.step_guard > 0.0:
+                    period = dt if steady else np.where(started & (dtk <= timeout), dtk,
+                                                        timeout)
+                    gap = np.maximum(np.minimum(meas - lo_b, hi_b - meas), _GAP_FLOOR)
+                    room = p.step_guard * gap / period
+                    extra = np.minimum(extra, room / np.abs(lin))
+                lin, ang, factor = lin * extra, ang * extra, factor * extra
+            elif p.saturation == 'clip':
+                limit = max(p.max_wheel_speed - abs(v), 0.0) / half_l
+                ang = np.clip(ang, -limit, limit)
+            bad = ~np.isfinite(ang)
+            if bad.any():
+                lin, ang, factor = (np.where(bad, 0.0, a) for a in (lin, ang, factor))
+            if p.z_clock == 'time':
+                clock = ones
+            elif p.z_clock == 'arc_length':
+                clock = factor
+            else:
+                clock = np.maximum(factor, np.abs(ang) / kappa)
+            prev_all_live = all_live
+            if all_live:
+                z, last_y, last_clock = z_new, yv, clock
+                if not steady:
+                    started = ones.astype(bool)
+                    last_stamp = np.full(m, t)
+                    last_ok = last_stamp
+                v_new, w_new = lin, ang
+            else:
+                if steady:
+                    last_stamp = np.full(m, t - dt)
+                    last_ok = last_stamp
+                z = np.where(live, z_new, np.where(at_barrier, np.nan, z))
+                started = np.where(live, True, np.where(at_barrier, False, started))
+                last_stamp = np.where(accepted, t, last_stamp)
+                last_y = np.where(live, yv, np.where(at_barrier, np.nan, last_y))
+                last_clock = np.where(live, clock, np.where(at_barrier, 1.0, last_clock))
+                stop = at_barrier | (~accepted & (t - last_ok > timeout))
+                v_new = np.where(live, lin, np.where(stop, 0.0, v_held))
+                w_new = np.where(live, ang, np.where(stop, 0.0, w_held))
+                last_ok = np.where(accepted, t, last_ok)
+            abs_w = np.abs(w_new)
+            wheel = np.abs(v_new) + hw_half * abs_w
+            if s.limit_wheels and wheel.max() > s.max_wheel_speed:
+                hw = hw_half * w_new
+                vm = s.max_wheel_speed
+                left = np.minimum(np.maximum(v_new - hw, -vm), vm)
+                right = np.minimum(np.maximum(v_new + hw, -vm), vm)
+                v_new, w_new = 0.5 * (left + right), (right - left) / s.wheel_base
+                abs_w = np.abs(w_new)
+                wheel = np.abs(v_new) + hw_half * abs_w
+            np.maximum(max_wheel, wheel, out=max_wheel)
+            np.maximum(max_w, abs_w, out=max_w)
+            if s.latency > 0.0:
+                x, y, c, sn = _arc(x, y, c, sn, v_held, w_held, s.latency)
+                x, y, c, sn = _arc(x, y, c, sn, v_new, w_new, dt - s.latency)
+            else:
+                x, y, c, sn = _arc(x, y, c, sn, v_new, w_new, dt)
+            v_held, w_held = v_new, w_new
+    finally:
+        np.seterr(**old)
     t_conv = np.where(last_out < n_steps - 1, (last_out + 1) * dt, np.nan)
     converged = np.isfinite(t_conv) & ((n_steps - 1) * dt - t_conv >= CONVERGED_HOLD)
     return Outcomes((inner > 0.0) & (outer > 0.0), inner, outer, converged,

@@ -84,20 +84,25 @@ class Trajectory(NamedTuple):
     factor: np.ndarray
 
 
+def noise_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """Return the independent (noise, dropout) generators of a run's seed."""
+    a, b = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(a), np.random.default_rng(b)
+
+
 def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
     """
     Run the sampled-data closed loop and return its samples.
 
     Row k holds the state at t_k = k / range_rate_hz, the range measured then, and the command the
     controller computed from it (held over [t_k + latency, t_{k+1} + latency)). Noise and
-    dropouts are drawn from ``numpy.random.default_rng(seed)``: first all noise, then all
-    dropout draws.
+    dropouts come from the two streams of ``noise_streams(seed)``.
     """
     n = int(round(scenario.duration * scenario.range_rate_hz)) + 1
     dt = 1.0 / scenario.range_rate_hz
-    rng = np.random.default_rng(scenario.seed)
-    noise = rng.standard_normal(n) * scenario.noise_std
-    dropped = rng.random(n) < scenario.dropout
+    noise_rng, drop_rng = noise_streams(scenario.seed)
+    noise = noise_rng.standard_normal(n) * scenario.noise_std
+    dropped = drop_rng.random(n) < scenario.dropout
     ctrl = RangeController(params)
     out = np.empty((n, 11))
     x, y, yaw = scenario.initial_x, scenario.initial_y, scenario.initial_yaw

@@ -96,7 +96,7 @@ class RangeController:
         self._db = params.delta_b
         self._lo = params.desired_radius - params.delta_a
         self._hi = params.desired_radius + params.delta_b
-        self._arc = params.z_clock == 'arc_length'
+        self._clock = params.z_clock
         self._rate = params.law == 'range_rate'
 
     def reset(self) -> None:
@@ -104,7 +104,7 @@ class RangeController:
         self.z = math.nan
         self.last_stamp = -math.inf
         self._last_y = math.nan
-        self._last_factor = 1.0
+        self._last_clock = 1.0
 
     @property
     def started(self) -> bool:
@@ -149,7 +149,7 @@ class RangeController:
         if not self.started or dt > p.range_timeout:
             z = self.initial_z(r)
         else:
-            h = dt * self._last_factor if self._arc else dt
+            h = dt * self._last_clock
             decay = math.exp(-kappa * h)
             z = decay * self.z + (1.0 - decay) * self._last_y / kappa
         if self._rate:
@@ -190,6 +190,11 @@ class RangeController:
         self.z = z
         self.last_stamp = stamp
         self._last_y = y
-        self._last_factor = factor
+        if self._clock == 'time':
+            self._last_clock = 1.0
+        elif self._clock == 'arc_length':
+            self._last_clock = factor
+        else:
+            self._last_clock = max(factor, abs(ang) / kappa)
         return Command(stamp, r, lin, ang, lin - half, lin + half, factor, omega_nom, z, s, e_r,
                        False)

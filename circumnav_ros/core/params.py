@@ -13,7 +13,7 @@ from typing import Any, Mapping
 DESIGN_FUNCTIONS = ('linear', 'power', 'tanh', 'arctan', 'algebraic')
 LAWS = ('range_only', 'range_rate')
 SATURATIONS = ('scale', 'clip', 'none')
-Z_CLOCKS = ('arc_length', 'time')
+Z_CLOCKS = ('adaptive', 'arc_length', 'time')
 Z_INITS = ('steady', 'value')
 
 
@@ -45,8 +45,10 @@ class ControllerParams:
     initial_z: float = _spec(0.0, 'z(0) when z_init is value', 'm^2', -1.0e6, 1.0e6)
     z_init: str = _spec('steady', 'steady: z(0) = y(0)/kappa so beta(0) = 0; value: initial_z',
                         '', choices=Z_INITS)
-    z_clock: str = _spec('arc_length', 'arc_length: z advances with the saturation factor '
-                         '(time-rescaled law); time: the paper\'s z dot', '', choices=Z_CLOCKS)
+    z_clock: str = _spec('adaptive', 'clock of z: time (the paper), arc_length (z advances '
+                         'with the saturation factor: a time-rescaled law) or adaptive '
+                         '(arc_length, and at least |omega|/kappa so z follows fast turns)',
+                         '', choices=Z_CLOCKS)
     barrier_margin: float = _spec(0.005, 'barriers moved inwards by this much in the law', 'm',
                                   0.0, 10.0)
     law: str = _spec('range_only', 'range_only (eq. control_2) or range_rate (eq. control_1)',
