@@ -25,6 +25,9 @@ setup(
     entry_points={
         'console_scripts': [
             'circumnav = circumnav_ros.cli:main',
+            'controller = circumnav_ros.controller:main',
+            'sim_robot = circumnav_ros.sim_robot:main',
+            'mocap_range = circumnav_ros.mocap_range:main',
         ],
     },
 )

@@ -19,6 +19,7 @@ from circumnav_ros.core.params import ControllerParams, from_mapping
 ROS_COMMON = ('use_sim_time',)
 # sim_robot parameters that only the ROS node uses (see circumnav_ros.sim_robot).
 SIM_ROBOT_NODE_ONLY = ('cmd_timeout', 'cmd_vel_stamped', 'publish_clock', 'lockstep',
+                       'lockstep_timeout', 'lockstep_subscribers',
                        'frame_id', 'odom_frame', 'base_frame')
 
 

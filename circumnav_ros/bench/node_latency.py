@@ -1,0 +1,137 @@
+"""
+The controller node under 1 kHz Range input from another process: loss and latency.
+
+Range -> cmd_vel (TwistStamped carries the range stamp back) is timed in the sending
+process; the baseline is a trivial echo node (Range in, Range out, default executor and
+QoS, ``rclpy.spin``) in another process, measured in the same run.
+Run the echo alone with ``python -m circumnav_ros.bench.node_latency echo``.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from typing import Any
+
+from circumnav_ros.bench import Row
+
+RATE_HZ = 1000.0
+
+
+def echo_main() -> None:
+    """Run the trivial echo node: range -> echo, the default executor."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from sensor_msgs.msg import Range
+
+    rclpy.init()
+    node = Node('echo')
+    pub = node.create_publisher(Range, 'echo', 10)
+    node.create_subscription(Range, 'range', pub.publish, 10)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _measure(target: list[str], reply_topic: str, reply_type: Any, seconds: float,
+             env: dict[str, str], domain: int) -> tuple[float, float, float]:
+    """Send Range at RATE_HZ to a node process; return (lost %, p50 ms, p99 ms)."""
+    import numpy as np
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Range
+
+    proc = subprocess.Popen(target, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node('latency_probe', context=context)
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    clock = node.get_clock()
+    latencies: list[float] = []
+    counting = [False]
+
+    def on_reply(msg: Any) -> None:
+        if counting[0]:
+            stamp = msg.header.stamp
+            sent = stamp.sec * 1_000_000_000 + stamp.nanosec
+            latencies.append((clock.now().nanoseconds - sent) * 1e-6)
+
+    pub = node.create_publisher(Range, 'range', QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(reply_type, reply_topic, on_reply, 1000)
+    msg = Range(range=0.8)
+
+    def send() -> None:
+        msg.header.stamp = clock.now().to_msg()
+        pub.publish(msg)
+
+    def spin_until(deadline: float) -> None:
+        while time.perf_counter() < deadline:
+            executor.spin_once(timeout_sec=max(0.0, deadline - time.perf_counter()))
+
+    try:
+        start = time.perf_counter()
+        while not (pub.get_subscription_count() and node.count_publishers(reply_topic)):
+            spin_until(time.perf_counter() + 0.05)
+            if time.perf_counter() - start > 30.0:
+                raise RuntimeError(f'{target[2]} did not connect')
+        spin_until(time.perf_counter() + 0.5)
+        period = 1.0 / RATE_HZ
+        n = int(seconds * RATE_HZ)
+        for phase in (False, True):  # 0.5 s warm-up, then the measured run
+            counting[0] = phase
+            count = n if phase else int(0.5 * RATE_HZ)
+            t0 = time.perf_counter()
+            for k in range(count):
+                spin_until(t0 + k * period)
+                send()
+            spin_until(time.perf_counter() + 1.0)
+        lat = np.array(latencies)
+        lost = 100.0 * (1.0 - min(len(lat), n) / n)
+        return lost, float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def rows(quick: bool) -> list[Row]:
+    """Measure the controller and the echo at 1 kHz, each in its own process."""
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import Range
+
+    domain = os.getpid() % 100 + 100
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain))
+    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    seconds = 2.0 if quick else 10.0
+    echo = _measure([sys.executable, '-m', 'circumnav_ros.bench.node_latency', 'echo'],
+                    'echo', Range, seconds, env, domain)
+    ctrl = _measure([sys.executable, '-m', 'circumnav_ros.controller', '--ros-args',
+                     '-p', 'cmd_vel_stamped:=true', '-p', 'range_timeout:=5.0'],
+                    'cmd_vel', TwistStamped, seconds, env, domain)
+    base = f'trivial echo node, default executor ({RATE_HZ:g} Hz, same run)'
+    return [
+        Row('controller node: Range lost at 1 kHz', ctrl[0], '%', echo[0], base, '0 %',
+            ctrl[0] == 0.0),
+        Row('controller node: range->cmd_vel p50', ctrl[1], 'ms', echo[1], base, '-', True),
+        Row('controller node: range->cmd_vel p99', ctrl[2], 'ms', echo[2], base, '<= 1 ms',
+            ctrl[2] <= 1.0),
+    ]
+
+
+if __name__ == '__main__':
+    if sys.argv[1:] == ['echo']:
+        echo_main()

@@ -1,0 +1,272 @@
+"""
+``sim_robot`` node: a simulated differential-drive robot that senses its range to a target.
+
+Integrates the unicycle exactly (``core.kinematics.arc_step``) with the held command, clips
+each wheel as motor hardware does (``wheel_limit``), stops after ``cmd_timeout`` without a
+command, and publishes range (noise, dropout, latency as in ``core.closed_loop``), the true
+range rate, odometry and, when ``tf2_msgs`` is importable, the odom -> base_link TF. It can
+own simulated time (``publish_clock``) and step in lockstep with the controller.
+"""
+from __future__ import annotations
+
+from dataclasses import fields
+import math
+from typing import Any, Sequence
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Range
+from std_msgs.msg import Float64
+
+from circumnav_ros import ros_params
+from circumnav_ros.core.closed_loop import Scenario
+from circumnav_ros.core.kinematics import arc_step, wheel_limit
+from circumnav_ros.spin import run
+
+try:  # not a wheel here; present on a real Jazzy install
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the install
+    TFMessage = None
+
+_DESCRIPTIONS: dict[str, tuple[str, str, float | None, float | None]] = {
+    'initial_x': ('initial x position', 'm', -1e3, 1e3),
+    'initial_y': ('initial y position', 'm', -1e3, 1e3),
+    'initial_yaw': ('initial heading', 'rad', -10.0, 10.0),
+    'target_x': ('target x position', 'm', -1e3, 1e3),
+    'target_y': ('target y position', 'm', -1e3, 1e3),
+    'range_rate_hz': ('range sample rate (one simulation step per sample)', 'Hz', 0.1, 1e4),
+    'noise_std': ('Gaussian range noise sigma', 'm', 0.0, 10.0),
+    'dropout': ('probability that a range sample is not published', '', 0.0, 0.99),
+    'latency': ('delay before a command takes effect within a step (< 1/range_rate_hz)', 's',
+                0.0, 1.0),
+    'limit_wheels': ('clip each wheel to max_wheel_speed as hardware does', '', None, None),
+    'wheel_base': ('distance between the wheels', 'm', 1e-3, 10.0),
+    'max_wheel_speed': ('wheel speed limit', 'm/s', 1e-3, 100.0),
+    'seed': ('seed of the noise and dropout generator', '', 0, 2 ** 31 - 1),
+}
+NODE_SPECS: dict[str, dict[str, Any]] = {
+    'cmd_timeout': {'default': 1.0, 'type': float, 'unit': 's', 'low': 0.0, 'high': 60.0,
+                    'description': 'stop when no command arrives for this long'},
+    'cmd_vel_stamped': {'default': False, 'type': bool,
+                        'description': 'subscribe geometry_msgs/TwistStamped on cmd_vel'},
+    'publish_clock': {'default': False, 'type': bool,
+                      'description': 'own simulated time: publish /clock (use_sim_time on '
+                                     'the other nodes)'},
+    'lockstep': {'default': False, 'type': bool,
+                 'description': 'step only when the command for the last range arrived'},
+    'lockstep_timeout': {'default': 0.2, 'type': float, 'unit': 's', 'low': 1e-3,
+                         'high': 60.0, 'description': 'lockstep: wall-clock wait for the '
+                         'command before stepping with the held one'},
+    'lockstep_subscribers': {'default': 1, 'type': int, 'low': 1, 'high': 100,
+                             'description': 'lockstep: start once this many subscribers hear '
+                             'range and odom (the controller, plus e.g. a recorder)'},
+    'frame_id': {'default': 'base_link', 'type': str,
+                 'description': 'frame_id of the range messages'},
+    'odom_frame': {'default': 'odom', 'type': str, 'description': 'odometry frame'},
+    'base_frame': {'default': 'base_link', 'type': str, 'description': 'robot body frame'},
+}
+START_SETTLE_NS = 300_000_000  # lockstep: wait this long (wall) after the controller connects
+
+
+def parameter_specs() -> dict[str, dict[str, Any]]:
+    """Return name -> spec of every sim_robot parameter (Scenario fields + node-only)."""
+    defaults = Scenario()
+    specs: dict[str, dict[str, Any]] = {}
+    for f in fields(Scenario):
+        if f.name == 'duration':
+            continue
+        text, unit, low, high = _DESCRIPTIONS[f.name]
+        value = getattr(defaults, f.name)
+        specs[f.name] = {'default': value, 'type': type(value), 'description': text,
+                         'unit': unit, 'low': low, 'high': high}
+    specs.update(NODE_SPECS)
+    return specs
+
+
+def seconds_to_time(t: float) -> Time:
+    """Return ``t`` (s) as an rclpy Time (ROS time)."""
+    return Time(nanoseconds=int(round(t * 1e9)))
+
+
+class SimRobot(Node):
+    """Simulated unicycle robot with a range sensor to a fixed target."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sim_robot', **kwargs)
+        specs = parameter_specs()
+        values = ros_params.declare(self, specs, read_only=specs)
+        self.scenario = Scenario(**{k: v for k, v in values.items() if k not in NODE_SPECS})
+        s = self.scenario
+        self.cmd_timeout = float(values['cmd_timeout'])
+        self.publish_clock = bool(values['publish_clock'])
+        self.lockstep = bool(values['lockstep'])
+        self.lockstep_timeout = float(values['lockstep_timeout'])
+        self.lockstep_subscribers = int(values['lockstep_subscribers'])
+        self.frame_id = str(values['frame_id'])
+        self.odom_frame = str(values['odom_frame'])
+        self.base_frame = str(values['base_frame'])
+        stamped = bool(values['cmd_vel_stamped'])
+
+        self.dt = 1.0 / s.range_rate_hz
+        self.rng = np.random.default_rng(s.seed)
+        self.x, self.y, self.yaw = s.initial_x, s.initial_y, s.initial_yaw
+        self.step_index = 0
+        self.v_held = self.w_held = 0.0  # applied over the current step
+        self.v_cmd = self.w_cmd = 0.0    # latest command (wheel-limited)
+        self.commands = 0
+        self._last_cmd_t = 0.0
+        self._answered = False
+        self._waiting = False
+        self._started = False
+        self._connected_at: Time | None = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._published_at = self._steady.now()
+        self._t0 = 0.0 if self.publish_clock else self.get_clock().now().nanoseconds * 1e-9
+
+        self.range_pub = self.create_publisher(Range, 'range', 10)
+        self.rate_pub = self.create_publisher(Float64, 'range_rate', 10)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
+            if self.publish_clock else None
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', 10) if TFMessage else None
+        self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
+                                 self.on_cmd_vel, 10)
+        if self.lockstep:
+            self.create_timer(self.lockstep_timeout / 4.0, self.on_lockstep_timer,
+                              clock=self._steady)
+        else:
+            clock = self._steady if self.publish_clock else None
+            self.create_timer(self.dt, self.on_step_timer, clock=clock)
+
+    @property
+    def t(self) -> float:
+        """Return the simulated time of the current step (s)."""
+        return self._t0 + self.step_index * self.dt
+
+    def on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
+        """Hold the command (wheel-limited); in lockstep, step once it answers the range."""
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        v, w = twist.linear.x, twist.angular.z
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
+            return
+        s = self.scenario
+        if s.limit_wheels:
+            v, w = wheel_limit(v, w, s.wheel_base, s.max_wheel_speed)
+        self.v_cmd, self.w_cmd = v, w
+        self.commands += 1
+        self._last_cmd_t = self.t
+        if self.lockstep and self._waiting:
+            self._answered = True
+            self.advance()
+
+    def on_lockstep_timer(self) -> None:
+        """Start once the controller is connected; step if a command is overdue."""
+        if not self._started:
+            wanted = self.lockstep_subscribers
+            connected = (self.range_pub.get_subscription_count() >= wanted
+                         and self.odom_pub.get_subscription_count() >= wanted - 1
+                         and self.count_publishers('cmd_vel') > 0)
+            if not connected:
+                self._connected_at = None
+            elif self._connected_at is None:
+                self._connected_at = self._steady.now()
+            elif (self._steady.now() - self._connected_at).nanoseconds > START_SETTLE_NS:
+                self._started = True  # discovery settled: other listeners hear step 0 too
+                self.publish_step()
+            return
+        waited = (self._steady.now() - self._published_at).nanoseconds * 1e-9
+        if self._waiting and waited > self.lockstep_timeout:
+            if self._answered:
+                self.advance()      # the command was lost or the range rejected: hold
+            else:
+                self.publish_step(redraw=False)  # first range not heard yet: send it again
+
+    def on_step_timer(self) -> None:
+        """Free-running: one step per timer period."""
+        if not self._started:
+            self._started = True
+            self.publish_step()
+            return
+        self.advance()
+
+    def advance(self) -> None:
+        """Integrate over one step with the held command, then sense and publish."""
+        self._waiting = False
+        if self.t - self._last_cmd_t > self.cmd_timeout:
+            self.v_cmd = self.w_cmd = 0.0
+        s = self.scenario
+        v_new, w_new = self.v_cmd, self.w_cmd
+        pose = (self.x, self.y, self.yaw)
+        if s.latency > 0.0:
+            pose = arc_step(*pose, self.v_held, self.w_held, s.latency)
+            pose = arc_step(*pose, v_new, w_new, self.dt - s.latency)
+        else:
+            pose = arc_step(*pose, v_new, w_new, self.dt)
+        self.x, self.y, self.yaw = pose
+        self.v_held, self.w_held = v_new, w_new
+        self.step_index += 1
+        self.publish_step()
+
+    def publish_step(self, redraw: bool = True) -> None:
+        """Publish /clock, odom, TF, range rate and (unless dropped) range for this step."""
+        stamp = seconds_to_time(self.t).to_msg()
+        if self.clock_pub is not None:
+            self.clock_pub.publish(ClockMsg(clock=stamp))
+        self.publish_odom(stamp)
+        s = self.scenario
+        ex, ey = self.x - s.target_x, self.y - s.target_y
+        r = math.hypot(ex, ey)
+        if redraw or not hasattr(self, '_draw'):
+            self._draw = (self.rng.standard_normal() * s.noise_std, self.rng.random())
+        noise, u = self._draw
+        rate = self.v_held * (ex * math.cos(self.yaw) + ey * math.sin(self.yaw)) / r \
+            if r > 0.0 else 0.0
+        self.rate_pub.publish(Float64(data=rate))
+        self._published_at = self._steady.now()
+        if u < s.dropout:
+            return
+        msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
+                    max_range=0.0, range=r + noise, variance=s.noise_std ** 2)
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.frame_id
+        self._waiting = self.lockstep
+        self.range_pub.publish(msg)
+
+    def publish_odom(self, stamp) -> None:
+        """Publish the ground-truth pose and body twist (and the TF when available)."""
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = self.odom_frame
+        odom.child_frame_id = self.base_frame
+        odom.pose.pose.position.x = self.x
+        odom.pose.pose.position.y = self.y
+        odom.pose.pose.orientation.z = math.sin(0.5 * self.yaw)
+        odom.pose.pose.orientation.w = math.cos(0.5 * self.yaw)
+        odom.twist.twist.linear.x = self.v_held
+        odom.twist.twist.angular.z = self.w_held
+        self.odom_pub.publish(odom)
+        if self.tf_pub is not None:
+            tf = TransformStamped()
+            tf.header = odom.header
+            tf.child_frame_id = self.base_frame
+            tf.transform.translation.x = self.x
+            tf.transform.translation.y = self.y
+            tf.transform.rotation = odom.pose.pose.orientation
+            self.tf_pub.publish(TFMessage(transforms=[tf]))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the simulated robot node."""
+    return run(SimRobot, args)
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())

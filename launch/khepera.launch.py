@@ -1,0 +1,48 @@
+"""Launch the controller (and optionally mocap_range) for a real Khepera IV."""
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+from circumnav_ros.config import read_sections
+
+
+def nodes(context: LaunchContext) -> list[Node]:
+    """Return controller -> the driver's cmd_vel, and mocap_range when ``use_mocap``."""
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    sections = read_sections(arg('params_file'))
+    out = [Node(package='circumnav_ros', executable='controller', name='controller',
+                namespace=arg('namespace'), output='screen',
+                parameters=[sections['controller']],
+                remappings=[('cmd_vel', arg('cmd_vel'))])]
+    if arg('use_mocap').lower() == 'true':
+        out.append(Node(package='circumnav_ros', executable='mocap_range', name='mocap_range',
+                        namespace=arg('namespace'), output='screen',
+                        parameters=[sections.get('mocap_range', {})],
+                        remappings=[('robot_pose', arg('robot_pose')),
+                                    ('target_pose', arg('target_pose'))]))
+    return out
+
+
+def generate_launch_description() -> LaunchDescription:
+    """Return the launch arguments and the nodes of one Khepera IV (namespaced)."""
+    default = PathJoinSubstitution([FindPackageShare('circumnav_ros'), 'config',
+                                    'khepera_iv.yaml'])
+    return LaunchDescription([
+        DeclareLaunchArgument('namespace', default_value='khepera1',
+                              description='namespace of this robot (several compose)'),
+        DeclareLaunchArgument('params_file', default_value=default,
+                              description='params file with a controller section'),
+        DeclareLaunchArgument('cmd_vel', default_value='cmd_vel',
+                              description='the driver\'s velocity topic (plain Twist)'),
+        DeclareLaunchArgument('use_mocap', default_value='true',
+                              description='compute range from MoCap poses (mocap_range)'),
+        DeclareLaunchArgument('robot_pose', default_value='/mocap/khepera1/pose',
+                              description='MoCap pose topic of the robot'),
+        DeclareLaunchArgument('target_pose', default_value='/mocap/target/pose',
+                              description='MoCap pose topic of the target'),
+        OpaqueFunction(function=nodes),
+    ])

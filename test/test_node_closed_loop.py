@@ -1,0 +1,85 @@
+"""Controller and sim_robot nodes in one process over DDS: convergence and the paper's numbers."""
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+import numpy as np
+from node_support import ros_context, sections  # noqa: F401 (fixture ros)
+import pytest
+
+from circumnav_ros import config
+from circumnav_ros.controller import Controller
+from circumnav_ros.core.closed_loop import simulate, summarize, Trajectory
+from circumnav_ros.sim_robot import SimRobot
+from conftest import CONFIG
+
+
+class Odometer:
+    """Collect (t, x, y, yaw) of every odom message of the sim."""
+
+    def __init__(self, ros) -> None:
+        from nav_msgs.msg import Odometry
+        from rclpy.node import Node
+
+        self.rows: list[tuple[float, float, float, float]] = []
+        self.node = ros.add(Node, node_name='odometer')
+        self.node.create_subscription(Odometry, 'odom', self.on_odom, 1000)
+
+    def on_odom(self, msg) -> None:
+        q = msg.pose.pose.orientation
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.rows.append((t, msg.pose.pose.position.x, msg.pose.pose.position.y,
+                          2.0 * math.atan2(q.z, q.w)))
+
+
+def run_loop(ros, path, duration, **sim_overrides):
+    """Run controller + sim (lockstep, /clock) for ``duration`` simulated s."""
+    s = sections(path)
+    ctrl = ros.add(Controller, dict(s['controller'], use_sim_time=True))
+    sim = ros.add(SimRobot, dict(s['sim_robot'], publish_clock=True, lockstep=True,
+                                 **sim_overrides))
+    odom = Odometer(ros)
+    assert ros.spin_until(lambda: sim.t >= duration - 1e-9, timeout=300.0)
+    assert ros.spin_until(lambda: len(odom.rows) >= round(duration * sim.scenario.range_rate_hz),
+                          timeout=10.0)
+    return ctrl, sim, np.array(odom.rows)
+
+
+def test_khepera_config_converges_to_d(ros):
+    """The experiment's gains, wheel limits and 1 mm noise: inside the barriers, then at d."""
+    ctrl, sim, rows = run_loop(ros, CONFIG / 'khepera_iv.yaml', 90.0)
+    r = np.hypot(rows[:, 1], rows[:, 2])
+    d = ctrl.params.desired_radius
+    assert np.all(np.abs(r[rows[:, 0] >= 80.0] - d) < 0.01)
+    assert np.all((r > ctrl.params.safe_radius) & (r < ctrl.params.sensing_radius))
+    assert ctrl.accepted >= round(90.0 * sim.scenario.range_rate_hz)
+    assert sum(ctrl.rejected.values()) == 0
+    assert ctrl.certificate is not None
+
+
+@pytest.mark.parametrize('rate, duration', [(200.0, 60.0), (1000.0, 60.0)])
+def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
+    """Lockstep over DDS reproduces ``core.closed_loop.simulate`` (same rate, same scenario)."""
+    ctrl, sim, rows = run_loop(ros, CONFIG / 'paper_sim.yaml', duration, range_rate_hz=rate)
+    params, scenario = config.load(CONFIG / 'paper_sim.yaml')
+    traj = simulate(params, replace(scenario, range_rate_hz=rate, duration=duration))
+    n = len(rows)
+    assert n >= round(duration * rate) - 1
+    k = np.rint(rows[:, 0] * rate).astype(int)
+    np.testing.assert_allclose(rows[:, 1], traj.x[k], atol=1e-6)
+    np.testing.assert_allclose(rows[:, 2], traj.y[k], atol=1e-6)
+    assert sim.x == pytest.approx(traj.x[-1], abs=1e-6)
+    assert sim.y == pytest.approx(traj.y[-1], abs=1e-6)
+    if duration >= 60.0:
+        r = np.hypot(rows[:, 1], rows[:, 2])
+        t = rows[:, 0]
+        omega = np.full_like(r, ctrl.last.angular)
+        s = summarize(Trajectory(t, rows[:, 1], rows[:, 2], rows[:, 3], r, r, omega, omega,
+                                 omega, omega, omega), params)
+        # the paper's numbers (DESIGN.md section 1), tolerances of test_closed_loop
+        assert s['final_range'] == pytest.approx(0.750, abs=0.001)
+        assert ctrl.last.angular == pytest.approx(0.6667, abs=0.001)
+        assert s['min_range'] == pytest.approx(0.5251, abs=0.005)
+        assert s['max_range'] == pytest.approx(1.3804, abs=0.005)
+        assert s['barrier_held'] and s['converged']

@@ -1,0 +1,151 @@
+"""Controller node parameters: descriptors from the core, whole-set validation, atomic retune."""
+from __future__ import annotations
+
+import math
+
+from node_support import ros_context  # noqa: F401 (fixture ros)
+import pytest
+from rclpy.parameter import Parameter
+
+from circumnav_ros import config
+from circumnav_ros.controller import Controller, NODE_SPECS as CONTROLLER_NODE
+from circumnav_ros.core.params import ControllerParams, describe, names
+from circumnav_ros.mocap_range import MocapRange
+from circumnav_ros.sim_robot import SimRobot
+from conftest import CONFIG
+
+# (changes, message): each rule of core.params that a well-typed, in-range value can break
+RULES = [
+    ({'safe_radius': 0.8}, 'safe_radius: must be < desired_radius'),
+    ({'desired_radius': 0.4}, 'safe_radius: must be < desired_radius'),
+    ({'sensing_radius': 0.7}, 'sensing_radius: must be > desired_radius'),
+    ({'desired_radius': 1.5}, 'sensing_radius: must be > desired_radius'),
+    ({'k1': 0.0}, 'k1: must be > 0'),
+    ({'k2': 0.0}, 'k2: must be > 0'),
+    ({'kappa': 0.0}, 'kappa: must be > 0'),
+    ({'safe_radius': 0.0}, 'safe_radius: must be > 0'),
+    ({'linear_speed': 0.0}, 'linear_speed: must be non-zero'),
+    ({'wheel_base': 0.0}, 'wheel_base: must be > 0'),
+    ({'max_wheel_speed': 0.0}, 'max_wheel_speed: must be > 0'),
+    ({'range_timeout': 0.0}, 'range_timeout: must be > 0'),
+    ({'design_power': 2}, 'design_power: must be an odd integer'),
+    ({'design_function': 'cubic'}, 'design_function: must be one of'),
+    ({'law': 'bearing'}, 'law: must be one of'),
+    ({'saturation': 'soft'}, 'saturation: must be one of'),
+    ({'z_clock': 'wall'}, 'z_clock: must be one of'),
+    ({'z_init': 'zero'}, 'z_init: must be one of'),
+    ({'barrier_margin': 0.3}, 'barrier_margin: must be smaller'),
+    ({'saturation': 'clip', 'linear_speed': 0.9}, 'linear_speed: |v| must be <'),
+    ({'step_guard': 1.0}, 'step_guard: must be in [0, 1)'),
+]
+
+
+def values(node) -> dict:
+    return {name: node.get_parameter(name).value for name in names()}
+
+
+def test_every_core_parameter_is_declared_with_its_descriptor(ros):
+    node = ros.add(Controller)
+    spec = describe()
+    for name in names():
+        d = node.describe_parameter(name)
+        assert spec[name]['description'] in d.description
+        if spec[name]['unit']:
+            assert f'[{spec[name]["unit"]}]' in d.description
+        if spec[name]['type'] is float:
+            assert d.floating_point_range[0].from_value == spec[name]['low']
+            assert d.floating_point_range[0].to_value == spec[name]['high']
+        if spec[name]['choices']:
+            assert all(c in d.additional_constraints for c in spec[name]['choices'])
+    assert values(node) == {n: getattr(ControllerParams(), n) for n in names()}
+
+
+def test_params_file_keys_equal_declared_parameters(ros):
+    """config/*.yaml name exactly the parameters the nodes declare (plus use_sim_time)."""
+    ctrl = ros.add(Controller)
+    sim = ros.add(SimRobot)
+    declared = {'controller': set(ctrl._parameters), 'sim_robot': set(sim._parameters)}
+    for path in sorted(CONFIG.glob('*.yaml')):
+        for node, params in config.read_sections(path).items():
+            assert set(params) <= declared[node], (path.name, node)
+    assert set(names()) | set(CONTROLLER_NODE) <= declared['controller']
+
+
+@pytest.mark.parametrize('changes, message', RULES)
+def test_rejected_set_names_the_rule_and_changes_nothing(ros, changes, message):
+    node = ros.add(Controller)
+    before, core_before = values(node), node.core.params
+    result = node.set_parameters_atomically([Parameter(k, value=v) for k, v in changes.items()])
+    assert not result.successful
+    assert message in result.reason
+    assert values(node) == before
+    assert node.params is core_before and node.core.params is core_before
+
+
+def test_out_of_range_and_wrong_type_are_rejected_by_the_descriptor(ros):
+    node = ros.add(Controller)
+    before = values(node)
+    for param in (Parameter('k1', value=-1.0), Parameter('k1', value='fast'),
+                  Parameter('k1', value=3), Parameter('k1', value=math.nan)):
+        assert not node.set_parameters([param])[0].successful
+    assert values(node) == before
+
+
+def test_a_set_valid_only_as_a_whole_is_applied_atomically(ros):
+    """Moving d beyond r_o is valid only together with the new r_o: one call, both or none."""
+    node = ros.add(Controller)
+    change = [Parameter('desired_radius', value=1.6), Parameter('sensing_radius', value=2.0)]
+    assert not node.set_parameters([change[0]])[0].successful  # alone: rejected
+    assert node.set_parameters_atomically(change).successful
+    assert node.core.params.desired_radius == 1.6 and node.core.params.sensing_radius == 2.0
+    assert node.retunes == 1
+
+
+def test_retune_mid_run_through_the_parameter_service(ros):
+    """Retune through set_parameters_atomically from another node; a bad set gives its reason."""
+    from rcl_interfaces.srv import SetParametersAtomically
+    from rclpy.node import Node
+    from sensor_msgs.msg import Range
+
+    node = ros.add(Controller)
+    peer = ros.add(Node, node_name='peer')
+    pub = peer.create_publisher(Range, 'range', 10)
+    client = peer.create_client(SetParametersAtomically, 'controller/set_parameters_atomically')
+    assert ros.spin_until(lambda: client.service_is_ready() and pub.get_subscription_count())
+
+    def send(k: int) -> None:
+        msg = Range(range=0.9)
+        msg.header.stamp.sec = k
+        pub.publish(msg)
+
+    def call(**changes):
+        req = SetParametersAtomically.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in changes.items()])
+        future = client.call_async(req)
+        assert ros.spin_until(future.done)
+        return future.result().result
+
+    send(1)
+    assert ros.spin_until(lambda: node.accepted == 1)
+    omega_before = node.last.angular
+    bad = call(k2=2.0, safe_radius=0.9)
+    assert not bad.successful and 'safe_radius: must be < desired_radius' in bad.reason
+    assert node.params.k2 == 1.0
+    good = call(k2=2.0, k1=6.0)
+    assert good.successful
+    assert node.core.params.k2 == 2.0 and node.core.params.k1 == 6.0
+    assert node.certificate is not None and node.certificate.range_low > 0.0
+    send(2)
+    assert ros.spin_until(lambda: node.accepted == 2)
+    assert node.core.started and node.last.angular != omega_before
+
+
+def test_sim_robot_and_mocap_parameters_have_descriptors(ros):
+    sim = ros.add(SimRobot)
+    mocap = ros.add(MocapRange)
+    for node in (sim, mocap):
+        for name in node._parameters:
+            if name != 'use_sim_time':
+                assert node.describe_parameter(name).description, name
+    assert sim.describe_parameter('range_rate_hz').floating_point_range[0].to_value > 0.0
+    assert sim.get_parameter('cmd_timeout').value == 1.0

@@ -1,0 +1,45 @@
+"""Separate processes over DDS: ``circumnav_ros.demo`` runs sim_robot and controller, records."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from conftest import CONFIG, ROOT
+
+
+def test_demo_runs_both_nodes_as_processes_and_records_a_bag(tmp_path):
+    """A short lockstep run: an MCAP bag of every topic, a PNG, a summary, exit 1 (too short)."""
+    from rosbags.rosbag2 import Reader
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(os.getpid() % 100 + 100))
+    done = subprocess.run(
+        [sys.executable, '-m', 'circumnav_ros.demo', '--config', str(CONFIG / 'paper_sim.yaml'),
+         '--out', str(tmp_path), '--duration', '3', '--rate', '100', '--timeout', '120'],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    out = done.stdout + done.stderr
+    assert done.returncode == 1, out  # 3 s: inside the barriers but not converged yet
+    assert 'barrier_held: True' in out and 'converged: False' in out
+    assert (tmp_path / 'paper_sim.png').stat().st_size > 10_000
+    with Reader(tmp_path / 'paper_sim') as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        types = {c.topic: c.msgtype for c in reader.connections}
+    assert counts['/range'] >= 300 and counts['/odom'] >= 300
+    assert abs(counts['/cmd_vel'] - counts['/range']) <= 1
+    assert abs(counts['/wheel_speeds'] - counts['/cmd_vel']) <= 1
+    assert counts['/diagnostics'] >= 2  # >= 1 Hz of simulated time (t = 1, 2 s)
+    assert types['/range'] == 'sensor_msgs/msg/Range'
+    assert types['/cmd_vel'] == 'geometry_msgs/msg/Twist'
+
+
+def test_invalid_params_file_exits_non_zero_with_the_reason(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('controller:\n  ros__parameters:\n    safe_radius: 0.9\n')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(os.getpid() % 100 + 100))
+    done = subprocess.run([sys.executable, '-m', 'circumnav_ros.controller', '--ros-args',
+                           '--params-file', str(bad)], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 1
+    assert 'safe_radius: must be < desired_radius' in done.stdout + done.stderr

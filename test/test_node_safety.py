@@ -1,0 +1,113 @@
+"""Controller node under bad and missing input: watchdog, barrier stop, hostile-input fuzz."""
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from node_support import ros_context  # noqa: F401 (fixture ros)
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import Range
+
+from circumnav_ros.controller import Controller
+
+
+class Peer:
+    """A node that publishes Range and records cmd_vel and the controller's diagnostics."""
+
+    def __init__(self, ros) -> None:
+        self.node = ros.add(Node, node_name='peer')
+        self.pub = self.node.create_publisher(Range, 'range', 100)
+        self.twists: list[tuple[float, float]] = []
+        self.levels: list[tuple[bytes, str]] = []
+        self.node.create_subscription(Twist, 'cmd_vel', self.on_twist, 1000)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 100)
+
+    def on_twist(self, msg: Twist) -> None:
+        self.twists.append((msg.linear.x, msg.angular.z))
+
+    def on_diag(self, msg: DiagnosticArray) -> None:
+        self.levels.extend((s.level, s.message) for s in msg.status)
+
+    def send(self, r: float, sec: int = 0, nanosec: int = 0, **fields) -> None:
+        msg = Range(range=r, **fields)
+        msg.header.stamp.sec = sec
+        msg.header.stamp.nanosec = nanosec
+        self.pub.publish(msg)
+
+
+def connect(ros, **overrides):
+    ctrl = ros.add(Controller, overrides)
+    peer = Peer(ros)
+    assert ros.spin_until(lambda: peer.pub.get_subscription_count() > 0
+                          and ctrl.cmd_pub.get_subscription_count() > 0)
+    return ctrl, peer
+
+
+def test_watchdog_stops_and_z_restarts_on_resume(ros):
+    ctrl, peer = connect(ros, range_timeout=0.2)
+    peer.send(0.9)  # zero stamp: receive time is used
+    assert ros.spin_until(lambda: len(peer.twists) == 1)
+    assert peer.twists[0][0] > 0.0
+    # no more range: the watchdog publishes zero twists and reports ERROR
+    assert ros.spin_until(lambda: ctrl.timeouts == 1 and len(peer.twists) > 1
+                          and peer.twists[-1] == (0.0, 0.0))
+    assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'no range' in m
+                                      for lv, m in peer.levels))
+    assert not ctrl.core.started
+    peer.send(0.8)
+    assert ros.spin_until(lambda: ctrl.accepted == 2)
+    assert ctrl.core.z == ctrl.core.initial_z(ctrl.last.range)
+    assert ros.spin_until(lambda: peer.twists and peer.twists[-1][0] > 0.0)
+
+
+def test_range_at_a_barrier_stops_until_inside(ros):
+    ctrl, peer = connect(ros)
+    peer.send(0.9, sec=1)
+    peer.send(0.5, sec=2)  # at r_i
+    assert ros.spin_until(lambda: len(peer.twists) == 2)
+    assert peer.twists[1] == (0.0, 0.0) and ctrl.last.stopped
+    assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'barrier' in m
+                                      for lv, m in peer.levels))
+    peer.send(1.5, sec=3)  # beyond r_o: still stopped
+    peer.send(0.9, sec=4)  # inside: moving again, z re-initialised
+    assert ros.spin_until(lambda: len(peer.twists) == 4)
+    assert peer.twists[2] == (0.0, 0.0)
+    assert peer.twists[3][0] > 0.0 and not ctrl.last.stopped
+    assert ctrl.core.z == ctrl.core.initial_z(ctrl.last.range)
+
+
+def hostile(rng: np.random.Generator, k: int) -> tuple[float, int, int, float, float]:
+    """Return (range, sec, nanosec, min_range, max_range) of a hostile message."""
+    choice = rng.integers(8)
+    r = [math.nan, math.inf, -math.inf, -rng.random() * 10.0, 3.0e38, 0.0,
+         rng.uniform(0.3, 1.6), rng.normal(0.9, 1.0)][choice]
+    stamp = [0, k, k // 2, max(k - 1, 0)][rng.integers(4)]
+    low, high = [(0.0, 0.0), (0.0, 0.0), (0.6, 1.2), (float(rng.normal()), math.inf),
+                 (math.nan, math.nan)][rng.integers(5)]
+    return float(r), stamp, int(rng.integers(0, 10 ** 9)), low, high
+
+
+def test_fuzz_ten_thousand_hostile_ranges(ros):
+    ctrl, peer = connect(ros)
+    rng = np.random.default_rng(7)
+    sent = 0
+    for batch in range(100):
+        for i in range(100):
+            r, sec, nanosec, low, high = hostile(rng, batch * 100 + i)
+            peer.send(r, sec, nanosec, min_range=low, max_range=high)
+            sent += 1
+        # let the controller catch up (best-effort input: a lost message is allowed)
+        ros.spin_until(lambda: ctrl.accepted + sum(ctrl.rejected.values()) >= sent, 2.0)
+    handled = ctrl.accepted + sum(ctrl.rejected.values())
+    assert 0.9 * sent <= handled <= sent
+    assert ctrl.accepted > 500 and sum(ctrl.rejected.values()) > 5000
+    assert {'nan', 'no_return', 'too_close', 'negative', 'out_of_limits', 'stale_stamp'} \
+        <= {k for k, v in ctrl.rejected.items() if v}
+    # still alive: a valid range with a newer stamp than any before gets a finite command
+    peer.send(0.9, sec=2 ** 31 - 1)
+    assert ros.spin_until(lambda: ctrl.last is not None and ctrl.last.stamp >= 2 ** 31 - 1)
+    ros.spin_until(lambda: len(peer.twists) >= ctrl.accepted, 5.0)
+    assert len(peer.twists) >= ctrl.accepted * 0.9
+    assert all(math.isfinite(v) and math.isfinite(w) for v, w in peer.twists)

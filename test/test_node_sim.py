@@ -1,0 +1,50 @@
+"""sim_robot node: held commands, per-wheel limit, command timeout, the range_rate law loop."""
+from __future__ import annotations
+
+from geometry_msgs.msg import Twist
+from node_support import ros_context, sections  # noqa: F401 (fixture ros)
+import numpy as np
+import pytest
+from rclpy.node import Node
+
+from circumnav_ros.controller import Controller
+from circumnav_ros.core.kinematics import wheel_limit
+from circumnav_ros.sim_robot import SimRobot
+from conftest import CONFIG
+
+
+def test_free_running_sim_limits_each_wheel_and_stops_without_commands(ros):
+    sim = ros.add(SimRobot, {'range_rate_hz': 100.0, 'cmd_timeout': 0.2, 'limit_wheels': True})
+    peer = ros.add(Node, node_name='driver')
+    pub = peer.create_publisher(Twist, 'cmd_vel', 10)
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    twist = Twist()
+    twist.linear.x, twist.angular.z = 0.5, 20.0
+    pub.publish(twist)
+    expected = wheel_limit(0.5, 20.0, sim.scenario.wheel_base, sim.scenario.max_wheel_speed)
+    assert ros.spin_until(lambda: sim.v_held != 0.0)
+    assert (sim.v_held, sim.w_held) == pytest.approx(expected)
+    start = sim.step_index
+    assert ros.spin_until(lambda: sim.v_held == 0.0 and sim.w_held == 0.0)
+    # stopped after cmd_timeout of simulated steps (0.2 s at 100 Hz: about 20 steps)
+    assert sim.step_index - start >= 20
+    x, y = sim.x, sim.y
+    ros.spin_until(lambda: sim.step_index > start + 40, timeout=5.0)
+    assert (sim.x, sim.y) == (x, y)
+
+
+def test_range_rate_law_over_dds_stays_inside_and_approaches_d(ros):
+    s = sections(CONFIG / 'paper_sim.yaml')
+    ctrl = ros.add(Controller, dict(s['controller'], use_sim_time=True, law='range_rate'))
+    sim = ros.add(SimRobot, dict(s['sim_robot'], publish_clock=True, lockstep=True,
+                                 range_rate_hz=100.0))
+    ranges = []
+    probe = ros.add(Node, node_name='probe')
+    from sensor_msgs.msg import Range
+    probe.create_subscription(Range, 'range', lambda m: ranges.append(m.range), 1000)
+    assert ros.spin_until(lambda: sim.t >= 30.0, timeout=120.0)
+    r = np.array(ranges)
+    assert ctrl.accepted >= 2900
+    assert ctrl.rejected['no_range_rate'] == 0
+    assert np.all((r > 0.5) & (r < 1.4))
+    assert abs(r[-1] - 0.75) < 0.01
