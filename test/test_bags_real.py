@@ -20,7 +20,11 @@ B07 = BAGS / '07_ros1_sonar_range_bag' / 'sonar_filter_test.bag'
 B08 = BAGS / '08_rosbag2_talker_qos_mismatch_db3' / 'talker'
 UWB = ['--set', 'desired_radius=2.5', '--set', 'safe_radius=1.0', '--set',
        'sensing_radius=4.0']
-pytestmark = pytest.mark.skipif(not BAGS.is_dir(), reason='../shared/bags not beside repo')
+
+
+def test_the_real_bags_are_beside_the_repository():
+    """The real bags are read from ../shared/bags (never copied in); missing is a failure."""
+    assert BAGS.is_dir(), f'{BAGS} not found: the real bags must be beside the repository'
 
 
 @pytest.mark.parametrize('path, store, ranges', [
