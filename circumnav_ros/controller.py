@@ -7,8 +7,10 @@ Parameters are those of ``core.params`` (validated as a whole on every change) p
 """
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 import math
+import statistics
+import threading
 from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -21,6 +23,7 @@ from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from circumnav_ros import ros_params
+from circumnav_ros.core import preflight
 from circumnav_ros.core.certificate import Certificate, worst_case
 from circumnav_ros.core.controller import Command, RangeController, REASONS
 from circumnav_ros.core.params import ControllerParams
@@ -43,6 +46,7 @@ WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 WATCHDOG_PERIOD = 0.05  # s (node clock)
 DIAGNOSTICS_PERIOD = 1.0  # s (node clock)
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+PREFLIGHT_SAMPLES = 20  # accepted ranges that set the sample rate for the preflight check
 
 
 def stamp_seconds(msg: Range) -> float:
@@ -77,6 +81,11 @@ class Controller(Node):
         self._timed_out = False
         self._range_rate = math.nan
         self._level = OK
+        self._stamps: deque[float] = deque(maxlen=PREFLIGHT_SAMPLES)
+        self._preflight_key: tuple[ControllerParams, float] | None = None
+        self._preflight_thread: threading.Thread | None = None
+        self.preflight_rate = math.nan
+        self.preflight_warnings: list[str] = []
 
         self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
                                              'cmd_vel', 10)
@@ -123,12 +132,40 @@ class Controller(Node):
             self.certificate = worst_case(self._first_range, self.core.z, self.params)
 
     def _configuration_warnings(self) -> list[str]:
-        """Return warnings about the configuration (the certified envelope, for now)."""
+        """Return warnings about the configuration: the certificate, then the preflight."""
+        out = []
         cert = self.certificate
         if cert is not None and not cert.covers:
-            return ['certified range envelope does not cover the start: the barrier '
-                    'guarantee of Theorem 4 does not hold for the worst-case heading']
-        return []
+            out.append('certified range envelope does not cover the start: the barrier '
+                       'guarantee of Theorem 4 does not hold for the worst-case heading')
+        return out + self.preflight_warnings
+
+    def _check_configuration(self) -> None:
+        """
+        Run the preflight grid for the parameters at the measured sample rate.
+
+        In a background thread, once per (parameters, rate): after PREFLIGHT_SAMPLES accepted
+        ranges and again after every retune. Its warnings turn the diagnostics to WARN.
+        """
+        if len(self._stamps) < PREFLIGHT_SAMPLES:
+            return
+        periods = [b - a for a, b in zip(self._stamps, list(self._stamps)[1:])]
+        rate = float(round(1.0 / statistics.median(periods)))
+        key = (self.params, rate)
+        if key == self._preflight_key or (self._preflight_thread is not None
+                                          and self._preflight_thread.is_alive()):
+            return
+        self._preflight_key = key
+
+        def work(params: ControllerParams = self.params) -> None:
+            warnings = preflight.quick_check(params, rate)
+            if self._preflight_key == key:
+                self.preflight_rate, self.preflight_warnings = rate, warnings
+                for text in warnings:
+                    self.get_logger().warn(text)
+
+        self._preflight_thread = threading.Thread(target=work, name='preflight', daemon=True)
+        self._preflight_thread.start()
 
     # --- input ------------------------------------------------------------------------------
 
@@ -162,6 +199,9 @@ class Controller(Node):
         if first:
             self._first_range = result.range
             self._update_certificate()
+        if not result.stopped:
+            self._stamps.append(result.stamp)
+            self._check_configuration()
         if result.stopped and not (self.last is not None and self.last.stopped):
             self.get_logger().error(f'range {result.range:.4f} m at or beyond a barrier '
                                     f'({self.params.safe_radius}, {self.params.sensing_radius})'

@@ -1,0 +1,38 @@
+"""The controller node checks its configuration with the preflight grid at the measured rate."""
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from node_support import ros_context  # noqa: F401 (fixture ros)
+
+from test_node_safety import connect
+
+PAPER_LAW = dict(k1=14.0, k2=0.5, kappa=7.0, saturation='clip', z_clock='time',
+                 z_init='value', barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0)
+
+
+def _feed(ros, ctrl, peer, n: int = 30, period_ns: int = 10_000_000) -> None:
+    for k in range(1, n + 1):
+        peer.send(0.9, sec=k * period_ns // 10 ** 9, nanosec=k * period_ns % 10 ** 9)
+        assert ros.spin_until(lambda: ctrl.accepted == k)
+
+
+def test_a_configuration_the_grid_marks_unsafe_raises_a_warn(ros):
+    ctrl, peer = connect(ros, **PAPER_LAW)
+    _feed(ros, ctrl, peer)
+    assert ros.spin_until(lambda: ctrl.preflight_rate == 100.0, timeout=60.0)
+    assert ctrl.preflight_warnings and 'cross a barrier at 100 Hz' in ctrl.preflight_warnings[0]
+    ctrl.publish_diagnostics()
+    assert ros.spin_until(lambda: any(lv == DiagnosticStatus.WARN and 'preflight' in m
+                                      for lv, m in peer.levels))
+
+
+def test_the_default_design_passes_and_a_retune_checks_again(ros):
+    from rclpy.parameter import Parameter
+    ctrl, peer = connect(ros)
+    _feed(ros, ctrl, peer)
+    assert ros.spin_until(lambda: ctrl.preflight_rate == 100.0, timeout=60.0)
+    assert ctrl.preflight_warnings == []
+    ctrl.set_parameters_atomically([Parameter(k, value=v) for k, v in PAPER_LAW.items()])
+    assert ctrl.params.saturation == 'clip'
+    peer.send(0.9, sec=1)
+    assert ros.spin_until(lambda: ctrl.preflight_warnings != [], timeout=60.0)
