@@ -106,3 +106,13 @@ def test_preflight_cli_json(capsys, tmp_path):
 def test_preflight_cli_errors(capsys, args, message):
     assert main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), *args]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_parallel_workers_give_the_same_outcomes():
+    params = ControllerParams(**PAPER_GAINS)
+    starts = grid_starts(0.51, 1.39, 3, 4)
+    sensing = Sensing(rate=100.0, noise_std=0.001, dropout=0.02, duration=3.0)
+    one = simulate_batch(params, starts, sensing, chunk=5)
+    two = simulate_batch(params, starts, sensing, chunk=5, workers=2)
+    for name in ('inner_margin', 'outer_margin', 'final_range', 'max_wheel_speed'):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name))

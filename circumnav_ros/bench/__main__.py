@@ -28,13 +28,13 @@ def main() -> int:
     if args.json:
         print(json.dumps({'rows': [r._asdict() for r in rows]}, indent=1))
         return 0
-    head = f'{"benchmark":<44} {"value":>14} {"unit":<12} {"baseline":>12}  {"goal":<28} met'
+    head = f'{"benchmark":<62} {"value":>14} {"unit":<12} {"baseline":>12}  {"goal":<28} met'
     print(head)
     print('-' * len(head))
     for r in rows:
-        print(f'{r.name:<44} {r.value:>14.4g} {r.unit:<12} {r.baseline:>12.4g}  '
+        print(f'{r.name:<62} {r.value:>14.4g} {r.unit:<12} {r.baseline:>12.4g}  '
               f'{r.goal:<28} {"yes" if r.met else "NO"}')
-        print(f'{"":<44} baseline: {r.baseline_name}')
+        print(f'{"":<62} baseline: {r.baseline_name}')
     return 0
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -36,25 +37,34 @@ def _solve_ivp_seconds(params: ControllerParams, starts, duration: float) -> flo
     return (time.perf_counter() - start) / len(starts.x)
 
 
+def _throughput(params: ControllerParams, starts, duration: float, workers: int) -> float:
+    start = time.perf_counter()
+    out = simulate_batch(params, starts, Sensing(rate=100.0, noise_std=0.001,
+                                                 duration=duration), chunk=5000,
+                         workers=workers)
+    return out.steps * len(starts.x) / (time.perf_counter() - start)
+
+
 def rows(quick: bool) -> list[Row]:
     """10,000 starts x 60 s at 100 Hz (quick: 1,000 x 10 s), beside solve_ivp on 10 of them."""
     n_r, n_h, duration = (10, 100, 10.0) if quick else (100, 100, 60.0)
     params = ControllerParams(k1=14.0, k2=0.5, kappa=7.0)
     starts = grid_starts(params.safe_radius + 0.01, params.sensing_radius - 0.01, n_r, n_h)
-    start = time.perf_counter()
-    out = simulate_batch(params, starts, Sensing(rate=100.0, noise_std=0.001,
-                                                 duration=duration), chunk=5000)
-    batch_s = time.perf_counter() - start
-    steps = out.steps * len(starts.x)
-    per_traj_batch = batch_s / len(starts.x)
+    steps_per_run = round(duration * 100.0) + 1
+    one = _throughput(params, starts, duration, 1)
+    cpus = os.cpu_count() or 1
+    many = _throughput(params, starts, duration, cpus) if cpus > 1 else one
     pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
     sub = type(starts)(*(a[pick] for a in starts))
     ivp = _solve_ivp_seconds(params, sub, duration)
-    rows_ = [Row(f'batch closed loop ({len(starts.x)} runs x {duration:g} s, 100 Hz)',
-                 steps / batch_s, 'steps/s', float('nan'), '-', '>= 1e7 steps/s',
-                 steps / batch_s >= 1e7)]
+    label = f'({len(starts.x)} runs x {duration:g} s, 100 Hz)'
+    out = [Row(f'batch closed loop, 1 process {label}', one, 'steps/s', float('nan'), '-',
+               '>= 1e7 steps/s', one >= 1e7),
+           Row(f'batch closed loop, {cpus} processes', many, 'steps/s', one, '1 process',
+               '>= 1e7 steps/s', many >= 1e7)]
     if ivp is not None:
-        rows_.append(Row('batch speed-up over solve_ivp per trajectory', ivp / per_traj_batch,
-                         'x', ivp, 'solve_ivp (rtol 1e-8) of the same law, s/trajectory, '
-                         '10 of the starts', '>= 100x', ivp / per_traj_batch >= 100.0))
-    return rows_
+        speedup = ivp / (steps_per_run / many)
+        out.append(Row(f'batch speed-up over solve_ivp per trajectory ({cpus} processes)',
+                       speedup, 'x', ivp, 'solve_ivp (rtol 1e-8) of the same law, '
+                       's/trajectory, 10 of the starts', '>= 100x', speedup >= 100.0))
+    return out

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='simulated time per run, s (default 60, or 120 when k1 < 10)')
     p.add_argument('--modes', default=','.join(preflight.MODES),
                    help=f'comma-separated modes ({", ".join(preflight.MODES)})')
+    p.add_argument('--workers', type=int, default=os.cpu_count() or 1,
+                   help='processes for the batch simulation (default: one per CPU)')
     p.add_argument('--plot', type=Path, help='write the (range x heading) outcome maps here')
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
@@ -80,7 +83,8 @@ def run(args: argparse.Namespace) -> int:
     sensing = Sensing(rate=args.rate, noise_std=args.noise, dropout=args.dropout,
                       duration=duration, wheel_base=base.wheel_base,
                       max_wheel_speed=base.max_wheel_speed)
-    results = preflight.run(base, modes, args.ranges, args.headings, sensing)
+    results = preflight.run(base, modes, args.ranges, args.headings, sensing,
+                            workers=max(1, args.workers))
     rows = [preflight.summarize(r, args.ranges, args.headings) for r in results]
     default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
     starts = preflight.start_grid(base, args.ranges, 1)

@@ -7,7 +7,9 @@ only per-run outcomes are kept, so 10,000 runs fit in a few MB per chunk.
 """
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 import math
+import multiprocessing
 from typing import NamedTuple
 
 import numpy as np
@@ -94,7 +96,7 @@ def _arc(x, y, c, s, v, w, dt):
 
 
 def simulate_batch(params: ControllerParams, starts: Starts, sensing: Sensing,
-                   chunk: int = 4096) -> Outcomes:
+                   chunk: int = 4096, workers: int = 1) -> Outcomes:
     """
     Run every start in closed loop and return per-run outcomes.
 
@@ -108,14 +110,23 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Sensing,
         Sample rate (Hz), noise sigma (m), dropout probability, latency (s), duration (s),
         and the hardware wheel limit.
     chunk : int
-        Runs simulated together; bounds memory (noise draws are chunk x steps floats).
+        Runs simulated together; bounds memory (noise is drawn in blocks of chunk x 1024).
+    workers : int
+        Processes that simulate chunks in parallel (``spawn``, so safe beside DDS threads);
+        1 runs in this process. Results do not depend on it.
 
     """
-    parts = []
     n = len(starts.x)
-    for lo in range(0, n, chunk):
-        sl = slice(lo, min(n, lo + chunk))
-        parts.append(_simulate_chunk(params, Starts(*(a[sl] for a in starts)), sensing))
+    if workers > 1 and n > 1:
+        chunk = min(chunk, -(-n // workers))
+    pieces = [Starts(*(a[lo:lo + chunk] for a in starts)) for lo in range(0, n, chunk)]
+    if workers > 1 and len(pieces) > 1:
+        ctx = multiprocessing.get_context('spawn')
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            parts = list(pool.map(_simulate_chunk, [params] * len(pieces), pieces,
+                                  [sensing] * len(pieces)))
+    else:
+        parts = [_simulate_chunk(params, piece, sensing) for piece in pieces]
     steps = parts[0].steps if parts else 0
     return Outcomes(*(np.concatenate([getattr(p, f) for p in parts])
                       for f in Outcomes._fields[:-1]), steps)

@@ -61,7 +61,7 @@ def start_grid(params: ControllerParams, n_ranges: int, n_headings: int):
 
 
 def run(base: ControllerParams, modes: tuple[str, ...], n_ranges: int, n_headings: int,
-        sensing: Sensing) -> list[ModeResult]:
+        sensing: Sensing, workers: int = 1) -> list[ModeResult]:
     """Simulate every mode over the same grid (same seeds, so the same noise)."""
     if n_ranges < 1 or n_headings < 1:
         raise ValueError('ranges and headings: must be >= 1')
@@ -71,7 +71,7 @@ def run(base: ControllerParams, modes: tuple[str, ...], n_ranges: int, n_heading
         params, limit = mode_params(base, mode)
         out.append(ModeResult(mode, params, limit,
                               simulate_batch(params, starts, sensing._replace(
-                                  limit_wheels=limit))))
+                                  limit_wheels=limit), workers=workers)))
     return out
 
 
