@@ -8,9 +8,11 @@ Parameters are those of ``core.params`` (validated as a whole on every change) p
 from __future__ import annotations
 
 from collections import Counter, deque
+from concurrent.futures import Future, ProcessPoolExecutor
 import math
+import multiprocessing
+import os
 import statistics
-import threading
 from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -83,7 +85,8 @@ class Controller(Node):
         self._level = OK
         self._stamps: deque[float] = deque(maxlen=PREFLIGHT_SAMPLES)
         self._preflight_key: tuple[ControllerParams, float] | None = None
-        self._preflight_thread: threading.Thread | None = None
+        self._preflight_pool: ProcessPoolExecutor | None = None
+        self._preflight_job: Future | None = None
         self.preflight_rate = math.nan
         self.preflight_warnings: list[str] = []
 
@@ -144,28 +147,44 @@ class Controller(Node):
         """
         Run the preflight grid for the parameters at the measured sample rate.
 
-        In a background thread, once per (parameters, rate): after PREFLIGHT_SAMPLES accepted
-        ranges and again after every retune. Its warnings turn the diagnostics to WARN.
+        Once per (parameters, rate): after PREFLIGHT_SAMPLES accepted ranges and again after
+        every retune. It runs in a separate, niced process (no GIL shared with the control
+        callbacks); its warnings turn the diagnostics to WARN.
         """
         if len(self._stamps) < PREFLIGHT_SAMPLES:
             return
         periods = [b - a for a, b in zip(self._stamps, list(self._stamps)[1:])]
         rate = float(round(1.0 / statistics.median(periods)))
         key = (self.params, rate)
-        if key == self._preflight_key or (self._preflight_thread is not None
-                                          and self._preflight_thread.is_alive()):
+        if key == self._preflight_key or (self._preflight_job is not None
+                                          and not self._preflight_job.done()):
             return
         self._preflight_key = key
+        if self._preflight_pool is None:
+            self._preflight_pool = ProcessPoolExecutor(
+                max_workers=1, mp_context=multiprocessing.get_context('spawn'),
+                initializer=os.nice, initargs=(10,))
 
-        def work(params: ControllerParams = self.params) -> None:
-            warnings = preflight.quick_check(params, rate)
-            if self._preflight_key == key:
-                self.preflight_rate, self.preflight_warnings = rate, warnings
-                for text in warnings:
-                    self.get_logger().warn(text)
+        def done(job: Future) -> None:
+            if self._preflight_key != key or job.cancelled():
+                return
+            if job.exception() is not None:
+                self.get_logger().warn(f'preflight check failed: {job.exception()!r}')
+                return
+            self.preflight_rate, self.preflight_warnings = rate, job.result()
+            for text in self.preflight_warnings:
+                self.get_logger().warn(text)
 
-        self._preflight_thread = threading.Thread(target=work, name='preflight', daemon=True)
-        self._preflight_thread.start()
+        self._preflight_job = self._preflight_pool.submit(preflight.quick_check,
+                                                          self.params, rate)
+        self._preflight_job.add_done_callback(done)
+
+    def destroy_node(self) -> None:
+        """Stop the preflight process, then destroy the node."""
+        if self._preflight_pool is not None:
+            self._preflight_pool.shutdown(wait=False, cancel_futures=True)
+            self._preflight_pool = None
+        super().destroy_node()
 
     # --- input ------------------------------------------------------------------------------
 

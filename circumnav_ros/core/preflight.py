@@ -108,15 +108,18 @@ def envelopes(params: ControllerParams, ranges: np.ndarray) -> list[dict[str, An
 
 
 def quick_check(params: ControllerParams, rate: float, n_ranges: int = 4, n_headings: int = 12,
-                duration: float = 10.0, noise_std: float = 0.001) -> list[str]:
+                duration: float = 10.0, noise_std: float = 0.001,
+                max_steps: int = 2000) -> list[str]:
     """
     Return warnings for ``params`` at ``rate`` Hz from a small, short preflight grid.
 
-    Safety is decided in the first seconds, so a short run suffices to flag a configuration
-    that the grid marks unsafe; an empty list means no start of the grid crossed a barrier.
+    Safety is decided in the first seconds, so a short run (``duration``, at most
+    ``max_steps`` samples) suffices to flag a configuration that the grid marks unsafe; an
+    empty list means no start of the grid crossed a barrier.
     """
     if not (rate > 0.0 and math.isfinite(rate)):
         return [f'preflight: no usable sample rate ({rate!r} Hz)']
+    duration = min(duration, max_steps / rate)
     sensing = Sensing(rate=rate, noise_std=noise_std, duration=duration,
                       wheel_base=params.wheel_base, max_wheel_speed=params.max_wheel_speed)
     o = run(params, ('config',), n_ranges, n_headings, sensing)[0].outcomes
