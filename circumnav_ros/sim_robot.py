@@ -15,7 +15,6 @@ from typing import Any, Sequence
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.time import Time
@@ -24,7 +23,7 @@ from sensor_msgs.msg import Range
 from std_msgs.msg import Float64
 
 from circumnav_ros import ros_params
-from circumnav_ros.core.closed_loop import Scenario
+from circumnav_ros.core.closed_loop import noise_streams, Scenario
 from circumnav_ros.core.kinematics import arc_step, wheel_limit
 from circumnav_ros.spin import run
 
@@ -48,7 +47,8 @@ _DESCRIPTIONS: dict[str, tuple[str, str, float | None, float | None]] = {
     'limit_wheels': ('clip each wheel to max_wheel_speed as hardware does', '', None, None),
     'wheel_base': ('distance between the wheels', 'm', 1e-3, 10.0),
     'max_wheel_speed': ('wheel speed limit', 'm/s', 1e-3, 100.0),
-    'seed': ('seed of the noise and dropout generator', '', 0, 2 ** 31 - 1),
+    'seed': ('seed of the noise and dropout streams (as core.closed_loop)', '', 0,
+             2 ** 31 - 1),
 }
 NODE_SPECS: dict[str, dict[str, Any]] = {
     'cmd_timeout': {'default': 1.0, 'type': float, 'unit': 's', 'low': 0.0, 'high': 60.0,
@@ -114,7 +114,8 @@ class SimRobot(Node):
         stamped = bool(values['cmd_vel_stamped'])
 
         self.dt = 1.0 / s.range_rate_hz
-        self.rng = np.random.default_rng(s.seed)
+        # the same per-step draws as core.closed_loop.simulate for the same seed
+        self.noise_rng, self.drop_rng = noise_streams(s.seed)
         self.x, self.y, self.yaw = s.initial_x, s.initial_y, s.initial_yaw
         self.step_index = 0
         self.v_held = self.w_held = 0.0  # applied over the current step
@@ -224,7 +225,8 @@ class SimRobot(Node):
         ex, ey = self.x - s.target_x, self.y - s.target_y
         r = math.hypot(ex, ey)
         if redraw or not hasattr(self, '_draw'):
-            self._draw = (self.rng.standard_normal() * s.noise_std, self.rng.random())
+            self._draw = (self.noise_rng.standard_normal() * s.noise_std,
+                          self.drop_rng.random())
         noise, u = self._draw
         rate = self.v_held * (ex * math.cos(self.yaw) + ey * math.sin(self.yaw)) / r \
             if r > 0.0 else 0.0

@@ -58,6 +58,17 @@ def test_khepera_config_converges_to_d(ros):
     assert ctrl.certificate is not None
 
 
+def test_dds_loop_with_noise_and_wheel_limits_equals_the_offline_simulation(ros):
+    """Same seed, same per-step noise draws: the Khepera loop over DDS is the offline loop."""
+    ctrl, sim, rows = run_loop(ros, CONFIG / 'khepera_iv.yaml', 20.0)
+    params, scenario = config.load(CONFIG / 'khepera_iv.yaml')
+    assert scenario.noise_std > 0.0 and scenario.limit_wheels
+    traj = simulate(params, replace(scenario, duration=20.0))
+    k = np.rint(rows[:, 0] * scenario.range_rate_hz).astype(int)
+    np.testing.assert_allclose(rows[:, 1], traj.x[k], atol=1e-6)
+    np.testing.assert_allclose(rows[:, 2], traj.y[k], atol=1e-6)
+
+
 @pytest.mark.parametrize('rate, duration', [(200.0, 60.0), (1000.0, 60.0)])
 def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
     """Lockstep over DDS reproduces ``core.closed_loop.simulate`` (same rate, same scenario)."""
