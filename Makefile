@@ -19,6 +19,10 @@ $(STAMP): requirements.txt setup.py package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	# setup.cfg puts the executables where `ros2 run` looks (lib/circumnav_ros); link them
+	# into .venv/bin too, for the no-ROS world
+	for exe in circumnav controller sim_robot mocap_range; do \
+		ln -sf ../lib/circumnav_ros/$$exe $(VENV)/bin/$$exe; done
 	touch $(STAMP)
 
 demo: setup

@@ -55,3 +55,12 @@ def test_console_script_runs_as_a_module():
     out = subprocess.run([sys.executable, '-m', 'circumnav_ros.cli', 'sim', '--help'],
                          cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and '--config' in out.stdout
+
+
+@pytest.mark.parametrize('exe', ['circumnav', 'controller', 'sim_robot', 'mocap_range'])
+def test_make_setup_puts_the_executables_in_the_venv(exe):
+    """README: .venv/bin/<exe> (linked to lib/circumnav_ros/<exe>, where ros2 run looks)."""
+    from pathlib import Path
+    path = Path(sys.executable).parent / exe
+    assert path.exists(), f'{path} missing: run make setup'
+    assert path.resolve().parent.name == 'circumnav_ros'
