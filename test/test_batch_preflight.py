@@ -116,3 +116,27 @@ def test_parallel_workers_give_the_same_outcomes():
     two = simulate_batch(params, starts, sensing, chunk=5, workers=2)
     for name in ('inner_margin', 'outer_margin', 'final_range', 'max_wheel_speed'):
         np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
+
+
+@pytest.mark.parametrize('gains', [PAPER_GAINS, EXPERIMENT_GAINS])
+def test_every_grid_run_stays_inside_its_certified_envelope(gains):
+    """
+    Check Theorem 4 (worst-case heading) per start range against every run of the grid.
+
+    The certificate is for the continuous-time law; the 100 Hz loop may leave it by less
+    than what one guarded sample period can move (step_guard x v / rate, 1.5 mm; measured:
+    at most 0.8 mm), which the 5 mm barrier margin absorbs.
+    """
+    params = ControllerParams(**gains)
+    n_r, n_h, rate = 6, 24, 100.0
+    res = preflight.run(params, ('guarded',), n_r, n_h, Sensing(rate=rate, duration=20.0))[0]
+    starts = preflight.start_grid(params, n_r, 1)
+    env = preflight.envelopes(res.params, starts.x)
+    allowance = res.params.step_guard * res.params.linear_speed / rate
+    low = np.repeat([e['range_low'] for e in env], n_h) - allowance
+    high = np.repeat([e['range_high'] for e in env], n_h) + allowance
+    o = res.outcomes
+    assert all(e['covers'] for e in env)
+    assert np.all(params.safe_radius + o.inner_margin >= low)
+    assert np.all(params.sensing_radius - o.outer_margin <= high)
+    assert o.barrier_held.all()
