@@ -8,7 +8,7 @@ import pytest
 
 from circumnav_ros.cli import main
 from circumnav_ros.core import preflight
-from circumnav_ros.core.batch import grid_starts, Sensing, simulate_batch
+from circumnav_ros.core.batch import grid_starts, simulate_batch
 from circumnav_ros.core.closed_loop import Scenario, simulate, summarize
 from circumnav_ros.core.params import ControllerParams
 from conftest import CONFIG
@@ -21,8 +21,8 @@ EXPERIMENT_GAINS = dict(k1=3.0, k2=1.0, kappa=4.0)
 def test_batch_agrees_with_the_scalar_loop_run_by_run(mode):
     params, limit = preflight.mode_params(ControllerParams(**PAPER_GAINS), mode)
     starts = grid_starts(0.51, 1.39, 3, 5)
-    sensing = Sensing(rate=100.0, noise_std=0.002, dropout=0.05, duration=15.0,
-                      limit_wheels=limit)
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.002, dropout=0.05, duration=15.0,
+                       limit_wheels=limit)
     batch = simulate_batch(params, starts, sensing, chunk=4)
     for i in range(len(starts.x)):
         sc = Scenario(initial_x=float(starts.x[i]), initial_y=0.0,
@@ -46,8 +46,8 @@ def test_batch_agrees_with_the_scalar_loop_run_by_run(mode):
 def test_paper_mode_matches_design_table():
     """DESIGN.md section 2: the law as written at 100 Hz keeps about 70 % of starts inside."""
     base = ControllerParams(**PAPER_GAINS)
-    res = preflight.run(base, ('paper', 'clip'), 12, 48, Sensing(rate=100.0, noise_std=0.001,
-                                                                 duration=60.0))
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=60.0)
+    res = preflight.run(base, ('paper', 'clip'), 12, 48, sensing)
     paper, clip = (preflight.summarize(r, 12, 48) for r in res)
     assert paper['safe_fraction'] == pytest.approx(0.70, abs=0.03)
     assert paper['converged_fraction'] == pytest.approx(0.70, abs=0.03)
@@ -57,8 +57,8 @@ def test_paper_mode_matches_design_table():
 @pytest.mark.parametrize('gains', [PAPER_GAINS, EXPERIMENT_GAINS])
 def test_default_design_keeps_every_start_inside(gains):
     base = ControllerParams(**gains)
-    res = preflight.run(base, ('guarded',), 6, 24, Sensing(rate=100.0, noise_std=0.001,
-                                                           duration=20.0))[0]
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=20.0)
+    res = preflight.run(base, ('guarded',), 6, 24, sensing)[0]
     assert res.outcomes.barrier_held.all(), res.outcomes.margin.min()
     assert res.outcomes.margin.min() > 0.001
     assert res.outcomes.max_wheel_speed.max() <= 0.814 + 1e-9
@@ -111,7 +111,7 @@ def test_preflight_cli_errors(capsys, args, message):
 def test_parallel_workers_give_the_same_outcomes():
     params = ControllerParams(**PAPER_GAINS)
     starts = grid_starts(0.51, 1.39, 3, 4)
-    sensing = Sensing(rate=100.0, noise_std=0.001, dropout=0.02, duration=3.0)
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, dropout=0.02, duration=3.0)
     one = simulate_batch(params, starts, sensing, chunk=5)
     two = simulate_batch(params, starts, sensing, chunk=5, workers=2)
     for name in ('inner_margin', 'outer_margin', 'final_range', 'max_wheel_speed'):
@@ -129,7 +129,8 @@ def test_every_grid_run_stays_inside_its_certified_envelope(gains):
     """
     params = ControllerParams(**gains)
     n_r, n_h, rate = 6, 24, 100.0
-    res = preflight.run(params, ('guarded',), n_r, n_h, Sensing(rate=rate, duration=20.0))[0]
+    sensing = Scenario(range_rate_hz=rate, duration=20.0)
+    res = preflight.run(params, ('guarded',), n_r, n_h, sensing)[0]
     starts = preflight.start_grid(params, n_r, 1)
     env = preflight.envelopes(res.params, starts.x)
     allowance = res.params.step_guard * res.params.linear_speed / rate

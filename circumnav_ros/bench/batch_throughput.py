@@ -8,7 +8,8 @@ import time
 import numpy as np
 
 from circumnav_ros.bench import Row
-from circumnav_ros.core.batch import grid_starts, Sensing, simulate_batch
+from circumnav_ros.core.batch import grid_starts, simulate_batch
+from circumnav_ros.core.closed_loop import Scenario
 from circumnav_ros.core.params import ControllerParams
 
 
@@ -39,8 +40,8 @@ def _solve_ivp_seconds(params: ControllerParams, starts, duration: float) -> flo
 
 def _throughput(params: ControllerParams, starts, duration: float, workers: int) -> float:
     start = time.perf_counter()
-    out = simulate_batch(params, starts, Sensing(rate=100.0, noise_std=0.001,
-                                                 duration=duration), chunk=5000,
+    out = simulate_batch(params, starts, Scenario(range_rate_hz=100.0, noise_std=0.001,
+                                                  duration=duration), chunk=5000,
                          workers=workers)
     return out.steps * len(starts.x) / (time.perf_counter() - start)
 

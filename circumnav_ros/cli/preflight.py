@@ -11,7 +11,7 @@ import numpy as np
 from circumnav_ros import config
 from circumnav_ros.cli import UsageError
 from circumnav_ros.core import preflight
-from circumnav_ros.core.batch import Sensing
+from circumnav_ros.core.closed_loop import Scenario
 
 NAME = 'preflight'
 HELP = 'simulate a grid of starts (range x heading) per design mode and report safety'
@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _fmt(value, spec: str) -> str:
-    return '-' if value is None else format(value, spec)
+    return '-'.rjust(int(spec.split('.')[0])) if value is None else format(value, spec)
 
 
 def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
@@ -80,9 +80,9 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration or (60.0 if base.k1 >= 10.0 else 120.0)
     if not duration > 0.0:
         raise UsageError('--duration must be > 0')
-    sensing = Sensing(rate=args.rate, noise_std=args.noise, dropout=args.dropout,
-                      duration=duration, wheel_base=base.wheel_base,
-                      max_wheel_speed=base.max_wheel_speed)
+    sensing = Scenario(range_rate_hz=args.rate, noise_std=args.noise, dropout=args.dropout,
+                       duration=duration, wheel_base=base.wheel_base,
+                       max_wheel_speed=base.max_wheel_speed)
     results = preflight.run(base, modes, args.ranges, args.headings, sensing,
                             workers=max(1, args.workers))
     rows = [preflight.summarize(r, args.ranges, args.headings) for r in results]

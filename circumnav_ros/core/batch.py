@@ -14,7 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE, noise_streams
+from circumnav_ros.core.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
+                                            noise_streams, Scenario)
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 
@@ -23,25 +24,12 @@ _GAP_FLOOR = 1e-4
 
 
 class Starts(NamedTuple):
-    """Start poses (m, rad) and noise seeds of N runs; the target is at the origin."""
+    """Start poses (m, rad) and noise seeds of N runs."""
 
     x: np.ndarray
     y: np.ndarray
     yaw: np.ndarray
     seed: np.ndarray
-
-
-class Sensing(NamedTuple):
-    """How the robot senses and moves (shared by all runs)."""
-
-    rate: float = 100.0
-    noise_std: float = 0.0
-    dropout: float = 0.0
-    latency: float = 0.0
-    duration: float = 60.0
-    limit_wheels: bool = True
-    wheel_base: float = 0.1054
-    max_wheel_speed: float = 0.814
 
 
 class Outcomes(NamedTuple):
@@ -95,7 +83,7 @@ def _arc(x, y, c, s, v, w, dt):
     return x, y, c * cos_d - s * sin_d, s * cos_d + c * sin_d
 
 
-def simulate_batch(params: ControllerParams, starts: Starts, sensing: Sensing,
+def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
                    chunk: int = 4096, workers: int = 1) -> Outcomes:
     """
     Run every start in closed loop and return per-run outcomes.
@@ -106,9 +94,9 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Sensing,
         The controller, as the node would run it.
     starts : Starts
         N start poses and seeds (target at the origin).
-    sensing : Sensing
-        Sample rate (Hz), noise sigma (m), dropout probability, latency (s), duration (s),
-        and the hardware wheel limit.
+    sensing : Scenario
+        Target, sample rate, noise, dropouts, latency, duration and the hardware wheel
+        limit; its start pose and seed are replaced by each start's.
     chunk : int
         Runs simulated together; bounds memory (noise is drawn in blocks of chunk x 1024).
     workers : int
@@ -135,7 +123,8 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Sensing,
 class _Draws:
     """Per-run noise and dropout streams, drawn in blocks of steps (as ``noise_streams``)."""
 
-    def __init__(self, seeds: np.ndarray, s: Sensing, n_steps: int, block: int = 1024) -> None:
+    def __init__(self, seeds: np.ndarray, s: Scenario, n_steps: int,
+                 block: int = 1024) -> None:
         self.s, self.n_steps, self.block = s, n_steps, block
         self.noise = None if s.noise_std == 0.0 else []
         self.drop = None if s.dropout == 0.0 else []
@@ -168,9 +157,9 @@ class _Draws:
                 None if self.drop_block is None else self.drop_block[i])
 
 
-def _simulate_chunk(p: ControllerParams, starts: Starts, s: Sensing) -> Outcomes:
-    n_steps = int(round(s.duration * s.rate)) + 1
-    dt = 1.0 / s.rate
+def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
+    n_steps = int(round(s.duration * s.range_rate_hz)) + 1
+    dt = 1.0 / s.range_rate_hz
     m = len(starts.x)
     draws = _Draws(starts.seed, s, n_steps)
     omega_fn = design_function(p.design_function, p.design_power).array_value
@@ -183,7 +172,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Sensing) -> Outcomes
     vk1, vk2, vd = v * p.k1, v * p.k2, v / d
     timeout = p.range_timeout
 
-    x, y = starts.x.astype(float), starts.y.astype(float)
+    # positions relative to the target
+    x, y = starts.x - s.target_x, starts.y - s.target_y
     z = np.full(m, np.nan)
     started = np.zeros(m, dtype=bool)
     last_stamp = np.full(m, -np.inf)

@@ -12,13 +12,15 @@ applied on top of a configuration's gains, radii and speed:
 """
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core.batch import grid_starts, Outcomes, Sensing, simulate_batch
+from circumnav_ros.core.batch import grid_starts, Outcomes, simulate_batch
 from circumnav_ros.core.certificate import worst_case
+from circumnav_ros.core.closed_loop import Scenario
 from circumnav_ros.core.controller import RangeController
 from circumnav_ros.core.params import ControllerParams
 
@@ -61,7 +63,7 @@ def start_grid(params: ControllerParams, n_ranges: int, n_headings: int):
 
 
 def run(base: ControllerParams, modes: tuple[str, ...], n_ranges: int, n_headings: int,
-        sensing: Sensing, workers: int = 1) -> list[ModeResult]:
+        sensing: Scenario, workers: int = 1) -> list[ModeResult]:
     """Simulate every mode over the same grid (same seeds, so the same noise)."""
     if n_ranges < 1 or n_headings < 1:
         raise ValueError('ranges and headings: must be >= 1')
@@ -70,8 +72,9 @@ def run(base: ControllerParams, modes: tuple[str, ...], n_ranges: int, n_heading
     for mode in modes:
         params, limit = mode_params(base, mode)
         out.append(ModeResult(mode, params, limit,
-                              simulate_batch(params, starts, sensing._replace(
-                                  limit_wheels=limit), workers=workers)))
+                              simulate_batch(params, starts,
+                                             replace(sensing, limit_wheels=limit),
+                                             workers=workers)))
     return out
 
 
@@ -120,8 +123,8 @@ def quick_check(params: ControllerParams, rate: float, n_ranges: int = 4, n_head
     if not (rate > 0.0 and math.isfinite(rate)):
         return [f'preflight: no usable sample rate ({rate!r} Hz)']
     duration = min(duration, max_steps / rate)
-    sensing = Sensing(rate=rate, noise_std=noise_std, duration=duration,
-                      wheel_base=params.wheel_base, max_wheel_speed=params.max_wheel_speed)
+    sensing = Scenario(range_rate_hz=rate, noise_std=noise_std, duration=duration,
+                       wheel_base=params.wheel_base, max_wheel_speed=params.max_wheel_speed)
     o = run(params, ('config',), n_ranges, n_headings, sensing)[0].outcomes
     unsafe = int(np.sum(~o.barrier_held))
     if unsafe:
