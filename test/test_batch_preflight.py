@@ -1,6 +1,7 @@
 """Batch simulator against the scalar loop, and the preflight's modes and figures."""
 from __future__ import annotations
 
+from dataclasses import replace
 import json
 
 import numpy as np
@@ -141,3 +142,14 @@ def test_every_grid_run_stays_inside_its_certified_envelope(gains):
     assert np.all(params.safe_radius + o.inner_margin >= low)
     assert np.all(params.sensing_radius - o.outer_margin <= high)
     assert o.barrier_held.all()
+
+
+def test_batch_with_an_offset_target_equals_the_centred_one():
+    params = ControllerParams(**PAPER_GAINS)
+    starts = grid_starts(0.6, 1.3, 2, 3)
+    moved = starts._replace(x=starts.x + 1.0, y=starts.y + 2.0)
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=5.0)
+    centred = simulate_batch(params, starts, sensing)
+    offset = simulate_batch(params, moved, replace(sensing, target_x=1.0, target_y=2.0))
+    np.testing.assert_allclose(offset.inner_margin, centred.inner_margin, atol=1e-12)
+    np.testing.assert_allclose(offset.final_range, centred.final_range, atol=1e-12)
