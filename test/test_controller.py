@@ -133,3 +133,16 @@ def test_z_clock_sets_the_zoh_interval(clock):
     decay = math.exp(-p.kappa * h)
     assert first.factor < 1.0
     assert second.z == pytest.approx((1.0 - decay) * 0.5 * 0.36 / p.kappa, rel=1e-12)
+
+
+@pytest.mark.parametrize('r', [0.506, 0.52, 0.6, 0.75, 1.2, 1.39])
+def test_step_guard_and_turn_cap_bound_every_command(r):
+    """README: one period moves at most step_guard x gap; abs(omega) <= max_turn_rate."""
+    p = ControllerParams()
+    c = RangeController(p)
+    c.update(0.0, r)
+    cmd = c.update(0.01, r)
+    gap = min(r - (p.safe_radius + p.barrier_margin), (p.sensing_radius - p.barrier_margin) - r)
+    assert abs(cmd.linear) * 0.01 <= p.step_guard * gap + 1e-15
+    assert abs(cmd.angular) <= p.max_turn_rate + 1e-12
+    assert cmd.angular / cmd.linear == pytest.approx(cmd.angular_nominal / p.linear_speed)
