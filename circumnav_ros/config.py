@@ -17,6 +17,8 @@ from circumnav_ros.core.params import ControllerParams, from_mapping
 
 # Parameters every node has under ROS; accepted in any section and ignored offline.
 ROS_COMMON = ('use_sim_time',)
+# controller parameters that only the ROS node has (see circumnav_ros.controller).
+CONTROLLER_NODE_ONLY = ('cmd_vel_stamped', 'wheel_radius', 'frame_id')
 # sim_robot parameters that only the ROS node uses (see circumnav_ros.sim_robot).
 SIM_ROBOT_NODE_ONLY = ('cmd_timeout', 'cmd_vel_stamped', 'publish_clock', 'lockstep',
                        'lockstep_timeout', 'lockstep_subscribers',
@@ -57,7 +59,7 @@ def controller_params(sections: Mapping[str, Mapping[str, Any]], path: str | Pat
     """Validate the ``controller`` section (+ overrides) into controller parameters."""
     values = _strip_common(sections.get('controller', {}))
     values = {k: v for k, v in values.items()
-              if k not in ('cmd_vel_stamped', 'wheel_radius', 'frame_id')}
+              if k not in CONTROLLER_NODE_ONLY}
     values.update(overrides or {})
     try:
         return from_mapping(values)

@@ -149,3 +149,12 @@ def test_sim_robot_and_mocap_parameters_have_descriptors(ros):
                 assert node.describe_parameter(name).description, name
     assert sim.describe_parameter('range_rate_hz').floating_point_range[0].to_value > 0.0
     assert sim.get_parameter('cmd_timeout').value == 1.0
+
+
+def test_offline_config_reader_knows_the_node_only_parameters():
+    """config.py skips exactly the parameters the nodes add to the core's / Scenario's."""
+    from circumnav_ros import config
+    from circumnav_ros.controller import NODE_SPECS as CONTROLLER_SPECS
+    from circumnav_ros.sim_robot import NODE_SPECS as SIM_SPECS
+    assert set(CONTROLLER_SPECS) == set(config.CONTROLLER_NODE_ONLY)
+    assert set(SIM_SPECS) == set(config.SIM_ROBOT_NODE_ONLY)

@@ -16,11 +16,9 @@ import numpy as np
 
 from circumnav_ros.core.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
                                             noise_streams, Scenario)
+from circumnav_ros.core.controller import E_R_CLAMP, GAP_FLOOR
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
-
-_CLAMP = 1.0 - 1e-6   # as core.controller
-_GAP_FLOOR = 1e-4
 
 
 class Starts(NamedTuple):
@@ -222,7 +220,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 sig = yv - kappa * z_new
             e_r = meas - d
             pos = e_r > 0.0
-            e = np.minimum(np.maximum(e_r, -da * _CLAMP), db * _CLAMP)
+            e = np.minimum(np.maximum(e_r, -da * E_R_CLAMP), db * E_R_CLAMP)
             w_nom = vk1 * omega_fn(sig)
             w_nom += vd
             w_nom += vk2 * (e / meas) / (np.where(pos, db * db, da * da) - e * e)
@@ -247,7 +245,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if p.step_guard > 0.0:
                     period = dt if steady else np.where(started & (dtk <= timeout), dtk,
                                                         timeout)
-                    gap = np.maximum(np.minimum(meas - lo_b, hi_b - meas), _GAP_FLOOR)
+                    gap = np.maximum(np.minimum(meas - lo_b, hi_b - meas), GAP_FLOOR)
                     room = p.step_guard * gap / period
                     extra = np.minimum(extra, room / np.abs(lin))
                 lin, ang, factor = lin * extra, ang * extra, factor * extra

@@ -19,9 +19,9 @@ REASONS = ('nan', 'too_close', 'no_return', 'negative', 'out_of_limits', 'stale_
            'bad_stamp', 'no_range_rate')
 
 # e_r is clamped this close to a law barrier that lies inside the annulus (barrier_margin > 0)
-_CLAMP = 1.0 - 1e-6
+E_R_CLAMP = 1.0 - 1e-6
 # step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
-_GAP_FLOOR = 1e-4
+GAP_FLOOR = 1e-4
 
 
 class Command(NamedTuple):
@@ -159,10 +159,10 @@ class RangeController:
         # eq. (eta) with e_r clamped inside the law's barriers when they lie inside the annulus
         if e_r > 0.0:
             delta = self._db
-            e = min(e_r, delta * _CLAMP)
+            e = min(e_r, delta * E_R_CLAMP)
         else:
             delta = self._da
-            e = max(e_r, -delta * _CLAMP)
+            e = max(e_r, -delta * E_R_CLAMP)
         v = self._v
         omega_nom = (v / d + v * p.k1 * self.omega_fn(s)
                      + v * p.k2 * (e / r) / (delta * delta - e * e))
@@ -177,7 +177,7 @@ class RangeController:
                 extra = cap / abs(ang)
             if p.step_guard > 0.0:
                 period = dt if self.started and dt <= p.range_timeout else p.range_timeout
-                gap = max(min(r - self._lo, self._hi - r), _GAP_FLOOR)
+                gap = max(min(r - self._lo, self._hi - r), GAP_FLOOR)
                 room = p.step_guard * gap / period
                 if abs(lin) * extra > room:
                     extra = room / abs(lin)
