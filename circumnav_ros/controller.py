@@ -289,6 +289,7 @@ class Controller(Node):
         values = {
             'z': last.z if last else math.nan,
             'beta': last.beta if last else math.nan,
+            'damping_boost_gain': last.boost if last else math.nan,
             'e_r': last.e_r if last else math.nan,
             'saturation_factor': last.factor if last else math.nan,
             'linear': last.linear if last else 0.0,

@@ -94,7 +94,7 @@ def trajectory(run: dict[str, Any], target: tuple[float, float]) -> Trajectory:
     r = np.hypot(x - target[0], y - target[1])
     nan = np.full(n, math.nan)
     measured = run['range'][:n] if len(run['range']) >= n else r
-    return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan)
+    return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan)
 
 
 def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, int]:

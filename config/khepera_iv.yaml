@@ -22,6 +22,9 @@ controller:
     max_turn_rate: 2.0
     step_guard: 0.3
     range_timeout: 0.5
+    damping_boost: 120.0
+    damping_boost_limit: 500.0
+    damping_boost_filter: 0.5
 sim_robot:
   ros__parameters:
     initial_x: 1.05

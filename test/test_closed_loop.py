@@ -40,7 +40,8 @@ def _v2_along(p, sc, traj):
         ebx, eby = transformed_errors(traj.x[k], traj.y[k], traj.yaw[k], sc.target_x,
                                       sc.target_y, p.desired_radius)
         beta = -p.kappa * traj.z[k] + 0.5 * traj.range[k] ** 2
-        out.append(v2(ebx, eby, traj.range[k], beta, p))
+        boost = traj.boost[k] if np.isfinite(traj.boost[k]) else 1.0
+        out.append(v2(ebx, eby, traj.range[k], beta, p, boost))
     return np.array(out)
 
 

@@ -39,7 +39,7 @@ def test_first_sample_steady_z_and_nominal_circle():
 
 
 def test_z_follows_the_zoh_update():
-    p = ControllerParams(z_init='value', initial_z=0.0, saturation='none')
+    p = ControllerParams(z_init='value', initial_z=0.0, saturation='none', damping_boost=0.0)
     c = RangeController(p)
     c.update(0.0, 1.0)
     cmd = c.update(0.01, 0.9)
@@ -110,11 +110,12 @@ def test_commands_are_finite_within_wheel_limits_everywhere():
 
 
 def test_retune_takes_effect_and_keeps_z():
-    c = RangeController(ControllerParams())
+    base = ControllerParams(damping_boost=0.0)
+    c = RangeController(base)
     c.update(0.0, 0.8)
     z = c.z
-    c.retune(ControllerParams().with_changes(k2=2.0))
-    before = RangeController(ControllerParams())
+    c.retune(base.with_changes(k2=2.0))
+    before = RangeController(base)
     before.update(0.0, 0.8)
     old = before.update(0.01, 0.9)
     cmd = c.update(0.01, 0.9)

@@ -87,7 +87,7 @@ def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
         t = rows[:, 0]
         omega = np.full_like(r, ctrl.last.angular)
         s = summarize(Trajectory(t, rows[:, 1], rows[:, 2], rows[:, 3], r, r, omega, omega,
-                                 omega, omega, omega), params)
+                                 omega, omega, omega, omega), params)
         # the paper's numbers (DESIGN.md section 1), tolerances of test_closed_loop
         assert s['final_range'] == pytest.approx(0.750, abs=0.001)
         assert ctrl.last.angular == pytest.approx(0.6667, abs=0.001)

@@ -29,7 +29,7 @@ from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.replay import RangeSample, Tally
 
 WHEEL_LABELS = ('left', 'right')
-STATE_LABELS = ('range', 'z', 'beta', 'e_r', 'factor', 'angular_nominal', 'stopped')
+STATE_LABELS = ('range', 'z', 'beta', 'e_r', 'factor', 'angular_nominal', 'stopped', 'boost')
 OUTPUT_TOPICS = (('/cmd_vel', TWIST), ('/wheel_speeds', FLOAT64_ARRAY),
                  ('/controller_state', FLOAT64_ARRAY))
 TIMES = ('log', 'header')

@@ -22,6 +22,19 @@ def eta(e_r: float, delta_a: float, delta_b: float) -> float:
     return 1.0 / gap if gap > 0.0 else math.inf
 
 
+def clamped(e_r: float, delta_a: float, delta_b: float, clamp: float) -> tuple[float, float]:
+    """
+    Return (e, delta): e_r clamped to ``clamp`` times its side's barrier width, and that width.
+
+    delta is delta_b for e_r > 0 and delta_a otherwise, as in eq. (eta); with clamp < 1 the
+    law stays finite for a measured range at or beyond a law barrier that lies inside the
+    annulus (barrier_margin > 0).
+    """
+    if e_r > 0.0:
+        return min(e_r, delta_b * clamp), delta_b
+    return max(e_r, -delta_a * clamp), delta_a
+
+
 def potential(e_r: float, delta_a: float, delta_b: float) -> float:
     """ABLF Vr(e_r) = (1/2) ln(delta^2 / (delta^2 - e_r^2)), eq. (Vr); +inf at the barrier."""
     delta = delta_b if e_r > 0.0 else delta_a

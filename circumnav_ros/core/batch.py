@@ -16,6 +16,7 @@ import numpy as np
 
 from circumnav_ros.core.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
                                             noise_streams, Scenario)
+from circumnav_ros.core import damping
 from circumnav_ros.core.controller import E_R_CLAMP, GAP_FLOOR
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
@@ -169,6 +170,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     hw_half = 0.5 * s.wheel_base
     vk1, vk2, vd = v * p.k1, v * p.k2, v / d
     timeout = p.range_timeout
+    boost = not rate_law and damping.boost_scale(p) > 0.0
+    tau = p.damping_boost_filter
+    steady_weight = damping.filter_weight(dt, tau)
 
     # positions relative to the target
     x, y = starts.x - s.target_x, starts.y - s.target_y
@@ -177,6 +181,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     last_stamp = np.full(m, -np.inf)
     last_y = np.full(m, np.nan)
     last_clock = np.ones(m)
+    r_f = np.full(m, np.nan)
+    last_lam = np.ones(m)
+    lam = last_lam
     last_ok = np.zeros(m)
     v_held, w_held = np.zeros(m), np.zeros(m)
     inner = np.full(m, np.inf)
@@ -218,10 +225,23 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 sig = meas * (v * (x * c + y * sn) / r)
             else:
                 sig = yv - kappa * z_new
+                if boost:
+                    if steady:
+                        r_f_new = r_f + steady_weight * (meas - r_f)
+                    else:
+                        weight = 1.0 if tau <= 0.0 else -np.expm1(-dtk / tau)
+                        r_f_new = np.where(fresh, meas, r_f + weight * (meas - r_f))
+                    lam = damping.array_gain(r_f_new, p, E_R_CLAMP)
+                    up = lam > last_lam
+                    if fresh is not None:
+                        up &= ~fresh
+                    if up.any():
+                        sig = np.where(up, sig * (last_lam / lam), sig)
+                        z_new = np.where(up, (yv - sig) / kappa, z_new)
             e_r = meas - d
             pos = e_r > 0.0
             e = np.minimum(np.maximum(e_r, -da * E_R_CLAMP), db * E_R_CLAMP)
-            w_nom = vk1 * omega_fn(sig)
+            w_nom = vk1 * omega_fn(lam * sig if boost else sig)
             w_nom += vd
             w_nom += vk2 * (e / meas) / (np.where(pos, db * db, da * da) - e * e)
             w_nom[np.isnan(w_nom)] = np.inf
@@ -264,6 +284,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             prev_all_live = all_live
             if all_live:
                 z, last_y, last_clock = z_new, yv, clock
+                if boost:
+                    r_f, last_lam = r_f_new, lam
                 if not steady:
                     started = ones.astype(bool)
                     last_stamp = np.full(m, t)
@@ -278,6 +300,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 last_stamp = np.where(accepted, t, last_stamp)
                 last_y = np.where(live, yv, np.where(at_barrier, np.nan, last_y))
                 last_clock = np.where(live, clock, np.where(at_barrier, 1.0, last_clock))
+                if boost:
+                    r_f = np.where(live, r_f_new, r_f)
+                    last_lam = np.where(live, lam, last_lam)
                 stop = at_barrier | (~accepted & (t - last_ok > timeout))
                 v_new = np.where(live, lin, np.where(stop, 0.0, v_held))
                 w_new = np.where(live, ang, np.where(stop, 0.0, w_held))

@@ -9,7 +9,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from circumnav_ros.core import damping
 from circumnav_ros.core.barrier import potential
+from circumnav_ros.core.controller import E_R_CLAMP
+from circumnav_ros.core.damping import storage
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 
@@ -64,11 +67,17 @@ def certificate(v0: float, p: ControllerParams) -> Certificate:
 
 
 def initial_v(ebar_sq: float, r0: float, beta0: float, p: ControllerParams) -> float:
-    """V(0) from |ebar(0)|^2, r(0) and beta(0): V2 for range_only, V1 for range_rate."""
+    """
+    V(0) from |ebar(0)|^2, r(0) and beta(0): V2 for range_only, V1 for range_rate.
+
+    With the damping boost the z part is (d k1 / lambda0) I(lambda0 beta0), lambda0 the
+    boost at r(0) (the filtered range starts there).
+    """
     d = p.desired_radius
     v = 0.5 * ebar_sq + d * p.k2 * potential(r0 - d, p.delta_a, p.delta_b)
     if p.law == 'range_only':
-        v += d * p.k1 * design_function(p.design_function, p.design_power).integral(beta0)
+        integral = design_function(p.design_function, p.design_power).integral
+        v += d * p.k1 * storage(beta0, damping.gain(r0, p, E_R_CLAMP), integral)
     return v
 
 

@@ -82,6 +82,7 @@ class Trajectory(NamedTuple):
     z: np.ndarray
     beta: np.ndarray
     factor: np.ndarray
+    boost: np.ndarray
 
 
 def noise_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -104,7 +105,7 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
     noise = noise_rng.standard_normal(n) * scenario.noise_std
     dropped = drop_rng.random(n) < scenario.dropout
     ctrl = RangeController(params)
-    out = np.empty((n, 11))
+    out = np.empty((n, 12))
     x, y, yaw = scenario.initial_x, scenario.initial_y, scenario.initial_yaw
     tx, ty = scenario.target_x, scenario.target_y
     v_held, w_held = 0.0, 0.0
@@ -133,7 +134,8 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
         out[k] = (t, x, y, yaw, r, meas, v_new, w_new,
                   ctrl.z if cmd is None else cmd.z,
                   math.nan if cmd is None else cmd.beta,
-                  math.nan if cmd is None else cmd.factor)
+                  math.nan if cmd is None else cmd.factor,
+                  math.nan if cmd is None else cmd.boost)
         if scenario.latency > 0.0:
             x, y, yaw = arc_step(x, y, yaw, v_held, w_held, scenario.latency)
             x, y, yaw = arc_step(x, y, yaw, v_new, w_new, dt - scenario.latency)

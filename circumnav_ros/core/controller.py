@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from circumnav_ros.core import damping
+from circumnav_ros.core.barrier import clamped
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.kinematics import saturate
 from circumnav_ros.core.params import ControllerParams
@@ -39,6 +41,7 @@ class Command(NamedTuple):
     beta: float
     e_r: float
     stopped: bool
+    boost: float = 1.0
 
 
 class Rejection(NamedTuple):
@@ -98,6 +101,7 @@ class RangeController:
         self._hi = params.desired_radius + params.delta_b
         self._clock = params.z_clock
         self._rate = params.law == 'range_rate'
+        self._boost = not self._rate and damping.boost_scale(params) > 0.0
 
     def reset(self) -> None:
         """Forget the sample history: the next sample re-initialises z."""
@@ -105,6 +109,8 @@ class RangeController:
         self.last_stamp = -math.inf
         self._last_y = math.nan
         self._last_clock = 1.0
+        self._r_f = math.nan
+        self._lam = 1.0
 
     @property
     def started(self) -> bool:
@@ -146,23 +152,35 @@ class RangeController:
         kappa = p.kappa
         y = 0.5 * r * r
         dt = stamp - self.last_stamp
-        if not self.started or dt > p.range_timeout:
+        fresh = not self.started or dt > p.range_timeout
+        if fresh:
             z = self.initial_z(r)
         else:
             h = dt * self._last_clock
             decay = math.exp(-kappa * h)
             z = decay * self.z + (1.0 - decay) * self._last_y / kappa
+        lam = 1.0
         if self._rate:
-            s = r * range_rate  # type: ignore[operator]
+            b = s = r * range_rate  # type: ignore[operator]
         else:
-            s = -kappa * z + y
+            b = -kappa * z + y
+            if self._boost:
+                # damping boost (core/damping.py): lambda from the low-passed range, and the
+                # ratchet that keeps lambda beta when lambda rises (V2 does not increase)
+                if fresh:
+                    r_f = r
+                else:
+                    r_f = self._r_f + damping.filter_weight(dt, p.damping_boost_filter) * (
+                        r - self._r_f)
+                lam = damping.gain(r_f, p, E_R_CLAMP)
+                if not fresh and lam > self._lam:
+                    b = damping.ratchet(b, self._lam, lam)
+                    z = (y - b) / kappa
+                self._r_f = r_f
+                self._lam = lam
+            s = lam * b
         # eq. (eta) with e_r clamped inside the law's barriers when they lie inside the annulus
-        if e_r > 0.0:
-            delta = self._db
-            e = min(e_r, delta * E_R_CLAMP)
-        else:
-            delta = self._da
-            e = max(e_r, -delta * E_R_CLAMP)
+        e, delta = clamped(e_r, self._da, self._db, E_R_CLAMP)
         v = self._v
         omega_nom = (v / d + v * p.k1 * self.omega_fn(s)
                      + v * p.k2 * (e / r) / (delta * delta - e * e))
@@ -196,5 +214,5 @@ class RangeController:
             self._last_clock = factor
         else:
             self._last_clock = max(factor, abs(ang) / kappa)
-        return Command(stamp, r, lin, ang, lin - half, lin + half, factor, omega_nom, z, s, e_r,
-                       False)
+        return Command(stamp, r, lin, ang, lin - half, lin + half, factor, omega_nom, z, b, e_r,
+                       False, lam)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 
 from circumnav_ros.core.barrier import potential
+from circumnav_ros.core.damping import storage
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 
@@ -23,7 +24,13 @@ def v1(ebar_x: float, ebar_y: float, r: float, p: ControllerParams) -> float:
             + d * p.k2 * potential(r - d, p.delta_a, p.delta_b))
 
 
-def v2(ebar_x: float, ebar_y: float, r: float, beta: float, p: ControllerParams) -> float:
-    """V2 = V1 + d k1 int_0^beta Omega, eq. (V2)."""
-    integral = design_function(p.design_function, p.design_power).integral(beta)
-    return v1(ebar_x, ebar_y, r, p) + p.desired_radius * p.k1 * integral
+def v2(ebar_x: float, ebar_y: float, r: float, beta: float, p: ControllerParams,
+       boost: float = 1.0) -> float:
+    """
+    V2 = V1 + d k1 int_0^beta Omega, eq. (V2).
+
+    With the damping boost lambda (core/damping.py) the last term is
+    (d k1 / lambda) int_0^(lambda beta) Omega; lambda = 1 gives the paper's V2.
+    """
+    integral = design_function(p.design_function, p.design_power).integral
+    return v1(ebar_x, ebar_y, r, p) + p.desired_radius * p.k1 * storage(beta, boost, integral)

@@ -65,6 +65,14 @@ class ControllerParams:
                               'barrier (0: off)', '', 0.0, 1.0)
     range_timeout: float = _spec(0.5, 'stop when no range arrives for this long', 's',
                                  0.0, 60.0)
+    damping_boost: float = _spec(120.0, 'range_only: B of the gain lambda = 1 + B (kappa k2 '
+                                 '/ k1) e^2 / (delta^2 - e^2) on Omega\'s argument, which '
+                                 'raises damping near the barriers (0: the paper\'s law)', '',
+                                 0.0, 1.0e6)
+    damping_boost_limit: float = _spec(500.0, 'upper limit of lambda (>= 1)', '', 1.0, 1.0e9)
+    damping_boost_filter: float = _spec(0.5, 'time constant of the low-passed range that '
+                                        'lambda is computed from (0: the raw range)', 's',
+                                        0.0, 60.0)
 
     def __post_init__(self) -> None:
         """Validate the whole set; raise ValueError naming the parameter and the rule."""
@@ -130,6 +138,12 @@ def validation_errors(p: ControllerParams) -> list[str]:
         bad('step_guard', 'must be in [0, 1)')
     if p.max_turn_rate < 0.0:
         bad('max_turn_rate', 'must be >= 0')
+    if p.damping_boost < 0.0:
+        bad('damping_boost', 'must be >= 0')
+    if not p.damping_boost_limit >= 1.0:
+        bad('damping_boost_limit', 'must be >= 1')
+    if p.damping_boost_filter < 0.0:
+        bad('damping_boost_filter', 'must be >= 0')
     if p.barrier_margin < 0.0:
         bad('barrier_margin', 'must be >= 0')
     elif not errs and (p.delta_a <= 0.0 or p.delta_b <= 0.0):

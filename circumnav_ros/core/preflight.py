@@ -25,9 +25,10 @@ from circumnav_ros.core.controller import RangeController
 from circumnav_ros.core.params import ControllerParams
 
 DESIGN_FIELDS = ('saturation', 'z_clock', 'z_init', 'initial_z', 'barrier_margin',
-                 'max_turn_rate', 'step_guard')
+                 'max_turn_rate', 'step_guard', 'damping_boost', 'damping_boost_limit',
+                 'damping_boost_filter')
 _PAPER = dict(saturation='none', z_clock='time', z_init='value', initial_z=0.0,
-              barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0)
+              barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0, damping_boost=0.0)
 DEFAULT_MODE = 'guarded'
 MODES = ('paper', 'clip', 'scale', DEFAULT_MODE, 'config')
 START_MARGIN = 0.01  # m: starts span (r_i + 1 cm, r_o - 1 cm)

@@ -1,0 +1,127 @@
+"""The damping boost near the barriers (core/damping.py, docs/design.md section 4)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from circumnav_ros.core import damping
+from circumnav_ros.core.batch import grid_starts, simulate_batch
+from circumnav_ros.core.closed_loop import Scenario, simulate
+from circumnav_ros.core.controller import E_R_CLAMP, RangeController
+from circumnav_ros.core.design_function import design_function
+from circumnav_ros.core.law import turn_rate
+from circumnav_ros.core.lyapunov import transformed_errors, v2
+from circumnav_ros.core.params import ControllerParams, DESIGN_FUNCTIONS
+
+PAPER_GAINS = dict(k1=14.0, k2=0.5, kappa=7.0)
+
+
+def test_gain_by_hand():
+    p = ControllerParams()  # k1 3, k2 1, kappa 4, B 120, margin 5 mm
+    da = 0.75 - 0.5 - 0.005
+    e = 0.6 - 0.75
+    expected = 1.0 + 120.0 * 4.0 * 1.0 / 3.0 * e * e / (da * da - e * e)
+    assert damping.gain(0.6, p, E_R_CLAMP) == pytest.approx(expected, rel=1e-12)
+    assert damping.gain(0.75, p, E_R_CLAMP) == 1.0
+    # the boost scales with kappa k2 / k1: the paper's gains give 0.25 / (4 / 3) of it
+    q = ControllerParams(**PAPER_GAINS)
+    assert damping.gain(0.6, q, E_R_CLAMP) - 1.0 == pytest.approx(
+        (expected - 1.0) * (7.0 * 0.5 / 14.0) / (4.0 / 3.0), rel=1e-12)
+
+
+def test_gain_grows_towards_each_barrier_up_to_the_limit():
+    p = ControllerParams()
+    inner = np.linspace(0.75, 0.5, 200)
+    outer = np.linspace(0.75, 1.4, 200)
+    for ranges in (inner, outer):
+        lam = np.array([damping.gain(r, p, E_R_CLAMP) for r in ranges])
+        assert lam[0] == 1.0 and np.all(np.diff(lam) >= 0.0)
+        assert lam[-1] == p.damping_boost_limit
+        np.testing.assert_allclose(damping.array_gain(ranges, p, E_R_CLAMP), lam, rtol=1e-12)
+    beyond = np.array([0.3, 0.501, 1.396, 2.0])
+    assert np.all(damping.array_gain(beyond, p, E_R_CLAMP) == p.damping_boost_limit)
+
+
+def test_boost_zero_is_the_paper_law():
+    p = ControllerParams(damping_boost=0.0, saturation='none', z_init='value', initial_z=0.0)
+    c = RangeController(p)
+    c.update(0.0, 0.62)
+    cmd = c.update(0.01, 0.61)
+    assert cmd.boost == 1.0
+    expected = turn_rate(0.61, cmd.beta, p.linear_speed, p.desired_radius, p.k1, p.k2,
+                         lambda s: s, p.delta_a, p.delta_b)
+    assert cmd.angular_nominal == pytest.approx(expected, rel=1e-12)
+    assert damping.array_gain(np.array([0.55, 1.3]), p, E_R_CLAMP).tolist() == [1.0, 1.0]
+
+
+@pytest.mark.parametrize('name', DESIGN_FUNCTIONS)
+def test_ratchet_keeps_lambda_beta_and_never_raises_the_storage(name):
+    integral = design_function(name, 3).integral
+    rng = np.random.default_rng(5)
+    for beta, l0, l1 in zip(rng.normal(0.0, 0.5, 300), rng.uniform(1.0, 500.0, 300),
+                            rng.uniform(1.0, 500.0, 300)):
+        new = damping.ratchet(beta, l0, l1)
+        before = damping.storage(beta, l0, integral)
+        after = damping.storage(new, l1, integral)
+        assert after <= before * (1.0 + 1e-12) + 1e-300
+        if l1 > l0:
+            assert new * l1 == pytest.approx(beta * l0, rel=1e-12)  # Omega's argument kept
+        else:
+            assert new == beta
+
+
+def test_controller_applies_the_ratchet_and_the_filter():
+    p = ControllerParams(z_clock='time', z_init='value', initial_z=0.0, saturation='none',
+                         damping_boost_filter=0.1)
+    c = RangeController(p)
+    first = c.update(0.0, 0.62)
+    assert first.boost == pytest.approx(damping.gain(0.62, p, E_R_CLAMP))
+    cmd = c.update(0.01, 0.60)  # closer to the inner barrier: lambda rises
+    r_f = 0.62 + (1.0 - math.exp(-0.01 / 0.1)) * (0.60 - 0.62)
+    lam = damping.gain(r_f, p, E_R_CLAMP)
+    decay = math.exp(-p.kappa * 0.01)
+    z = decay * first.z + (1.0 - decay) * 0.5 * 0.62 ** 2 / p.kappa
+    beta = (0.5 * 0.60 ** 2 - p.kappa * z) * first.boost / lam
+    assert lam > first.boost and cmd.boost == pytest.approx(lam, rel=1e-12)
+    assert cmd.beta == pytest.approx(beta, rel=1e-9)
+    assert cmd.z == pytest.approx((0.5 * 0.60 ** 2 - beta) / p.kappa, rel=1e-12)
+    back = c.update(0.02, 0.64)  # moving away: lambda falls, beta is not touched
+    assert back.boost < cmd.boost
+    decay_z = decay * cmd.z + (1.0 - decay) * 0.5 * 0.60 ** 2 / p.kappa
+    assert back.z == pytest.approx(decay_z, rel=1e-12)
+
+
+def _v2_along(p, traj):
+    out = []
+    for k in range(len(traj.t)):
+        ebx, eby = transformed_errors(traj.x[k], traj.y[k], traj.yaw[k], 0.0, 0.0,
+                                      p.desired_radius)
+        out.append(v2(ebx, eby, traj.range[k], traj.beta[k], p, traj.boost[k]))
+    return np.array(out)
+
+
+def test_boosted_v2_is_non_increasing_from_a_start_at_the_barrier():
+    """docs/design.md section 4: with the ratchet, (d k1 / lambda) I(lambda beta) keeps V2 down."""
+    p = ControllerParams(**PAPER_GAINS)
+    sc = Scenario(initial_x=0.52, initial_y=0.0, initial_yaw=math.radians(255.0),
+                  range_rate_hz=1000.0, duration=20.0)
+    traj = simulate(p, sc)
+    assert np.nanmax(traj.boost) > 50.0  # the boost was active
+    values = _v2_along(p, traj)
+    assert np.diff(values).max() < 1e-4 * values[0]
+    assert values[-1] < 0.05 * values[0]
+
+
+@pytest.mark.parametrize('gains, duration', [(PAPER_GAINS, 60.0),
+                                             (dict(k1=3.0, k2=1.0, kappa=4.0), 120.0)])
+def test_boost_frees_the_starts_the_paper_law_traps(gains, duration):
+    """Starts 2 cm from a barrier heading the wrong way: trapped without the boost."""
+    starts = grid_starts(0.52, 1.38, 2, 16)
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=duration)
+    boosted = simulate_batch(ControllerParams(**gains), starts, sensing)
+    plain = simulate_batch(ControllerParams(damping_boost=0.0, **gains), starts, sensing)
+    assert boosted.barrier_held.all() and plain.barrier_held.all()
+    assert boosted.converged.mean() >= 0.95
+    assert boosted.converged.mean() - plain.converged.mean() >= 0.3
