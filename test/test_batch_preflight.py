@@ -47,12 +47,20 @@ def test_batch_agrees_with_the_scalar_loop_run_by_run(mode):
 def test_paper_mode_matches_design_table():
     """DESIGN.md section 2: the law as written at 100 Hz keeps about 70 % of starts inside."""
     base = ControllerParams(**PAPER_GAINS)
+    starts = preflight.start_grid(base, 12, 48)
+    assert (starts.x.min(), starts.x.max()) == pytest.approx((0.52, 1.38))  # DESIGN.md's
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=60.0)
     res = preflight.run(base, ('paper', 'clip'), 12, 48, sensing)
     paper, clip = (preflight.summarize(r, 12, 48) for r in res)
     assert paper['safe_fraction'] == pytest.approx(0.70, abs=0.03)
     assert paper['converged_fraction'] == pytest.approx(0.70, abs=0.03)
     assert clip['safe_fraction'] == pytest.approx(0.60, abs=0.03)
+    # the table's last row: scaling with the barriers moved 1 cm inwards
+    scaled, _ = preflight.mode_params(base, 'scale')
+    row = preflight.summarize(preflight.run(scaled.with_changes(barrier_margin=0.01),
+                                            ('config',), 12, 48, sensing)[0], 12, 48)
+    assert row['safe_fraction'] == 1.0
+    assert row['converged_fraction'] == pytest.approx(0.78, abs=0.03)
 
 
 @pytest.mark.parametrize('gains', [PAPER_GAINS, EXPERIMENT_GAINS])

@@ -20,7 +20,7 @@ HELP = 'simulate a grid of starts (range x heading) per design mode and report s
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``preflight`` options."""
     p.add_argument('--config', required=True, help='params file (config/*.yaml)')
-    p.add_argument('--ranges', type=int, default=12, help='start ranges in (r_i+1cm, r_o-1cm)')
+    p.add_argument('--ranges', type=int, default=12, help='start ranges over [r_i+2cm, r_o-2cm]')
     p.add_argument('--headings', type=int, default=48, help='start headings in [0, 2 pi)')
     p.add_argument('--rate', type=float, default=100.0, help='range sample rate, Hz (100)')
     p.add_argument('--noise', type=float, default=0.001, help='range noise sigma, m (0.001)')
