@@ -60,6 +60,23 @@ def stop(procs: Sequence[subprocess.Popen]) -> None:
             proc.wait()
 
 
+def drain(recorder: Any, quiet: float = 0.25, limit: float = 2.0) -> None:
+    """Spin until ``quiet`` s pass without a new message and every range has its command."""
+    from circumnav_ros.spin import spin_nodes
+
+    end = time.monotonic() + limit
+    seen, since = -1, time.monotonic()
+
+    def settled() -> bool:
+        nonlocal seen, since
+        now, total = time.monotonic(), sum(recorder.counts.values())
+        if total != seen:
+            seen, since = total, now
+        answered = recorder.counts['cmd_vel'] >= recorder.counts['range']
+        return now > end or (answered and now - since > quiet)
+    spin_nodes([recorder], until=settled, timeout_sec=0.05)
+
+
 def read_run(bag: Path) -> dict[str, Any]:
     """Read the recorded topics back (rosbags, Jazzy typestore) as arrays."""
     from rosbags.rosbag2 import Reader
@@ -137,18 +154,22 @@ def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, 
         procs.append(subprocess.Popen(node_command('sim_robot', params_file, **sim_params),
                                       env=env))
 
+        rate = args.rate or config.load(params_file)[1].range_rate_hz
+        expected = int(round(args.duration * rate)) + 1  # lockstep: one range per step
+
         def done() -> bool:
+            # /clock can arrive ahead of the last ranges: wait for those too (bounded)
             sim_t = recorder.get_clock().now().nanoseconds * 1e-9
-            return (sim_t >= args.duration or time.monotonic() > deadline
+            ended = sim_t >= args.duration and (recorder.counts['range'] >= expected
+                                                or sim_t >= args.duration + 0.5)
+            return (ended or time.monotonic() > deadline
                     or any(p.poll() is not None for p in procs))
         spin_nodes([recorder], until=done, timeout_sec=0.05)
         early = [f'{p.args[2]} exited with {p.returncode}' for p in procs if p.poll() is not None]
         if early:
             raise RuntimeError('; '.join(early))
-        stop(procs[1:])  # the sim first: no new ranges; let the last commands arrive
-        settle = time.monotonic() + 1.0
-        spin_nodes([recorder], until=lambda: time.monotonic() > settle
-                   or recorder.counts['cmd_vel'] >= recorder.counts['range'])
+        stop(procs[1:])  # the sim first: no new ranges; let the last messages arrive
+        drain(recorder)
     finally:
         stop(procs)
         counts = dict(recorder.counts)
