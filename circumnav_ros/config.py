@@ -21,7 +21,7 @@ ROS_COMMON = ('use_sim_time',)
 CONTROLLER_NODE_ONLY = ('cmd_vel_stamped', 'wheel_radius', 'frame_id')
 # sim_robot parameters that only the ROS node uses (see circumnav_ros.sim_robot).
 SIM_ROBOT_NODE_ONLY = ('cmd_timeout', 'cmd_vel_stamped', 'publish_clock', 'lockstep',
-                       'lockstep_timeout', 'lockstep_subscribers',
+                       'lockstep_timeout', 'lockstep_subscribers', 'stop_after',
                        'frame_id', 'odom_frame', 'base_frame')
 
 

@@ -60,7 +60,7 @@ def stop(procs: Sequence[subprocess.Popen]) -> None:
             proc.wait()
 
 
-def drain(recorder: Any, quiet: float = 0.25, limit: float = 2.0) -> None:
+def drain(recorder: Any, quiet: float = 0.25, limit: float = 3.0) -> None:
     """Spin until ``quiet`` s pass without a new message and every range has its command."""
     from circumnav_ros.spin import spin_nodes
 
@@ -74,7 +74,7 @@ def drain(recorder: Any, quiet: float = 0.25, limit: float = 2.0) -> None:
             seen, since = total, now
         answered = recorder.counts['cmd_vel'] >= recorder.counts['range']
         return now > end or (answered and now - since > quiet)
-    spin_nodes([recorder], until=settled, timeout_sec=0.05)
+    spin_nodes([recorder], until=settled, timeout_sec=0.05, events=False)
 
 
 def read_run(bag: Path) -> dict[str, Any]:
@@ -135,8 +135,10 @@ def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, 
     types = dict(zip(TOPICS, (Range, TwistStamped if stamped else Twist, Float64MultiArray,
                               Odometry, DiagnosticArray)))
     # lockstep starts once the controller and this recorder are subscribed
+    # the sim stops by itself at the duration and stays up until every message is recorded
     sim_params: dict[str, Any] = {'publish_clock': True, 'lockstep': True,
-                                  'lockstep_subscribers': 2}
+                                  'lockstep_subscribers': 2,
+                                  'stop_after': float(args.duration)}
     if args.rate:
         sim_params['range_rate_hz'] = float(args.rate)
     context = Context()
@@ -157,19 +159,22 @@ def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, 
         rate = args.rate or config.load(params_file)[1].range_rate_hz
         expected = int(round(args.duration * rate)) + 1  # lockstep: one range per step
 
+        grace: list[float] = []
+
         def done() -> bool:
-            # /clock can arrive ahead of the last ranges: wait for those too (bounded)
-            sim_t = recorder.get_clock().now().nanoseconds * 1e-9
-            ended = sim_t >= args.duration and (recorder.counts['range'] >= expected
-                                                or sim_t >= args.duration + 0.5)
+            # /clock can arrive ahead of the last ranges: wait for those too (at most 2 s)
+            if recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration and not grace:
+                grace.append(time.monotonic() + 2.0)
+            ended = bool(grace) and (recorder.counts['range'] >= expected
+                                     or time.monotonic() > grace[0])
             return (ended or time.monotonic() > deadline
                     or any(p.poll() is not None for p in procs))
         spin_nodes([recorder], until=done, timeout_sec=0.05)
         early = [f'{p.args[2]} exited with {p.returncode}' for p in procs if p.poll() is not None]
         if early:
             raise RuntimeError('; '.join(early))
-        stop(procs[1:])  # the sim first: no new ranges; let the last messages arrive
-        drain(recorder)
+        drain(recorder)  # the sim has stopped itself: let the last messages arrive
+        stop(procs[1:])
     finally:
         stop(procs)
         counts = dict(recorder.counts)

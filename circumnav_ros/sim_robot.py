@@ -66,6 +66,9 @@ NODE_SPECS: dict[str, dict[str, Any]] = {
     'lockstep_subscribers': {'default': 1, 'type': int, 'low': 1, 'high': 100,
                              'description': 'lockstep: start once this many subscribers hear '
                              'range and odom (the controller, plus e.g. a recorder)'},
+    'stop_after': {'default': 0.0, 'type': float, 'unit': 's', 'low': 0.0, 'high': 1.0e6,
+                   'description': 'stop stepping (hold the pose, publish nothing more) once '
+                                  'the simulated time reaches this (0: never)'},
     'frame_id': {'default': 'base_link', 'type': str,
                  'description': 'frame_id of the range messages'},
     'odom_frame': {'default': 'odom', 'type': str, 'description': 'odometry frame'},
@@ -108,6 +111,7 @@ class SimRobot(Node):
         self.lockstep = bool(values['lockstep'])
         self.lockstep_timeout = float(values['lockstep_timeout'])
         self.lockstep_subscribers = int(values['lockstep_subscribers'])
+        stop_after = float(values['stop_after'])
         self.frame_id = str(values['frame_id'])
         self.odom_frame = str(values['odom_frame'])
         self.base_frame = str(values['base_frame'])
@@ -118,6 +122,8 @@ class SimRobot(Node):
         self.noise_rng, self.drop_rng = noise_streams(s.seed)
         self.x, self.y, self.yaw = s.initial_x, s.initial_y, s.initial_yaw
         self.step_index = 0
+        # the last step published: t = stop_steps * dt (None: run on)
+        self.stop_steps = int(round(stop_after * s.range_rate_hz)) if stop_after > 0.0 else None
         self.v_held = self.w_held = 0.0  # applied over the current step
         self.v_cmd = self.w_cmd = 0.0    # latest command (wheel-limited)
         self.commands = 0
@@ -200,6 +206,8 @@ class SimRobot(Node):
     def advance(self) -> None:
         """Integrate over one step with the held command, then sense and publish."""
         self._waiting = False
+        if self.stop_steps is not None and self.step_index >= self.stop_steps:
+            return  # stop_after reached: hold still, publish nothing
         if self.t - self._last_cmd_t > self.cmd_timeout:
             self.v_cmd = self.w_cmd = 0.0
         s = self.scenario

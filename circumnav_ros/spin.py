@@ -10,17 +10,22 @@ from rclpy.node import Node
 
 
 def spin_nodes(nodes: Sequence[Node], until: Callable[[], bool] | None = None,
-               timeout_sec: float = 1.0) -> None:
+               timeout_sec: float = 1.0, events: bool = True) -> None:
     """
     Spin ``nodes`` until their context shuts down (or ``until()`` is true).
 
     ``rclpy.experimental.EventsExecutor`` is several times faster than the default executor
     in these wheels, but only when driven by ``spin_once``: its ``spin()`` delivers nothing.
+    Its events are edge-triggered: under load one can be missed, and that message is then
+    taken only with the next one on its topic. ``events=False`` spins the default
+    (wait-set) executor instead, which takes whatever is waiting: use it to drain the last
+    messages of a run.
     """
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
 
     context = nodes[0].context
-    executor = EventsExecutor(context=context)
+    executor = (EventsExecutor if events else SingleThreadedExecutor)(context=context)
     for node in nodes:
         executor.add_node(node)
     try:

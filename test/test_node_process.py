@@ -25,9 +25,10 @@ def test_demo_runs_both_nodes_as_processes_and_records_a_bag(tmp_path):
     with Reader(tmp_path / 'paper_sim') as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         types = {c.topic: c.msgtype for c in reader.connections}
-    assert counts['/range'] >= 300 and counts['/odom'] >= 300
-    assert abs(counts['/cmd_vel'] - counts['/range']) <= 1
-    assert abs(counts['/wheel_speeds'] - counts['/cmd_vel']) <= 1
+    # the sim stops itself at 3 s (stop_after) and the recorder drains: steps 0..300, each
+    # with its answer
+    assert counts['/range'] == 301 and counts['/odom'] >= 301
+    assert counts['/cmd_vel'] == counts['/wheel_speeds'] == 301
     assert counts['/diagnostics'] >= 2  # >= 1 Hz of simulated time (t = 1, 2 s)
     assert types['/range'] == 'sensor_msgs/msg/Range'
     assert types['/cmd_vel'] == 'geometry_msgs/msg/Twist'
