@@ -67,15 +67,25 @@ def _arc(x, y, c, s, v, w, dt):
     The heading is carried as (c, s) = (cos, sin) of yaw, rotated by each step.
     """
     dth = w * dt
-    sin_d, cos_d = np.sin(dth), np.cos(dth)
-    small = np.abs(dth) < 1e-6
-    if small.any():
+    sin_d = np.sin(dth)
+    size = np.abs(dth)
+    if size.max() <= 1.5:
+        # cos from sin (one transcendental fewer, the costliest part of a step), and
+        # 1 - cos = sin^2 / (1 + cos) without cancellation
+        sin2 = sin_d * sin_d
+        cos_d = np.sqrt(1.0 - sin2)
+        vers = sin2 / (1.0 + cos_d)
+    else:
+        cos_d = np.cos(dth)
+        vers = 1.0 - cos_d
+    if size.min() < 1e-6:
+        small = size < 1e-6
         safe = np.where(small, 1.0, dth)
         sinc = np.where(small, 1.0 - dth * dth / 6.0, sin_d / safe)
-        cosc = np.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - cos_d) / safe)
+        cosc = np.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), vers / safe)
     else:
         sinc = sin_d / dth
-        cosc = (1.0 - cos_d) / dth
+        cosc = vers / dth
     dist = v * dt
     x = x + dist * (sinc * c - cosc * s)
     y = y + dist * (sinc * s + cosc * c)
@@ -120,10 +130,15 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
 
 
 class _Draws:
-    """Per-run noise and dropout streams, drawn in blocks of steps (as ``noise_streams``)."""
+    """
+    Per-run noise and dropout streams, drawn in blocks of steps (as ``noise_streams``).
+
+    Each run's draws fill a row of a (runs x block) buffer that is allocated once (fresh
+    pages cost more than the draws on a VM); a step reads a column of it.
+    """
 
     def __init__(self, seeds: np.ndarray, s: Scenario, n_steps: int,
-                 block: int = 1024) -> None:
+                 block: int = 256) -> None:
         self.s, self.n_steps, self.block = s, n_steps, block
         self.noise = None if s.noise_std == 0.0 else []
         self.drop = None if s.dropout == 0.0 else []
@@ -133,8 +148,17 @@ class _Draws:
                 self.noise.append(noise_rng)
             if self.drop is not None:
                 self.drop.append(drop_rng)
+        m = len(seeds)
+        self.noise_block = None if self.noise is None else np.empty((m, block))
+        self.drop_raw = None if self.drop is None else np.empty((m, block))
+        self.drop_block = None if self.drop is None else np.empty((m, block), dtype=bool)
         self.start = -block
-        self.noise_block = self.drop_block = None
+
+    @staticmethod
+    def _fill(generators: list, draw: str, out: np.ndarray, size: int) -> np.ndarray:
+        for i, g in enumerate(generators):
+            getattr(g, draw)(size, out=out[i, :size])
+        return out[:, :size]
 
     def at(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Return (noise, dropped) of step k for every run (None when absent)."""
@@ -142,18 +166,14 @@ class _Draws:
             self.start = k
             size = min(self.block, self.n_steps - k)
             if self.noise is not None:
-                buf = np.empty((len(self.noise), size))
-                for i, g in enumerate(self.noise):
-                    g.standard_normal(size, out=buf[i])
-                self.noise_block = np.ascontiguousarray(buf.T) * self.s.noise_std
+                raw = self._fill(self.noise, 'standard_normal', self.noise_block, size)
+                np.multiply(raw, self.s.noise_std, out=raw)
             if self.drop is not None:
-                buf = np.empty((len(self.drop), size))
-                for i, g in enumerate(self.drop):
-                    g.random(size, out=buf[i])
-                self.drop_block = np.ascontiguousarray(buf.T) < self.s.dropout
+                raw = self._fill(self.drop, 'random', self.drop_raw, size)
+                np.less(raw, self.s.dropout, out=self.drop_block[:, :size])
         i = k - self.start
-        return (None if self.noise_block is None else self.noise_block[i],
-                None if self.drop_block is None else self.drop_block[i])
+        return (None if self.noise_block is None else self.noise_block[:, i],
+                None if self.drop_block is None else self.drop_block[:, i])
 
 
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
@@ -186,8 +206,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     lam = last_lam
     last_ok = np.zeros(m)
     v_held, w_held = np.zeros(m), np.zeros(m)
-    inner = np.full(m, np.inf)
-    outer = np.full(m, np.inf)
+    r_min = np.full(m, np.inf)
+    r_max = np.full(m, -np.inf)
     last_out = np.full(m, -1)
     max_wheel = np.zeros(m)
     max_w = np.zeros(m)
@@ -200,17 +220,22 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
         for k in range(n_steps):
             t = k * dt
             r = np.sqrt(x * x + y * y)
-            np.minimum(inner, r - r_i, out=inner)
-            np.minimum(outer, r_o - r, out=outer)
+            np.minimum(r_min, r, out=r_min)
+            np.maximum(r_max, r, out=r_max)
             np.copyto(last_out, k, where=np.abs(r - d) >= CONVERGED_TOLERANCE)
             noise, dropped = draws.at(k)
             meas = r if noise is None else r + noise
-            accepted = meas >= 0.0
-            if dropped is not None:
-                accepted &= ~dropped
-            at_barrier = accepted & ((meas <= r_i) | (meas >= r_o))
-            live = accepted & ~at_barrier
-            all_live = bool(live.all())
+            if dropped is None:
+                live = (meas > r_i) & (meas < r_o)  # r_i > 0: a live range is accepted
+                all_live = bool(live.all())
+                if not all_live:
+                    accepted = meas >= 0.0
+                    at_barrier = accepted & ~live
+            else:
+                accepted = (meas >= 0.0) & ~dropped
+                at_barrier = accepted & ((meas <= r_i) | (meas >= r_o))
+                live = accepted & ~at_barrier
+                all_live = bool(live.all())
             # steady: every run was live at the previous sample, so dt and state are uniform
             steady = k > 0 and prev_all_live and dt <= timeout
             dtk = dt if steady else t - last_stamp
@@ -244,11 +269,26 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             w_nom = vk1 * omega_fn(lam * sig if boost else sig)
             w_nom += vd
             w_nom += vk2 * (e / meas) / (np.where(pos, db * db, da * da) - e * e)
-            w_nom[np.isnan(w_nom)] = np.inf
+            finite = bool(np.isfinite(w_nom).all())
+            if not finite:
+                w_nom[np.isnan(w_nom)] = np.inf
             lin = np.full(m, v)
             ang = w_nom
             factor = ones
-            if p.saturation == 'scale':
+            if p.saturation == 'scale' and finite:
+                # the factors of the scalar controller in one: min(1, wheel, turn cap, guard)
+                abs_ang = np.abs(ang)
+                factor = p.max_wheel_speed / (abs(v) + half_l * abs_ang)
+                if p.max_turn_rate > 0.0:
+                    np.minimum(factor, p.max_turn_rate / abs_ang, out=factor)
+                if p.step_guard > 0.0:
+                    period = dt if steady else np.where(started & (dtk <= timeout), dtk,
+                                                        timeout)
+                    gap = np.maximum(np.minimum(meas - lo_b, hi_b - meas), GAP_FLOOR)
+                    np.minimum(factor, gap * (p.step_guard / abs(v)) / period, out=factor)
+                np.minimum(factor, 1.0, out=factor)
+                lin, ang = v * factor, ang * factor
+            elif p.saturation == 'scale':
                 abs_ang = np.abs(ang)
                 f = np.minimum(1.0, p.max_wheel_speed / (abs(v) + half_l * abs_ang))
                 inf = np.isinf(ang)
@@ -272,8 +312,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             elif p.saturation == 'clip':
                 limit = max(p.max_wheel_speed - abs(v), 0.0) / half_l
                 ang = np.clip(ang, -limit, limit)
-            bad = ~np.isfinite(ang)
-            if bad.any():
+            if not finite:
+                bad = ~np.isfinite(ang)
                 lin, ang, factor = (np.where(bad, 0.0, a) for a in (lin, ang, factor))
             if p.z_clock == 'time':
                 clock = ones
@@ -329,6 +369,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
         np.seterr(**old)
     t_conv = np.where(last_out < n_steps - 1, (last_out + 1) * dt, np.nan)
     converged = np.isfinite(t_conv) & ((n_steps - 1) * dt - t_conv >= CONVERGED_HOLD)
+    inner, outer = r_min - r_i, r_o - r_max
     return Outcomes((inner > 0.0) & (outer > 0.0), inner, outer, converged,
                     np.where(converged, t_conv, np.nan), max_wheel, max_w, r, n_steps)
 
