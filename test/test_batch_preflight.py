@@ -73,6 +73,17 @@ def test_default_design_keeps_every_start_inside(gains):
     assert res.outcomes.max_wheel_speed.max() <= 0.814 + 1e-9
 
 
+@pytest.mark.parametrize('gains, duration', [(PAPER_GAINS, 60.0), (EXPERIMENT_GAINS, 120.0)])
+def test_default_design_meets_the_issue_targets(gains, duration):
+    """Issue 5: Khepera IV at 100 Hz, 1 mm noise: 100 % safe, >= 99 % converged in time."""
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=duration)
+    res = preflight.run(ControllerParams(**gains), ('guarded',), 12, 48, sensing)[0]
+    row = preflight.summarize(res, 12, 48)
+    assert row['safe_fraction'] == 1.0
+    assert row['converged_fraction'] >= 0.99
+    assert row['max_wheel_speed'] <= 0.814 + 1e-9
+
+
 def test_trajectories_stay_inside_their_certified_envelope():
     params = ControllerParams(**EXPERIMENT_GAINS)
     for r0, heading in [(0.6, 1.0), (0.9, 2.5), (1.2, 4.0)]:
