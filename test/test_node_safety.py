@@ -21,6 +21,7 @@ class Peer:
         self.pub = self.node.create_publisher(Range, 'range', 100)
         self.twists: list[tuple[float, float]] = []
         self.levels: list[tuple[bytes, str]] = []
+        self.values: dict[str, str] = {}  # the last diagnostics' key/values
         self.node.create_subscription(Twist, 'cmd_vel', self.on_twist, 1000)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 100)
 
@@ -29,6 +30,8 @@ class Peer:
 
     def on_diag(self, msg: DiagnosticArray) -> None:
         self.levels.extend((s.level, s.message) for s in msg.status)
+        for status in msg.status:
+            self.values.update({kv.key: kv.value for kv in status.values})
 
     def send(self, r: float, sec: int = 0, nanosec: int = 0, **fields) -> None:
         msg = Range(range=r, **fields)
