@@ -118,6 +118,18 @@ def test_preflight_cli_json(capsys, tmp_path):
     assert png.read_bytes()[:4] == b'\x89PNG'
 
 
+def test_preflight_cli_set_overrides_the_file(capsys):
+    args = ['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), '--ranges', '2',
+            '--headings', '4', '--duration', '5', '--modes', 'config', '--json']
+    assert main(args + ['--set', 'damping_boost=0']) in (0, 1)
+    plain = json.loads(capsys.readouterr().out)['rows'][0]
+    assert main(args) in (0, 1)
+    boosted = json.loads(capsys.readouterr().out)['rows'][0]
+    assert plain['worst_margin'] != boosted['worst_margin']  # a different law ran
+    assert main(args + ['--set', 'damping_boost=-1']) == 2
+    assert 'damping_boost: must be >= 0' in capsys.readouterr().err
+
+
 @pytest.mark.parametrize('args, message', [
     (['--modes', 'magic'], 'unknown mode'),
     (['--ranges', '0'], '--ranges'),

@@ -29,6 +29,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='simulated time per run, s (default 60, or 120 when k1 < 10)')
     p.add_argument('--modes', default=','.join(preflight.MODES),
                    help=f'comma-separated modes ({", ".join(preflight.MODES)})')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='override a controller parameter of the file (repeatable; the '
+                        '`config` mode runs it as given, the other modes replace the design)')
     p.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                    help='processes for the batch simulation (default: one per CPU)')
     p.add_argument('--plot', type=Path, help='write the (range x heading) outcome maps here')
@@ -67,7 +70,7 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the grid; exit 0 when the configuration's own mode is 100 % safe, else 1."""
-    base, _ = config.load(args.config)
+    base, _ = config.load(args.config, dict(config.parse_assignment(s) for s in args.set))
     modes = tuple(m.strip() for m in args.modes.split(',') if m.strip())
     unknown = [m for m in modes if m not in preflight.MODES]
     if unknown or not modes:
