@@ -18,6 +18,7 @@ from typing import Sequence
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -95,7 +96,7 @@ class Controller(Node):
         self.wheel_pub = self.create_publisher(Float64MultiArray, 'wheel_speeds', 10)
         self.joint_pub = self.create_publisher(JointState, 'wheel_velocities', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Range, 'range', self.on_range, SENSOR_QOS)
+        self.range_sub = self.create_subscription(Range, 'range', self.on_range, SENSOR_QOS)
         self.create_subscription(Float64, 'range_rate', self.on_range_rate, SENSOR_QOS)
         self.create_timer(WATCHDOG_PERIOD, self.on_watchdog)
         self.create_timer(DIAGNOSTICS_PERIOD, self.publish_diagnostics)
@@ -193,7 +194,34 @@ class Controller(Node):
         self._range_rate = msg.data
 
     def on_range(self, msg: Range) -> None:
-        """Convert, update the core, publish the command (or count the rejection)."""
+        """
+        Handle a range, then any others already waiting (oldest first).
+
+        The EventsExecutor takes exactly as many messages as it was told have arrived; should
+        it miss one notification, the subscription would lag one range behind for good (its
+        last message is then taken only with the next). So every waiting range goes through
+        the core in order (z integrates them all), and one command is published: the one
+        from the newest accepted range.
+        """
+        stamp = self.handle_range(msg)
+        for _ in range(SENSOR_QOS.depth):
+            try:
+                with self.range_sub.handle:
+                    waiting = self.range_sub.handle.take_message(Range, False)
+            except (InvalidHandle, RuntimeError):  # shutting down: nothing more to take
+                break
+            if waiting is None:
+                break
+            stamp = self.handle_range(waiting[0]) or stamp
+        if stamp is not None:
+            last = self.last
+            self.publish_command(last.linear, last.angular, last.wheel_left, last.wheel_right,
+                                 stamp)
+        if self._state()[0] != self._level:
+            self.publish_diagnostics()
+
+    def handle_range(self, msg: Range):
+        """Convert and update the core; return the header stamp if accepted, else None."""
         now = self.get_clock().now()
         stamp = stamp_seconds(msg)
         if stamp == 0.0:
@@ -204,7 +232,7 @@ class Controller(Node):
             self.rejected[result.reason] += 1
             self.get_logger().warn(f'range rejected ({result.reason}): {result.range!r} at '
                                    f'{result.stamp!r} s', throttle_duration_sec=1.0)
-            return
+            return None
         if not (math.isfinite(result.linear) and math.isfinite(result.angular)):
             self.rejected['non_finite'] += 1
             result = result._replace(linear=0.0, angular=0.0, wheel_left=0.0,
@@ -226,10 +254,7 @@ class Controller(Node):
                                     f'({self.params.safe_radius}, {self.params.sensing_radius})'
                                     ': stopped', throttle_duration_sec=1.0)
         self.last = result
-        self.publish_command(result.linear, result.angular, result.wheel_left,
-                             result.wheel_right, msg.header.stamp)
-        if self._state()[0] != self._level:
-            self.publish_diagnostics()
+        return msg.header.stamp
 
     def on_watchdog(self) -> None:
         """Publish a zero twist while no range has arrived for ``range_timeout``."""

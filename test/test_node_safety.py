@@ -2,11 +2,13 @@
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from node_support import ros_context  # noqa: F401 (fixture ros)
 import numpy as np
+import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 
@@ -67,15 +69,16 @@ def test_watchdog_stops_and_z_restarts_on_resume(ros):
 
 def test_range_at_a_barrier_stops_until_inside(ros):
     ctrl, peer = connect(ros)
-    peer.send(0.9, sec=1)
-    peer.send(0.5, sec=2)  # at r_i
-    assert ros.spin_until(lambda: len(peer.twists) == 2)
+    # one at a time: ranges that wait together give one command, from the newest
+    for k, r in enumerate([0.9, 0.5], start=1):  # 0.5: at r_i
+        peer.send(r, sec=k)
+        assert ros.spin_until(lambda: len(peer.twists) == k)
     assert peer.twists[1] == (0.0, 0.0) and ctrl.last.stopped
     assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'barrier' in m
                                       for lv, m in peer.levels))
-    peer.send(1.5, sec=3)  # beyond r_o: still stopped
-    peer.send(0.9, sec=4)  # inside: moving again, z re-initialised
-    assert ros.spin_until(lambda: len(peer.twists) == 4)
+    for k, r in [(3, 1.5), (4, 0.9)]:  # beyond r_o: still stopped; inside: moving, new z
+        peer.send(r, sec=k)
+        assert ros.spin_until(lambda: len(peer.twists) == k)
     assert peer.twists[2] == (0.0, 0.0)
     assert peer.twists[3][0] > 0.0 and not ctrl.last.stopped
     assert ctrl.core.z == ctrl.core.initial_z(ctrl.last.range)
@@ -111,6 +114,32 @@ def test_fuzz_ten_thousand_hostile_ranges(ros):
     # still alive: a valid range with a newer stamp than any before gets a finite command
     peer.send(0.9, sec=2 ** 31 - 1)
     assert ros.spin_until(lambda: ctrl.last is not None and ctrl.last.stamp >= 2 ** 31 - 1)
-    ros.spin_until(lambda: len(peer.twists) >= ctrl.accepted, 5.0)
-    assert len(peer.twists) >= ctrl.accepted * 0.9
+    # ranges that waited together give one command, from the newest accepted (on_range)
+    assert ros.spin_until(lambda: len(peer.twists) >= 90, 5.0)
     assert all(math.isfinite(v) and math.isfinite(w) for v, w in peer.twists)
+
+
+def test_ranges_left_waiting_are_taken_with_the_next_one(ros):
+    """A missed executor notification must not leave the controller one range behind."""
+    from circumnav_ros.controller import SENSOR_QOS
+    ctrl, peer = connect(ros)
+    ros.executor.remove_node(ctrl)  # its notifications go unhandled from here on
+    probe = ros.add(Node, node_name='probe')
+    heard = []
+    probe.create_subscription(Range, 'range', heard.append, SENSOR_QOS)
+    assert ros.spin_until(lambda: peer.pub.get_subscription_count() >= 2)
+    for k in range(1, 4):
+        peer.send(0.9 + 0.01 * k, sec=k)
+    assert ros.spin_until(lambda: len(heard) == 3)  # delivered (to the controller as well)
+    first = None
+    deadline = time.monotonic() + 10.0
+    while first is None and time.monotonic() < deadline:
+        with ctrl.range_sub.handle:
+            first = ctrl.range_sub.handle.take_message(Range, False)
+    assert first is not None
+    before = len(peer.twists)
+    ctrl.on_range(first[0])  # as the executor would for the one notification it saw
+    assert ctrl.accepted == 3 and ctrl.last.stamp == 3.0
+    assert ctrl.last.range == pytest.approx(0.93, abs=1e-6)
+    assert ros.spin_until(lambda: len(peer.twists) == before + 1)  # one command, the newest
+    assert peer.twists[-1] == pytest.approx((ctrl.last.linear, ctrl.last.angular))

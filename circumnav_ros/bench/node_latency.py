@@ -40,8 +40,15 @@ def echo_main() -> None:
 
 
 def _measure(target: list[str], reply_topic: str, reply_type: Any, seconds: float,
-             env: dict[str, str], domain: int) -> tuple[float, float, float]:
-    """Send Range at RATE_HZ to a node process; return (lost %, p50 ms, p99 ms)."""
+             env: dict[str, str], domain: int) -> tuple[float, float, float, float]:
+    """
+    Send Range at RATE_HZ to a node process; return (lost %, unanswered %, p50, p99 ms).
+
+    Unanswered: ranges without a reply of their own. Lost: ranges the node never handled,
+    from the ``accepted`` count of its /diagnostics when it has one (the controller answers
+    ranges that waited together with one command, from the newest), else the unanswered.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
     import numpy as np
     import rclpy
     from rclpy.context import Context
@@ -67,6 +74,15 @@ def _measure(target: list[str], reply_topic: str, reply_type: Any, seconds: floa
             sent = stamp.sec * 1_000_000_000 + stamp.nanosec
             latencies.append((clock.now().nanoseconds - sent) * 1e-6)
 
+    accepted = [-1]
+
+    def on_diagnostics(msg: Any) -> None:
+        for status in msg.status:
+            for kv in status.values:
+                if kv.key == 'accepted':
+                    accepted[0] = int(kv.value)
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 100)
     pub = node.create_publisher(Range, 'range', QoSProfile(
         depth=100, reliability=ReliabilityPolicy.RELIABLE))
     node.create_subscription(reply_type, reply_topic, on_reply, 1000)
@@ -89,17 +105,24 @@ def _measure(target: list[str], reply_topic: str, reply_type: Any, seconds: floa
         spin_until(time.perf_counter() + 0.5)
         period = 1.0 / RATE_HZ
         n = int(seconds * RATE_HZ)
+        warm = int(0.5 * RATE_HZ)
         for phase in (False, True):  # 0.5 s warm-up, then the measured run
             counting[0] = phase
-            count = n if phase else int(0.5 * RATE_HZ)
+            count = n if phase else warm
             t0 = time.perf_counter()
             for k in range(count):
                 spin_until(t0 + k * period)
                 send()
             spin_until(time.perf_counter() + 1.0)
+        end = time.perf_counter() + 3.0  # diagnostics come once a second
+        accepted[0] = -1
+        while accepted[0] < 0 and time.perf_counter() < end:
+            spin_until(time.perf_counter() + 0.05)
         lat = np.array(latencies)
-        lost = 100.0 * (1.0 - min(len(lat), n) / n)
-        return lost, float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
+        unanswered = 100.0 * (1.0 - min(len(lat), n) / n)
+        lost = unanswered if accepted[0] < 0 else \
+            100.0 * (1.0 - min(accepted[0], warm + n) / (warm + n))
+        return lost, unanswered, float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -126,9 +149,11 @@ def rows(quick: bool) -> list[Row]:
     return [
         Row('controller node: Range lost at 1 kHz', ctrl[0], '%', echo[0], base, '0 %',
             ctrl[0] == 0.0),
-        Row('controller node: range->cmd_vel p50', ctrl[1], 'ms', echo[1], base, '-', True),
-        Row('controller node: range->cmd_vel p99', ctrl[2], 'ms', echo[2], base, '<= 1 ms',
-            ctrl[2] <= 1.0),
+        Row('controller node: ranges answered together with a newer one', ctrl[1], '%',
+            echo[1], base, '-', True),
+        Row('controller node: range->cmd_vel p50', ctrl[2], 'ms', echo[2], base, '-', True),
+        Row('controller node: range->cmd_vel p99', ctrl[3], 'ms', echo[3], base, '<= 1 ms',
+            ctrl[3] <= 1.0),
     ]
 
 
