@@ -64,32 +64,26 @@ def _arc(x, y, c, s, v, w, dt):
     """
     Integrate exact unicycle arcs (as ``kinematics.arc_step``) for arrays.
 
-    The heading is carried as (c, s) = (cos, sin) of yaw, rotated by each step.
+    The heading is carried as (c, s) = (cos, sin) of yaw, rotated by each step; the arc is
+    x += (v / w) (sin(yaw + w dt) - sin(yaw)), y -= (v / w) (cos(yaw + w dt) - cos(yaw)),
+    with the series of ``arc_step`` when some |w dt| < 1e-6.
     """
     dth = w * dt
     sin_d = np.sin(dth)
     size = np.abs(dth)
-    if size.max() <= 1.5:
-        # cos from sin (one transcendental fewer, the costliest part of a step), and
-        # 1 - cos = sin^2 / (1 + cos) without cancellation
-        sin2 = sin_d * sin_d
-        cos_d = np.sqrt(1.0 - sin2)
-        vers = sin2 / (1.0 + cos_d)
-    else:
-        cos_d = np.cos(dth)
-        vers = 1.0 - cos_d
+    # cos from sin: one transcendental fewer, the costliest part of a step
+    cos_d = np.sqrt(1.0 - sin_d * sin_d) if size.max() <= 1.5 else np.cos(dth)
+    c_new, s_new = c * cos_d - s * sin_d, s * cos_d + c * sin_d
     if size.min() < 1e-6:
         small = size < 1e-6
         safe = np.where(small, 1.0, dth)
         sinc = np.where(small, 1.0 - dth * dth / 6.0, sin_d / safe)
-        cosc = np.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), vers / safe)
-    else:
-        sinc = sin_d / dth
-        cosc = vers / dth
-    dist = v * dt
-    x = x + dist * (sinc * c - cosc * s)
-    y = y + dist * (sinc * s + cosc * c)
-    return x, y, c * cos_d - s * sin_d, s * cos_d + c * sin_d
+        cosc = np.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - cos_d) / safe)
+        dist = v * dt
+        return (x + dist * (sinc * c - cosc * s), y + dist * (sinc * s + cosc * c),
+                c_new, s_new)
+    radius = v / w
+    return x + radius * (s_new - s), y - radius * (c_new - c), c_new, s_new
 
 
 def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
