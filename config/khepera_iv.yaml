@@ -23,7 +23,7 @@ controller:
     step_guard: 0.3
     range_timeout: 0.5
     damping_boost: 120.0
-    damping_boost_limit: 500.0
+    damping_boost_limit: 3000.0
     damping_boost_filter: 0.5
 sim_robot:
   ros__parameters:

@@ -40,7 +40,8 @@ def test_batch_agrees_with_the_scalar_loop_run_by_run(mode):
         assert batch.outer_margin[i] == pytest.approx(1.4 - s['max_range'], abs=tol)
         if s['barrier_held']:
             assert batch.final_range[i] == pytest.approx(s['final_range'], abs=tol)
-            assert batch.max_wheel_speed[i] == pytest.approx(s['max_wheel_speed'], rel=1e-9)
+            # the arcs differ in rounding (1e-12 m a step): a guard-limited peak by 1e-8
+            assert batch.max_wheel_speed[i] == pytest.approx(s['max_wheel_speed'], rel=1e-6)
         assert batch.converged[i] == s['converged']
 
 

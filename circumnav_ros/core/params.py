@@ -69,7 +69,7 @@ class ControllerParams:
                                  '/ k1) e^2 / (delta^2 - e^2) on Omega\'s argument, which '
                                  'raises damping near the barriers (0: the paper\'s law)', '',
                                  0.0, 1.0e6)
-    damping_boost_limit: float = _spec(500.0, 'upper limit of lambda (>= 1)', '', 1.0, 1.0e9)
+    damping_boost_limit: float = _spec(3000.0, 'upper limit of lambda (>= 1)', '', 1.0, 1.0e9)
     damping_boost_filter: float = _spec(0.5, 'time constant of the low-passed range that '
                                         'lambda is computed from (0: the raw range)', 's',
                                         0.0, 60.0)
