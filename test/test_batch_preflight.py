@@ -45,6 +45,25 @@ def test_batch_agrees_with_the_scalar_loop_run_by_run(mode):
         assert batch.converged[i] == s['converged']
 
 
+@pytest.mark.parametrize('saturation', ['scale', 'none'])
+def test_batch_agrees_with_the_scalar_loop_on_an_unbounded_turn_rate(saturation):
+    """Omega(s) = s^99 overflows: the controller turns in place (scale) or stops (none)."""
+    params = ControllerParams(design_function='power', design_power=99, z_init='value',
+                              initial_z=-1000.0, saturation=saturation)
+    starts = grid_starts(0.7, 1.1, 2, 3)
+    sensing = Scenario(range_rate_hz=100.0, duration=0.5)
+    batch = simulate_batch(params, starts, sensing)
+    for i in range(len(starts.x)):
+        traj = simulate(params, replace(sensing, initial_x=float(starts.x[i]), initial_y=0.0,
+                                        initial_yaw=float(starts.yaw[i]),
+                                        seed=int(starts.seed[i])))
+        assert np.isinf(traj.angular).sum() == 0
+        s = summarize(traj, params)
+        assert batch.max_abs_omega[i] == pytest.approx(s['max_abs_omega'], rel=1e-9)
+        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-9)
+    assert batch.max_abs_omega.max() == (2.0 if saturation == 'scale' else 0.0)
+
+
 def test_paper_mode_matches_design_table():
     """DESIGN.md section 2: the law as written at 100 Hz keeps about 70 % of starts inside."""
     base = ControllerParams(**PAPER_GAINS)

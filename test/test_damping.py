@@ -9,7 +9,7 @@ import pytest
 from circumnav_ros.core import damping
 from circumnav_ros.core.batch import grid_starts, simulate_batch
 from circumnav_ros.core.closed_loop import Scenario, simulate
-from circumnav_ros.core.controller import E_R_CLAMP, RangeController
+from circumnav_ros.core.controller import RangeController
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.law import turn_rate
 from circumnav_ros.core.lyapunov import transformed_errors, v2
@@ -23,11 +23,11 @@ def test_gain_by_hand():
     da = 0.75 - 0.5 - 0.005
     e = 0.6 - 0.75
     expected = 1.0 + 120.0 * 4.0 * 1.0 / 3.0 * e * e / (da * da - e * e)
-    assert damping.gain(0.6, p, E_R_CLAMP) == pytest.approx(expected, rel=1e-12)
-    assert damping.gain(0.75, p, E_R_CLAMP) == 1.0
+    assert damping.gain(0.6, p) == pytest.approx(expected, rel=1e-12)
+    assert damping.gain(0.75, p) == 1.0
     # the boost scales with kappa k2 / k1: the paper's gains give 0.25 / (4 / 3) of it
     q = ControllerParams(**PAPER_GAINS)
-    assert damping.gain(0.6, q, E_R_CLAMP) - 1.0 == pytest.approx(
+    assert damping.gain(0.6, q) - 1.0 == pytest.approx(
         (expected - 1.0) * (7.0 * 0.5 / 14.0) / (4.0 / 3.0), rel=1e-12)
 
 
@@ -36,12 +36,12 @@ def test_gain_grows_towards_each_barrier_up_to_the_limit():
     inner = np.linspace(0.75, 0.5, 200)
     outer = np.linspace(0.75, 1.4, 200)
     for ranges in (inner, outer):
-        lam = np.array([damping.gain(r, p, E_R_CLAMP) for r in ranges])
+        lam = np.array([damping.gain(r, p) for r in ranges])
         assert lam[0] == 1.0 and np.all(np.diff(lam) >= 0.0)
         assert lam[-1] == p.damping_boost_limit
-        np.testing.assert_allclose(damping.array_gain(ranges, p, E_R_CLAMP), lam, rtol=1e-12)
+        np.testing.assert_allclose(damping.array_gain(ranges, p), lam, rtol=1e-12)
     beyond = np.array([0.3, 0.501, 1.396, 2.0])
-    assert np.all(damping.array_gain(beyond, p, E_R_CLAMP) == p.damping_boost_limit)
+    assert np.all(damping.array_gain(beyond, p) == p.damping_boost_limit)
 
 
 def test_boost_zero_is_the_paper_law():
@@ -53,7 +53,7 @@ def test_boost_zero_is_the_paper_law():
     expected = turn_rate(0.61, cmd.beta, p.linear_speed, p.desired_radius, p.k1, p.k2,
                          lambda s: s, p.delta_a, p.delta_b)
     assert cmd.angular_nominal == pytest.approx(expected, rel=1e-12)
-    assert damping.array_gain(np.array([0.55, 1.3]), p, E_R_CLAMP).tolist() == [1.0, 1.0]
+    assert damping.array_gain(np.array([0.55, 1.3]), p).tolist() == [1.0, 1.0]
 
 
 @pytest.mark.parametrize('name', DESIGN_FUNCTIONS)
@@ -77,10 +77,10 @@ def test_controller_applies_the_ratchet_and_the_filter():
                          damping_boost_filter=0.1)
     c = RangeController(p)
     first = c.update(0.0, 0.62)
-    assert first.boost == pytest.approx(damping.gain(0.62, p, E_R_CLAMP))
+    assert first.boost == pytest.approx(damping.gain(0.62, p))
     cmd = c.update(0.01, 0.60)  # closer to the inner barrier: lambda rises
     r_f = 0.62 + (1.0 - math.exp(-0.01 / 0.1)) * (0.60 - 0.62)
-    lam = damping.gain(r_f, p, E_R_CLAMP)
+    lam = damping.gain(r_f, p)
     decay = math.exp(-p.kappa * 0.01)
     z = decay * first.z + (1.0 - decay) * 0.5 * 0.62 ** 2 / p.kappa
     beta = (0.5 * 0.60 ** 2 - p.kappa * z) * first.boost / lam

@@ -12,7 +12,6 @@ from circumnav_ros.core import damping
 from circumnav_ros.core.barrier import clamped
 from circumnav_ros.core.batch import grid_starts, simulate_batch
 from circumnav_ros.core.closed_loop import Scenario
-from circumnav_ros.core.controller import E_R_CLAMP
 from circumnav_ros.core.params import ControllerParams
 
 
@@ -52,9 +51,9 @@ def _guarded_rhs(params: ControllerParams):
     def rhs(_t, s):
         x, y, th, z, r_f = s
         r = math.hypot(x, y)
-        e, delta = clamped(r - d, da, db, E_R_CLAMP)
+        e, delta = clamped(r - d, da, db)
         u = 0.5 * r * r - kappa * z
-        ef, df = clamped(r_f - d, da, db, E_R_CLAMP)
+        ef, df = clamped(r_f - d, da, db)
         gap = df * df - ef * ef
         lam = 1.0 + b * ef * ef / gap
         rf_dot = (r - r_f) / tau

@@ -17,7 +17,8 @@ import numpy as np
 from circumnav_ros.core.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
                                             noise_streams, Scenario)
 from circumnav_ros.core import damping
-from circumnav_ros.core.controller import E_R_CLAMP, GAP_FLOOR
+from circumnav_ros.core.barrier import array_clamped
+from circumnav_ros.core.controller import GAP_FLOOR
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 
@@ -182,6 +183,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     half_l = 0.5 * p.wheel_base
     rate_law = p.law == 'range_rate'
     hw_half = 0.5 * s.wheel_base
+    spin = p.max_wheel_speed / half_l  # turning in place at the wheel limit
+    if p.max_turn_rate > 0.0:
+        spin = min(spin, p.max_turn_rate)
     vk1, vk2, vd = v * p.k1, v * p.k2, v / d
     timeout = p.range_timeout
     boost = not rate_law and damping.boost_scale(p) > 0.0
@@ -250,27 +254,25 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     else:
                         weight = 1.0 if tau <= 0.0 else -np.expm1(-dtk / tau)
                         r_f_new = np.where(fresh, meas, r_f + weight * (meas - r_f))
-                    lam = damping.array_gain(r_f_new, p, E_R_CLAMP)
+                    lam = damping.array_gain(r_f_new, p)
                     up = lam > last_lam
                     if fresh is not None:
                         up &= ~fresh
                     if up.any():
                         sig = np.where(up, sig * (last_lam / lam), sig)
                         z_new = np.where(up, (yv - sig) / kappa, z_new)
-            e_r = meas - d
-            pos = e_r > 0.0
-            e = np.minimum(np.maximum(e_r, -da * E_R_CLAMP), db * E_R_CLAMP)
+            e, delta_sq = array_clamped(meas - d, da, db)
             w_nom = vk1 * omega_fn(lam * sig if boost else sig)
             w_nom += vd
-            w_nom += vk2 * (e / meas) / (np.where(pos, db * db, da * da) - e * e)
+            w_nom += vk2 * (e / meas) / (delta_sq - e * e)
             finite = bool(np.isfinite(w_nom).all())
             if not finite:
                 w_nom[np.isnan(w_nom)] = np.inf
             lin = np.full(m, v)
             ang = w_nom
             factor = ones
-            if p.saturation == 'scale' and finite:
-                # the factors of the scalar controller in one: min(1, wheel, turn cap, guard)
+            if p.saturation == 'scale':
+                # the scalar controller's factors in one: min(1, wheel, turn cap, guard)
                 abs_ang = np.abs(ang)
                 factor = p.max_wheel_speed / (abs(v) + half_l * abs_ang)
                 if p.max_turn_rate > 0.0:
@@ -282,27 +284,12 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     np.minimum(factor, gap * (p.step_guard / abs(v)) / period, out=factor)
                 np.minimum(factor, 1.0, out=factor)
                 lin, ang = v * factor, ang * factor
-            elif p.saturation == 'scale':
-                abs_ang = np.abs(ang)
-                f = np.minimum(1.0, p.max_wheel_speed / (abs(v) + half_l * abs_ang))
-                inf = np.isinf(ang)
-                if inf.any():
-                    f[inf] = 0.0
-                    ang = np.where(inf, np.sign(ang) * p.max_wheel_speed / half_l, ang * f)
-                else:
-                    ang = ang * f
-                lin = v * f
-                factor = f
-                extra = ones
-                if p.max_turn_rate > 0.0:
-                    extra = np.minimum(1.0, p.max_turn_rate / (abs_ang * f))
-                if p.step_guard > 0.0:
-                    period = dt if steady else np.where(started & (dtk <= timeout), dtk,
-                                                        timeout)
-                    gap = np.maximum(np.minimum(meas - lo_b, hi_b - meas), GAP_FLOOR)
-                    room = p.step_guard * gap / period
-                    extra = np.minimum(extra, room / np.abs(lin))
-                lin, ang, factor = lin * extra, ang * extra, factor * extra
+                if not finite:
+                    # an unbounded turn rate (NaN is +inf here, as in the controller): turn in
+                    # place at the wheel limit or the turn cap, factor 0 (kinematics.saturate)
+                    inf = np.isinf(w_nom)
+                    lin = np.where(inf, 0.0, lin)
+                    ang = np.where(inf, np.copysign(spin, w_nom), ang)
             elif p.saturation == 'clip':
                 limit = max(p.max_wheel_speed - abs(v), 0.0) / half_l
                 ang = np.clip(ang, -limit, limit)

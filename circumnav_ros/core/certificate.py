@@ -11,8 +11,6 @@ from typing import NamedTuple
 
 from circumnav_ros.core import damping
 from circumnav_ros.core.barrier import potential
-from circumnav_ros.core.controller import E_R_CLAMP
-from circumnav_ros.core.damping import storage
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 
@@ -77,7 +75,7 @@ def initial_v(ebar_sq: float, r0: float, beta0: float, p: ControllerParams) -> f
     v = 0.5 * ebar_sq + d * p.k2 * potential(r0 - d, p.delta_a, p.delta_b)
     if p.law == 'range_only':
         integral = design_function(p.design_function, p.design_power).integral
-        v += d * p.k1 * storage(beta0, damping.gain(r0, p, E_R_CLAMP), integral)
+        v += d * p.k1 * damping.storage(beta0, damping.gain(r0, p), integral)
     return v
 
 

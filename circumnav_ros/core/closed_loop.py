@@ -115,7 +115,7 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
         t = k * dt
         ex, ey = x - tx, y - ty
         r = math.hypot(ex, ey)
-        meas = r + noise[k]
+        meas = r + float(noise[k])  # a Python float, as from a ROS message
         cmd = None
         if not dropped[k]:
             rdot = params.linear_speed * (ex * math.cos(yaw) + ey * math.sin(yaw)) / r

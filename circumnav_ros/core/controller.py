@@ -20,8 +20,6 @@ from circumnav_ros.core.params import ControllerParams
 REASONS = ('nan', 'too_close', 'no_return', 'negative', 'out_of_limits', 'stale_stamp',
            'bad_stamp', 'no_range_rate')
 
-# e_r is clamped this close to a law barrier that lies inside the annulus (barrier_margin > 0)
-E_R_CLAMP = 1.0 - 1e-6
 # step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
 GAP_FLOOR = 1e-4
 
@@ -172,7 +170,7 @@ class RangeController:
                 else:
                     r_f = self._r_f + damping.filter_weight(dt, p.damping_boost_filter) * (
                         r - self._r_f)
-                lam = damping.gain(r_f, p, E_R_CLAMP)
+                lam = damping.gain(r_f, p)
                 if not fresh and lam > self._lam:
                     b = damping.ratchet(b, self._lam, lam)
                     z = (y - b) / kappa
@@ -180,7 +178,7 @@ class RangeController:
                 self._lam = lam
             s = lam * b
         # eq. (eta) with e_r clamped inside the law's barriers when they lie inside the annulus
-        e, delta = clamped(e_r, self._da, self._db, E_R_CLAMP)
+        e, delta = clamped(e_r, self._da, self._db)
         v = self._v
         omega_nom = (v / d + v * p.k1 * self.omega_fn(s)
                      + v * p.k2 * (e / r) / (delta * delta - e * e))

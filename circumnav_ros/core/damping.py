@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from circumnav_ros.core.barrier import clamped
+from circumnav_ros.core.barrier import array_clamped, clamped
 from circumnav_ros.core.params import ControllerParams
 
 
@@ -34,32 +34,28 @@ def boost_scale(p: ControllerParams) -> float:
     return p.damping_boost * p.kappa * p.k2 / p.k1
 
 
-def gain(r_f: float, p: ControllerParams, clamp: float) -> float:
+def gain(r_f: float, p: ControllerParams) -> float:
     """
     Return lambda(r_f) for the filtered range ``r_f`` (m).
 
-    e = r_f - d is clamped to ``clamp`` times the law's barrier width (the controller's
-    E_R_CLAMP), so lambda reaches ``damping_boost_limit`` at and beyond a barrier.
+    e = r_f - d is clamped inside the law's barriers (``barrier.clamped``), so lambda reaches
+    ``damping_boost_limit`` at and beyond a barrier.
     """
     b = boost_scale(p)
     if b == 0.0:
         return 1.0
-    e, delta = clamped(r_f - p.desired_radius, p.delta_a, p.delta_b, clamp)
+    e, delta = clamped(r_f - p.desired_radius, p.delta_a, p.delta_b)
     return min(p.damping_boost_limit, 1.0 + b * e * e / (delta * delta - e * e))
 
 
-def array_gain(r_f: np.ndarray, p: ControllerParams, clamp: float) -> np.ndarray:
+def array_gain(r_f: np.ndarray, p: ControllerParams) -> np.ndarray:
     """Return ``gain`` for an array of filtered ranges."""
     b = boost_scale(p)
     if b == 0.0:
         return np.ones_like(r_f)
-    e = r_f - p.desired_radius
-    pos = e > 0.0
-    da, db = p.delta_a, p.delta_b
-    e = np.minimum(np.maximum(e, -da * clamp), db * clamp)
+    e, delta_sq = array_clamped(r_f - p.desired_radius, p.delta_a, p.delta_b)
     e2 = e * e
-    return np.minimum(p.damping_boost_limit,
-                      1.0 + b * e2 / (np.where(pos, db * db, da * da) - e2))
+    return np.minimum(p.damping_boost_limit, 1.0 + b * e2 / (delta_sq - e2))
 
 
 def filter_weight(dt: float, tau: float) -> float:
