@@ -93,6 +93,28 @@ def test_controller_applies_the_ratchet_and_the_filter():
     assert back.z == pytest.approx(decay_z, rel=1e-12)
 
 
+def test_filter_zero_takes_the_raw_range():
+    p = ControllerParams(damping_boost_filter=0.0)
+    c = RangeController(p)
+    c.update(0.0, 0.9)
+    cmd = c.update(0.01, 0.6)
+    assert cmd.boost == damping.gain(0.6, p)
+
+
+def test_certificate_v0_is_the_boosted_v2():
+    """With z(0) given (beta(0) != 0), V(0) holds (d k1 / lambda0) I(lambda0 beta0)."""
+    from circumnav_ros.core.certificate import initial_v
+    p = ControllerParams(z_init='value', initial_z=0.05, design_function='tanh')
+    r0, yaw = 0.6, 1.0
+    ebx, eby = transformed_errors(r0, 0.0, yaw, 0.0, 0.0, p.desired_radius)
+    beta0 = 0.5 * r0 * r0 - p.kappa * p.initial_z
+    lam0 = damping.gain(r0, p)
+    assert lam0 > 10.0
+    expected = v2(ebx, eby, r0, beta0, p, lam0)
+    assert initial_v(ebx * ebx + eby * eby, r0, beta0, p) == pytest.approx(expected, rel=1e-12)
+    assert expected < v2(ebx, eby, r0, beta0, p, lam0 * 2.0)  # the storage grows with lambda
+
+
 def _v2_along(p, traj):
     out = []
     for k in range(len(traj.t)):
