@@ -212,7 +212,9 @@ class Controller(Node):
                 break
             if waiting is None:
                 break
-            stamp = self.handle_range(waiting[0]) or stamp
+            newer = self.handle_range(waiting[0])
+            if newer is not None:
+                stamp = newer
         if stamp is not None:
             last = self.last
             self.publish_command(last.linear, last.angular, last.wheel_left, last.wheel_right,

@@ -159,15 +159,17 @@ def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, 
         rate = args.rate or config.load(params_file)[1].range_rate_hz
         expected = int(round(args.duration * rate)) + 1  # lockstep: one range per step
 
-        grace: list[float] = []
+        grace_end = math.inf
 
         def done() -> bool:
             # /clock can arrive ahead of the last ranges: wait for those too (at most 2 s)
-            if recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration and not grace:
-                grace.append(time.monotonic() + 2.0)
-            ended = bool(grace) and (recorder.counts['range'] >= expected
-                                     or time.monotonic() > grace[0])
-            return (ended or time.monotonic() > deadline
+            nonlocal grace_end
+            now = time.monotonic()
+            if math.isinf(grace_end) and \
+                    recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration:
+                grace_end = now + 2.0
+            ended = recorder.counts['range'] >= expected and math.isfinite(grace_end)
+            return (ended or now > grace_end or now > deadline
                     or any(p.poll() is not None for p in procs))
         spin_nodes([recorder], until=done, timeout_sec=0.05)
         early = [f'{p.args[2]} exited with {p.returncode}' for p in procs if p.poll() is not None]
