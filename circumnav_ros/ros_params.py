@@ -1,88 +1,111 @@
 """
-ROS parameters from the core's definitions: descriptors, declaration, validated retuning.
+ROS parameters from the parameter groups: descriptors, declaration, validated retuning.
 
-The only place where ``core.params`` meets rclpy: every controller parameter is declared with
-a ParameterDescriptor (description, unit, range or choices) built from ``describe()``, and a
-set of changed rclpy Parameters becomes either a validated ``ControllerParams`` or a reason.
+The only place where ``core.params`` meets rclpy. Every parameter of a group is declared
+with a ParameterDescriptor (description, unit, range or choices) built from its ``Spec``;
+float parameters are declared with dynamic typing so that an integer (``k1: 3`` in a
+params file, ``-p k1:=3``) is accepted as rclpy would not, and the group's own rules (the
+same ranges as the descriptors) decide, offline and on the node alike. A set of changed
+rclpy Parameters becomes either a validated group or the reason it was refused.
 """
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, TypeVar
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from circumnav_ros.core.params import ControllerParams, describe, from_mapping, names
+from circumnav_ros.core.params import build, Spec, specs
+
+T = TypeVar('T')
+RUN_TIME_FIXED = ('use_sim_time',)  # refused after start-up: the clock cannot change under us
 
 
-def descriptor(name: str, spec: Mapping[str, Any], read_only: bool = False
-               ) -> ParameterDescriptor:
-    """
-    Build the descriptor of one parameter from its spec.
-
-    Parameters
-    ----------
-    name : str
-        Parameter name.
-    spec : mapping
-        Keys ``description``, ``unit``, ``type`` (float, int, str or bool) and optionally
-        ``low``, ``high`` (the range) and ``choices`` (allowed strings).
-    read_only : bool
-        Settable only at start-up (params file, ``-p``).
-
-    """
-    unit = spec.get('unit', '')
-    text = spec['description'] + (f' [{unit}]' if unit else '')
-    desc = ParameterDescriptor(name=name, description=text, read_only=read_only)
-    low, high = spec.get('low'), spec.get('high')
-    kind = spec['type']
-    if low is not None and high is not None:
-        if kind is float:
+def descriptor(spec: Spec, read_only: bool = False) -> ParameterDescriptor:
+    """Build the descriptor of one parameter from its spec (``read_only``: start-up only)."""
+    text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
+    desc = ParameterDescriptor(name=spec.name, description=text, read_only=read_only)
+    if spec.low is not None and spec.high is not None:
+        if spec.type is float:
             desc.floating_point_range = [FloatingPointRange(
-                from_value=float(low), to_value=float(high), step=0.0)]
-        elif kind is int:
-            desc.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
-    choices = spec.get('choices') or ()
-    if choices:
-        desc.additional_constraints = 'one of: ' + ', '.join(choices)
+                from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+            desc.dynamic_typing = True  # integers too; the group's rules check the type
+        elif spec.type is int:
+            desc.integer_range = [IntegerRange(from_value=int(spec.low),
+                                               to_value=int(spec.high), step=1)]
+    elif spec.type is float:
+        desc.dynamic_typing = True
+    if spec.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    if spec.min_abs:
+        desc.additional_constraints = (f'0 (off) or at least {spec.min_abs:g}' if spec.off
+                                       else f'non-zero, at least {spec.min_abs:g} in '
+                                       'magnitude')
     return desc
 
 
-def declare(node: Node, specs: Mapping[str, Mapping[str, Any]],
-            read_only: Iterable[str] = ()) -> dict[str, Any]:
-    """Declare every parameter of ``specs`` (name -> spec with ``default``); return the values."""
-    fixed = set(read_only)
-    out: dict[str, Any] = {}
-    for name, spec in specs.items():
-        param = node.declare_parameter(name, spec['default'],
-                                       descriptor(name, spec, name in fixed))
-        out[name] = param.value
-    return out
-
-
-def declare_controller(node: Node) -> ControllerParams:
-    """Declare the core's parameters on ``node`` and return them validated (ValueError if not)."""
-    return from_mapping(declare(node, describe()))
-
-
-def retuned(parameters: Iterable[Parameter], base: ControllerParams
-            ) -> tuple[ControllerParams | None, str]:
+def declare(node: Node, group: type[T], read_only: bool = False) -> T:
     """
-    Validate a set of changes as a whole.
+    Declare every ROS parameter of ``group`` on ``node``; return them validated.
+
+    Raises ValueError (one line per broken rule) when the values a params file or ``-p``
+    gave do not make a valid set. Integer values of float parameters are stored back as
+    doubles where the parameter can be set.
+    """
+    declared = [s for s in specs(group).values() if s.ros]
+    values: dict[str, Any] = {}
+    for spec in declared:
+        values[spec.name] = node.declare_parameter(spec.name, spec.default,
+                                                   descriptor(spec, read_only)).value
+    result = build(group, values)
+    if not read_only:
+        doubles = [Parameter(s.name, Parameter.Type.DOUBLE, float(values[s.name]))
+                   for s in declared if s.type is float and isinstance(values[s.name], int)]
+        if doubles:
+            node.set_parameters(doubles)
+    return result
+
+
+def as_doubles(parameters: list[Parameter], names: Iterable[str]) -> list[Parameter]:
+    """Return ``parameters`` with integer values of the float parameters ``names`` as doubles."""
+    floats = set(names)
+    return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            if p.name in floats and p.type_ == Parameter.Type.INTEGER else p
+            for p in parameters]
+
+
+def float_names(group: type) -> list[str]:
+    """Return the names of the float parameters of ``group``."""
+    return [s.name for s in specs(group).values() if s.type is float]
+
+
+def retuned(parameters: Iterable[Parameter], base: T) -> tuple[T | None, str]:
+    """
+    Validate a set of changes to the group ``base`` as a whole.
 
     Returns
     -------
-    params, reason : ControllerParams or None, str
-        The new parameter set ('' as reason), ``base`` itself when no core parameter is in
-        the set, or None and the reason (every broken rule, each naming its parameter).
+    params, reason : group or None, str
+        The new set ('' as reason), ``base`` itself when none of its parameters is in the
+        set, or None and the reason (every broken rule, each naming its parameter).
 
     """
-    known = set(names())
+    known = specs(type(base))
     changes = {p.name: p.value for p in parameters if p.name in known}
     if not changes:
         return base, ''
     try:
-        return base.with_changes(**changes), ''
+        return base.with_changes(**changes), ''  # type: ignore[attr-defined]
     except ValueError as exc:
         return None, str(exc)
+
+
+def refuse_fixed(parameters: Iterable[Parameter]) -> SetParametersResult | None:
+    """Return a refusal when ``parameters`` change one fixed at start-up (use_sim_time)."""
+    fixed = [p.name for p in parameters if p.name in RUN_TIME_FIXED]
+    if fixed:
+        return SetParametersResult(successful=False, reason=(
+            f'{", ".join(fixed)}: fixed at start-up (restart the node to change the clock)'))
+    return None

@@ -9,9 +9,8 @@ own simulated time (``publish_clock``) and step in lockstep with the controller.
 """
 from __future__ import annotations
 
-from dataclasses import fields
 import math
-from typing import Any, Sequence
+from typing import Sequence
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -23,8 +22,9 @@ from sensor_msgs.msg import Range
 from std_msgs.msg import Float64
 
 from circumnav_ros import ros_params
-from circumnav_ros.core.closed_loop import noise_streams, Scenario
-from circumnav_ros.core.kinematics import arc_step, wheel_limit
+from circumnav_ros.core.closed_loop import hardware_command, noise_streams, Scenario
+from circumnav_ros.core.kinematics import arc_step
+from circumnav_ros.node_options import SimRobotOptions
 from circumnav_ros.spin import run
 
 try:  # not a wheel here; present on a real Jazzy install
@@ -33,63 +33,7 @@ try:  # not a wheel here; present on a real Jazzy install
 except ImportError:  # pragma: no cover - depends on the install
     TFMessage = None
 
-_DESCRIPTIONS: dict[str, tuple[str, str, float | None, float | None]] = {
-    'initial_x': ('initial x position', 'm', -1e3, 1e3),
-    'initial_y': ('initial y position', 'm', -1e3, 1e3),
-    'initial_yaw': ('initial heading', 'rad', -10.0, 10.0),
-    'target_x': ('target x position', 'm', -1e3, 1e3),
-    'target_y': ('target y position', 'm', -1e3, 1e3),
-    'range_rate_hz': ('range sample rate (one simulation step per sample)', 'Hz', 0.1, 1e4),
-    'noise_std': ('Gaussian range noise sigma', 'm', 0.0, 10.0),
-    'dropout': ('probability that a range sample is not published', '', 0.0, 0.99),
-    'latency': ('delay before a command takes effect within a step (< 1/range_rate_hz)', 's',
-                0.0, 1.0),
-    'limit_wheels': ('clip each wheel to max_wheel_speed as hardware does', '', None, None),
-    'wheel_base': ('distance between the wheels', 'm', 1e-3, 10.0),
-    'max_wheel_speed': ('wheel speed limit', 'm/s', 1e-3, 100.0),
-    'seed': ('seed of the noise and dropout streams (as core.closed_loop)', '', 0,
-             2 ** 31 - 1),
-}
-NODE_SPECS: dict[str, dict[str, Any]] = {
-    'cmd_timeout': {'default': 1.0, 'type': float, 'unit': 's', 'low': 0.0, 'high': 60.0,
-                    'description': 'stop when no command arrives for this long'},
-    'cmd_vel_stamped': {'default': False, 'type': bool,
-                        'description': 'subscribe geometry_msgs/TwistStamped on cmd_vel'},
-    'publish_clock': {'default': False, 'type': bool,
-                      'description': 'own simulated time: publish /clock (use_sim_time on '
-                                     'the other nodes)'},
-    'lockstep': {'default': False, 'type': bool,
-                 'description': 'step only when the command for the last range arrived'},
-    'lockstep_timeout': {'default': 0.2, 'type': float, 'unit': 's', 'low': 1e-3,
-                         'high': 60.0, 'description': 'lockstep: wall-clock wait for the '
-                         'command before stepping with the held one'},
-    'lockstep_subscribers': {'default': 1, 'type': int, 'low': 1, 'high': 100,
-                             'description': 'lockstep: start once this many subscribers hear '
-                             'range and odom (the controller, plus e.g. a recorder)'},
-    'stop_after': {'default': 0.0, 'type': float, 'unit': 's', 'low': 0.0, 'high': 1.0e6,
-                   'description': 'stop stepping (hold the pose, publish nothing more) once '
-                                  'the simulated time reaches this (0: never)'},
-    'frame_id': {'default': 'base_link', 'type': str,
-                 'description': 'frame_id of the range messages'},
-    'odom_frame': {'default': 'odom', 'type': str, 'description': 'odometry frame'},
-    'base_frame': {'default': 'base_link', 'type': str, 'description': 'robot body frame'},
-}
 START_SETTLE_NS = 300_000_000  # lockstep: wait this long (wall) after the controller connects
-
-
-def parameter_specs() -> dict[str, dict[str, Any]]:
-    """Return name -> spec of every sim_robot parameter (Scenario fields + node-only)."""
-    defaults = Scenario()
-    specs: dict[str, dict[str, Any]] = {}
-    for f in fields(Scenario):
-        if f.name == 'duration':
-            continue
-        text, unit, low, high = _DESCRIPTIONS[f.name]
-        value = getattr(defaults, f.name)
-        specs[f.name] = {'default': value, 'type': type(value), 'description': text,
-                         'unit': unit, 'low': low, 'high': high}
-    specs.update(NODE_SPECS)
-    return specs
 
 
 def seconds_to_time(t: float) -> Time:
@@ -100,22 +44,24 @@ def seconds_to_time(t: float) -> Time:
 class SimRobot(Node):
     """Simulated unicycle robot with a range sensor to a fixed target."""
 
+    NAME = 'sim_robot'
+
     def __init__(self, **kwargs) -> None:
-        super().__init__('sim_robot', **kwargs)
-        specs = parameter_specs()
-        values = ros_params.declare(self, specs, read_only=specs)
-        self.scenario = Scenario(**{k: v for k, v in values.items() if k not in NODE_SPECS})
+        super().__init__(self.NAME, **kwargs)
+        self.scenario = ros_params.declare(self, Scenario, read_only=True)
+        options = ros_params.declare(self, SimRobotOptions, read_only=True)
         s = self.scenario
-        self.cmd_timeout = float(values['cmd_timeout'])
-        self.publish_clock = bool(values['publish_clock'])
-        self.lockstep = bool(values['lockstep'])
-        self.lockstep_timeout = float(values['lockstep_timeout'])
-        self.lockstep_subscribers = int(values['lockstep_subscribers'])
-        stop_after = float(values['stop_after'])
-        self.frame_id = str(values['frame_id'])
-        self.odom_frame = str(values['odom_frame'])
-        self.base_frame = str(values['base_frame'])
-        stamped = bool(values['cmd_vel_stamped'])
+        self.cmd_timeout = options.cmd_timeout
+        self.publish_clock = options.publish_clock
+        self.lockstep = options.lockstep
+        self.lockstep_timeout = options.lockstep_timeout
+        self.lockstep_subscribers = options.lockstep_subscribers
+        stop_after = options.stop_after
+        self.frame_id = options.frame_id
+        self.odom_frame = options.odom_frame
+        self.base_frame = options.base_frame
+        stamped = options.cmd_vel_stamped
+        self.halted = ''
 
         self.dt = 1.0 / s.range_rate_hz
         # the same per-step draws as core.closed_loop.simulate for the same seed
@@ -163,10 +109,7 @@ class SimRobot(Node):
         if not (math.isfinite(v) and math.isfinite(w)):
             self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
             return
-        s = self.scenario
-        if s.limit_wheels:
-            v, w = wheel_limit(v, w, s.wheel_base, s.max_wheel_speed)
-        self.v_cmd, self.w_cmd = v, w
+        self.v_cmd, self.w_cmd = hardware_command(v, w, self.scenario)
         self.commands += 1
         self._last_cmd_t = self.t
         if self.lockstep and self._waiting:
@@ -203,9 +146,15 @@ class SimRobot(Node):
             return
         self.advance()
 
+    def halt(self, reason: str) -> None:
+        """Stop stepping for good (called by ``spin.run`` before the node is destroyed)."""
+        self.halted = reason
+
     def advance(self) -> None:
         """Integrate over one step with the held command, then sense and publish."""
         self._waiting = False
+        if self.halted:
+            return
         if self.stop_steps is not None and self.step_index >= self.stop_steps:
             return  # stop_after reached: hold still, publish nothing
         if self.t - self._last_cmd_t > self.cmd_timeout:
@@ -225,6 +174,8 @@ class SimRobot(Node):
 
     def publish_step(self, redraw: bool = True) -> None:
         """Publish /clock, odom, TF, range rate and (unless dropped) range for this step."""
+        if self.halted or not self.context.ok():
+            return
         stamp = seconds_to_time(self.t).to_msg()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))

@@ -1,16 +1,35 @@
-"""Executor loop shared by the node executables: EventsExecutor driven by ``spin_once``."""
+"""
+Executor loop and ``main`` of the node executables: every way out ends in ``halt``.
+
+A node executable checks its ``--ros-args`` (params files and ``-p``) by the package's own
+rules before rclpy starts, so a bad argument is one ``error:`` line and exit 1. rclpy's own
+signal handlers are not installed: they shut the context down at once, after which the
+node could not publish its final zero twist. Instead SIGINT and SIGTERM ask the loop to
+stop; the loop then calls the node's ``halt(reason)`` while the context is still alive,
+and so does an exception raised in any callback (then the exit status is 1).
+"""
 from __future__ import annotations
 
 import gc
+import signal
+import sys
+import traceback
+from types import FrameType
 from typing import Callable, Sequence
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from circumnav_ros.config import ConfigError, node_arguments, NODES
+
+SPIN_TIMEOUT = 0.1  # s: the longest a stop request waits for the executor
 
 
 def spin_nodes(nodes: Sequence[Node], until: Callable[[], bool] | None = None,
-               timeout_sec: float = 1.0, events: bool = True) -> None:
+               timeout_sec: float = SPIN_TIMEOUT, events: bool = True) -> None:
     """
     Spin ``nodes`` until their context shuts down (or ``until()`` is true).
 
@@ -19,7 +38,7 @@ def spin_nodes(nodes: Sequence[Node], until: Callable[[], bool] | None = None,
     Its events are edge-triggered: under load one can be missed, and that message is then
     taken only with the next one on its topic. ``events=False`` spins the default
     (wait-set) executor instead, which takes whatever is waiting: use it to drain the last
-    messages of a run.
+    messages of a run. An exception raised in a callback propagates.
     """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
@@ -35,24 +54,82 @@ def spin_nodes(nodes: Sequence[Node], until: Callable[[], bool] | None = None,
         executor.shutdown()
 
 
+class StopRequest:
+    """SIGINT and SIGTERM as a request to stop (``reason``), while installed."""
+
+    def __init__(self) -> None:
+        self.reason = ''
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> 'StopRequest':
+        """Install the handlers."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.reason = self.reason or f'{signal.Signals(signum).name} received'
+
+    def __exit__(self, *exc: object) -> None:
+        """Restore the previous handlers."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
+
+    def __bool__(self) -> bool:
+        """Tell whether a stop was requested."""
+        return bool(self.reason)
+
+
+def one_line(exc: BaseException) -> str:
+    """Return the first line of an exception's message."""
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0]
+
+
 def run(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Run one node as an executable (the Jazzy ``main`` pattern); return the exit status."""
-    rclpy.init(args=args)
-    node = None
-    status = 0
+    """
+    Run one node as an executable; return the exit status.
+
+    0 after SIGINT, SIGTERM or an external shutdown; 1 with one ``error:`` line for
+    arguments or parameters that do not validate, and 1 after an exception in a callback
+    (its traceback follows the line: it is a bug). The node's ``halt(reason)``, if it has
+    one, runs before the node is destroyed in every case but the first.
+    """
+    argv = list(sys.argv if args is None else args)
+    name = getattr(node_class, 'NAME', '')
     try:
-        node = node_class()
-        gc.collect()
-        gc.freeze()  # start-up objects out of the collector's way: fewer pauses per message
-        spin_nodes([node])
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        # an invalid parameter set at start-up: say why and exit non-zero
-        print(f'error: {exc}', flush=True)
-        status = 1
-    finally:
-        if node is not None:
+        if name in NODES:
+            node_arguments(name, argv)
+    except ConfigError as exc:
+        print(f'error: {one_line(exc)}', file=sys.stderr, flush=True)
+        return 1
+    status, reason = 0, ''
+    node = None
+    with StopRequest() as stop:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = node_class()
+        except (ValueError, ParameterException) as exc:
+            # an invalid parameter set at start-up: say why and exit non-zero
+            print(f'error: {one_line(exc)}', file=sys.stderr, flush=True)
+            rclpy.try_shutdown()
+            return 1
+        try:
+            gc.collect()
+            gc.freeze()  # start-up objects out of the collector's way: fewer pauses
+            spin_nodes([node], until=lambda: bool(stop))
+            reason = stop.reason or 'context shut down'
+        except (KeyboardInterrupt, ExternalShutdownException):
+            reason = stop.reason or 'interrupted'
+        except Exception as exc:  # noqa: BLE001 - a callback failed: stop the robot first
+            status = 1
+            reason = f'exception in a callback: {type(exc).__name__}: {one_line(exc)}'
+            print(f'error: {reason}', file=sys.stderr, flush=True)
+            traceback.print_exc()
+        finally:
+            halt = getattr(node, 'halt', None)
+            if halt is not None:
+                halt(reason or 'stopped')
             node.destroy_node()
-        rclpy.try_shutdown()
+            rclpy.try_shutdown()
     return status

@@ -29,6 +29,10 @@ class Ros:
         from rclpy.parameter import Parameter
 
         params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        if getattr(node_class, 'NAME', '') == 'controller':
+            # the background preflight check runs synchronously in tests (deterministic)
+            from circumnav_ros.preflight_monitor import InlineRunner
+            kwargs.setdefault('preflight_runner', InlineRunner())
         node = node_class(context=self.context, parameter_overrides=params, **kwargs)
         self.nodes.append(node)
         self.executor.add_node(node)

@@ -47,7 +47,12 @@ def test_batch_agrees_with_the_scalar_loop_run_by_run(mode):
 
 @pytest.mark.parametrize('saturation', ['scale', 'none'])
 def test_batch_agrees_with_the_scalar_loop_on_an_unbounded_turn_rate(saturation):
-    """Omega(s) = s^99 overflows: the controller turns in place (scale) or stops (none)."""
+    """
+    Omega(s) = s^99 overflows: the controller turns in place (scale) or asks the ceiling.
+
+    With ``none`` the command is clipped to kinematics.TURN_RATE_CEILING (never inf) and the
+    hardware's wheel limit turns that into spinning in place at 2 v_max / L.
+    """
     params = ControllerParams(design_function='power', design_power=99, z_init='value',
                               initial_z=-1000.0, saturation=saturation)
     starts = grid_starts(0.7, 1.1, 2, 3)
@@ -61,7 +66,8 @@ def test_batch_agrees_with_the_scalar_loop_on_an_unbounded_turn_rate(saturation)
         s = summarize(traj, params)
         assert batch.max_abs_omega[i] == pytest.approx(s['max_abs_omega'], rel=1e-9)
         assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-9)
-    assert batch.max_abs_omega.max() == (2.0 if saturation == 'scale' else 0.0)
+    spin = 2.0 * sensing.max_wheel_speed / sensing.wheel_base
+    assert batch.max_abs_omega.max() == pytest.approx(2.0 if saturation == 'scale' else spin)
 
 
 def test_paper_mode_matches_design_table():
@@ -147,7 +153,7 @@ def test_preflight_cli_set_overrides_the_file(capsys):
     boosted = json.loads(capsys.readouterr().out)['rows'][0]
     assert plain['worst_margin'] != boosted['worst_margin']  # a different law ran
     assert main(args + ['--set', 'damping_boost=-1']) == 2
-    assert 'damping_boost: must be >= 0' in capsys.readouterr().err
+    assert 'damping_boost: must be in [0, 1e+06]' in capsys.readouterr().err
 
 
 @pytest.mark.parametrize('args, message', [

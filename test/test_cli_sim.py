@@ -41,7 +41,8 @@ def test_sim_overrides_and_failure_status(capsys):
 
 @pytest.mark.parametrize('args, message', [
     (['--config', 'nope.yaml'], 'cannot read'),
-    (['--config', str(CONFIG / 'paper_sim.yaml'), '--set', 'k1=-2.0'], 'k1: must be > 0'),
+    (['--config', str(CONFIG / 'paper_sim.yaml'), '--set', 'k1=-2.0'],
+     'k1: must be in [0.001, 10000]'),
     (['--config', str(CONFIG / 'paper_sim.yaml'), '--set', 'bogus=1'], 'unknown parameter'),
     (['--config', str(CONFIG / 'paper_sim.yaml'), '--rate', '-5'], 'range_rate_hz'),
 ])

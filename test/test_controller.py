@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from circumnav_ros.core.controller import (classify_range, Command, RangeController,
@@ -147,3 +148,73 @@ def test_step_guard_and_turn_cap_bound_every_command(r):
     assert abs(cmd.linear) * 0.01 <= p.step_guard * gap + 1e-15
     assert abs(cmd.angular) <= p.max_turn_rate + 1e-12
     assert cmd.angular / cmd.linear == pytest.approx(cmd.angular_nominal / p.linear_speed)
+
+
+def _edge_value(spec, rng):
+    """Return a value at an edge of ``spec``'s range (or a random one inside)."""
+    if spec.choices:
+        return spec.choices[rng.integers(len(spec.choices))]
+    if spec.type is bool:
+        return bool(rng.integers(2))
+    if spec.type is int:
+        return int(rng.choice([spec.low, spec.high, spec.low + 2 * rng.integers(
+            (spec.high - spec.low) // 2 + 1)]))
+    low, high = spec.low, spec.high
+    edges = [low, high, spec.default, float(rng.uniform(low, high))]
+    if spec.min_abs:
+        edges += [spec.min_abs, -spec.min_abs if low < 0 else spec.min_abs]
+    return float(rng.choice([e for e in edges if low <= e <= high]))
+
+
+def edge_parameter_sets(n: int, seed: int = 0):
+    """Yield ``n`` valid parameter sets drawn at the edges of every parameter's range."""
+    from circumnav_ros.core.params import specs
+    rng = np.random.default_rng(seed)
+    made = 0
+    while made < n:
+        values = {name: _edge_value(s, rng) for name, s in specs(ControllerParams).items()}
+        radii = np.sort(rng.choice([0.001, 0.01, 0.5, 0.75, 1.4, 10.0, 99.0, 100.0], 3,
+                                   replace=False))
+        values.update(safe_radius=float(radii[0]), desired_radius=float(radii[1]),
+                      sensing_radius=float(radii[2]))
+        values['barrier_margin'] = float(rng.choice([0.0, 1e-4, 0.3 * min(
+            radii[1] - radii[0], radii[2] - radii[1])]))
+        if values['z_init'] == 'steady':
+            values['initial_z'] = 0.0
+        try:
+            yield ControllerParams(**values)
+        except ValueError:
+            continue
+        made += 1
+
+
+def test_no_accepted_parameter_set_gives_a_non_finite_or_absurd_command():
+    """Issue 9: parameter sets at the edges of their ranges, every range, every gap."""
+    from circumnav_ros.core.kinematics import TURN_RATE_CEILING
+    rng = np.random.default_rng(1)
+    for p in edge_parameter_sets(300):
+        c = RangeController(p)
+        r_i, r_o = p.safe_radius, p.sensing_radius
+        ranges = [r_i * (1 + 1e-12), r_i + 1e-9, p.desired_radius, r_o * (1 - 1e-12),
+                  r_o - 1e-9, r_i, r_o, 0.0, 1e30, *rng.uniform(r_i, r_o, 20)]
+        t = 0.0
+        for r in ranges:
+            t += float(rng.choice([1e-6, 1e-3, 0.01, 1.0, 2.0 * p.range_timeout]))
+            rate = float(rng.uniform(-1.0, 1.0)) * abs(p.linear_speed)  # law range_rate
+            cmd = c.update(t, float(r), rate)
+            assert isinstance(cmd, Command), (p, r)
+            outputs = (cmd.linear, cmd.angular, cmd.wheel_left, cmd.wheel_right,
+                       cmd.wheel_left / 1e-4, cmd.wheel_right / 1e-4)  # JointState, rad/s
+            assert all(math.isfinite(v) for v in outputs), (p, r, cmd)
+            assert abs(cmd.angular) <= TURN_RATE_CEILING, (p, r, cmd)
+            assert abs(cmd.linear) <= abs(p.linear_speed), (p, r, cmd)
+
+
+def test_the_issues_overflowing_set_gives_a_bounded_command():
+    """The issue's set (saturation none, s^99, k1 1e4, z(0) -297.95) asked 1.8e308 rad/s."""
+    from circumnav_ros.core.kinematics import TURN_RATE_CEILING
+    p = ControllerParams(saturation='none', design_function='power', design_power=99,
+                         damping_boost=0.0, z_init='value', k1=1e4, initial_z=-297.95)
+    cmd = RangeController(p).update(1.0, 0.8)
+    assert abs(cmd.angular) == TURN_RATE_CEILING
+    assert all(math.isfinite(v) and abs(v) < 1e3 for v in (cmd.wheel_left, cmd.wheel_right))

@@ -80,3 +80,18 @@ def test_fixed_target_from_parameters(ros):
     rig.robot.publish(pose(100.0, 4.0, 6.0))
     assert ros.spin_until(lambda: len(rig.ranges) == 1)
     assert rig.ranges[0].range == pytest.approx(5.0)
+
+
+def test_finite_poses_whose_distance_overflows_give_no_range(ros):
+    """Poses at x = 1e308 and -1e308 gave an infinite range although both are finite."""
+    rig = Rig(ros, {'max_target_age': 0.5})
+    rig.target.publish(pose(1.0, -1e308, 0.0))
+    assert ros.spin_until(lambda: rig.mocap.target is not None)
+    rig.robot.publish(pose(1.0, 1e308, 0.0))
+    rig.robot.publish(pose(1.0, 3e38, 0.0))  # finite in float64, inf as Range's float32
+    assert ros.spin_until(lambda: rig.mocap.dropped['bad_pose'] == 2)
+    rig.target.publish(pose(1.0, 0.0, 0.0))
+    assert ros.spin_until(lambda: rig.mocap.target.x == 0.0)
+    rig.robot.publish(pose(1.0, 3.0, 4.0))
+    assert ros.spin_until(lambda: len(rig.ranges) == 1)
+    assert rig.ranges[0].range == pytest.approx(5.0)

@@ -8,9 +8,10 @@ import pytest
 from rclpy.parameter import Parameter
 
 from circumnav_ros import config
-from circumnav_ros.controller import Controller, NODE_SPECS as CONTROLLER_NODE
-from circumnav_ros.core.params import ControllerParams, describe, names
+from circumnav_ros.controller import Controller
+from circumnav_ros.core.params import ControllerParams, describe, names, specs
 from circumnav_ros.mocap_range import MocapRange
+from circumnav_ros.node_options import ControllerOptions, SimRobotOptions
 from circumnav_ros.sim_robot import SimRobot
 from conftest import CONFIG
 
@@ -20,14 +21,8 @@ RULES = [
     ({'desired_radius': 0.4}, 'safe_radius: must be < desired_radius'),
     ({'sensing_radius': 0.7}, 'sensing_radius: must be > desired_radius'),
     ({'desired_radius': 1.5}, 'sensing_radius: must be > desired_radius'),
-    ({'k1': 0.0}, 'k1: must be > 0'),
-    ({'k2': 0.0}, 'k2: must be > 0'),
-    ({'kappa': 0.0}, 'kappa: must be > 0'),
-    ({'safe_radius': 0.0}, 'safe_radius: must be > 0'),
     ({'linear_speed': 0.0}, 'linear_speed: must be non-zero'),
-    ({'wheel_base': 0.0}, 'wheel_base: must be > 0'),
-    ({'max_wheel_speed': 0.0}, 'max_wheel_speed: must be > 0'),
-    ({'range_timeout': 0.0}, 'range_timeout: must be > 0'),
+    ({'linear_speed': 1e-300}, 'linear_speed: must be non-zero'),
     ({'design_power': 2}, 'design_power: must be an odd integer'),
     ({'design_function': 'cubic'}, 'design_function: must be one of'),
     ({'law': 'bearing'}, 'law: must be one of'),
@@ -36,8 +31,22 @@ RULES = [
     ({'z_init': 'zero'}, 'z_init: must be one of'),
     ({'barrier_margin': 0.3}, 'barrier_margin: must be smaller'),
     ({'saturation': 'clip', 'linear_speed': 0.9}, 'linear_speed: |v| must be <'),
-    ({'step_guard': 1.0}, 'step_guard: must be in [0, 1)'),
+    # a value outside the descriptor's range: rclpy's own message names it
+    ({'step_guard': 1.0}, 'step_guard out of range'),
+    ({'max_turn_rate': 1e-300}, 'max_turn_rate: must be 0 (off) or at least'),
+    ({'k1': 'fast'}, 'k1: must be a finite number'),
+    ({'k1': 3, 'initial_z': 5.0}, 'initial_z: is used only with z_init: value'),
+    # the issue's crashes: values a descriptor range lets through, applied atomically
+    ({'saturation': 'clip', 'wheel_base': 5e-324}, 'wheel_base out of range'),
+    ({'k1': 5e-324, 'safe_radius': 0.3, 'desired_radius': 0.5}, 'k1 out of range'),
+    ({'k2': 5e-324, 'safe_radius': 0.3, 'desired_radius': 0.5}, 'k2 out of range'),
+    ({'k1': 3, 'max_turn_rate': 1e-300}, 'max_turn_rate: must be 0 (off) or at least'),
+    ({'use_sim_time': True}, 'use_sim_time: fixed at start-up'),
 ]
+
+
+def declared_names(node) -> set[str]:
+    return set(node.list_parameters([], 0).names)
 
 
 def values(node) -> dict:
@@ -64,11 +73,11 @@ def test_params_file_keys_equal_declared_parameters(ros):
     """config/*.yaml name exactly the parameters the nodes declare (plus use_sim_time)."""
     ctrl = ros.add(Controller)
     sim = ros.add(SimRobot)
-    declared = {'controller': set(ctrl._parameters), 'sim_robot': set(sim._parameters)}
+    declared = {'controller': declared_names(ctrl), 'sim_robot': declared_names(sim)}
     for path in sorted(CONFIG.glob('*.yaml')):
         for node, params in config.read_sections(path).items():
             assert set(params) <= declared[node], (path.name, node)
-    assert set(names()) | set(CONTROLLER_NODE) <= declared['controller']
+    assert set(names()) | set(specs(ControllerOptions)) <= declared['controller']
 
 
 @pytest.mark.parametrize('changes, message', RULES)
@@ -82,13 +91,35 @@ def test_rejected_set_names_the_rule_and_changes_nothing(ros, changes, message):
     assert node.params is core_before and node.core.params is core_before
 
 
-def test_out_of_range_and_wrong_type_are_rejected_by_the_descriptor(ros):
+def test_out_of_range_and_wrong_type_are_rejected(ros):
     node = ros.add(Controller)
     before = values(node)
     for param in (Parameter('k1', value=-1.0), Parameter('k1', value='fast'),
-                  Parameter('k1', value=3), Parameter('k1', value=math.nan)):
-        assert not node.set_parameters([param])[0].successful
+                  Parameter('k1', value=2e4), Parameter('k1', value=math.nan),
+                  Parameter('k1', value=5e-324), Parameter('kappa', value=5e-324),
+                  Parameter('k1', value=None)):
+        result = node.set_parameters([param])[0]
+        assert not result.successful and 'k' in result.reason, param.name
     assert values(node) == before
+
+
+def test_an_integer_for_a_double_is_accepted_and_stored_as_a_double(ros):
+    """The same rule as offline: ints are accepted where a double is declared."""
+    node = ros.add(Controller, {'k2': 2})
+    assert node.params.k2 == 2.0
+    assert node.get_parameter('k2').type_ == Parameter.Type.DOUBLE
+    assert node.set_parameters([Parameter('k1', value=6)])[0].successful
+    assert node.core.params.k1 == 6.0 and node.get_parameter('k1').value == 6.0
+    assert node.get_parameter('k1').type_ == Parameter.Type.DOUBLE
+
+
+def test_use_sim_time_is_fixed_at_start_up(ros):
+    """A peer switching the clock at run time would stop the watchdog's node clock."""
+    node = ros.add(Controller)
+    result = node.set_parameters([Parameter('use_sim_time', value=True)])[0]
+    assert not result.successful and 'fixed at start-up' in result.reason
+    assert node.get_parameter('use_sim_time').value is False
+    assert not node.get_clock().ros_time_is_active
 
 
 def test_a_set_valid_only_as_a_whole_is_applied_atomically(ros):
@@ -144,17 +175,20 @@ def test_sim_robot_and_mocap_parameters_have_descriptors(ros):
     sim = ros.add(SimRobot)
     mocap = ros.add(MocapRange)
     for node in (sim, mocap):
-        for name in node._parameters:
-            if name != 'use_sim_time':
-                assert node.describe_parameter(name).description, name
+        for name in declared_names(node) - set(config.ROS_COMMON):
+            assert node.describe_parameter(name).description, name
     assert sim.describe_parameter('range_rate_hz').floating_point_range[0].to_value > 0.0
     assert sim.get_parameter('cmd_timeout').value == 1.0
 
 
-def test_offline_config_reader_knows_the_node_only_parameters():
-    """config.py skips exactly the parameters the nodes add to the core's / Scenario's."""
-    from circumnav_ros import config
-    from circumnav_ros.controller import NODE_SPECS as CONTROLLER_SPECS
-    from circumnav_ros.sim_robot import NODE_SPECS as SIM_SPECS
-    assert set(CONTROLLER_SPECS) == set(config.CONTROLLER_NODE_ONLY)
-    assert set(SIM_SPECS) == set(config.SIM_ROBOT_NODE_ONLY)
+def test_offline_config_reader_knows_the_node_only_parameters(ros):
+    """config.py derives the node-only names from the same groups the nodes declare."""
+    ctrl = ros.add(Controller)
+    sim = ros.add(SimRobot)
+    assert set(config.CONTROLLER_NODE_ONLY) == set(specs(ControllerOptions))
+    assert set(config.SIM_ROBOT_NODE_ONLY) == set(specs(SimRobotOptions))
+    declared = {'controller': declared_names(ctrl), 'sim_robot': declared_names(sim)}
+    for node, groups in config.NODES.items():
+        if node in declared:
+            names_ = {n for g in groups for n, s in specs(g).items() if s.ros}
+            assert declared[node] == names_ | set(config.ROS_COMMON), node

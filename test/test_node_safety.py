@@ -58,7 +58,7 @@ def test_watchdog_stops_and_z_restarts_on_resume(ros):
     # no more range: the watchdog publishes zero twists and reports ERROR
     assert ros.spin_until(lambda: ctrl.timeouts == 1 and len(peer.twists) > 1
                           and peer.twists[-1] == (0.0, 0.0))
-    assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'no range' in m
+    assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'no usable range' in m
                                       for lv, m in peer.levels))
     assert not ctrl.core.started
     peer.send(0.8)

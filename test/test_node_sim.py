@@ -48,3 +48,32 @@ def test_range_rate_law_over_dds_stays_inside_and_approaches_d(ros):
     assert ctrl.rejected['no_range_rate'] == 0
     assert np.all((r > 0.5) & (r < 1.4))
     assert abs(r[-1] - 0.75) < 0.01
+
+
+def test_an_absurd_command_cannot_make_the_simulated_robot_non_finite(ros):
+    """limit_wheels false and a command of 1.7e308: range inf and odom NaN for good, before."""
+    import math
+
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Range
+
+    from circumnav_ros.core.kinematics import SPEED_CEILING, TURN_RATE_CEILING
+    sim = ros.add(SimRobot, {'range_rate_hz': 100.0, 'limit_wheels': False})
+    peer = ros.add(Node, node_name='driver')
+    pub = peer.create_publisher(Twist, 'cmd_vel', 10)
+    ranges, odoms = [], []
+    peer.create_subscription(Range, 'range', lambda m: ranges.append(m.range), 100)
+    peer.create_subscription(Odometry, 'odom', odoms.append, 100)
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0 and len(odoms) > 0)
+    for v, w in ((1.7e308, 0.0), (-1.7e308, 1.7e308), (0.3, -1.7e308)):
+        twist = Twist()
+        twist.linear.x, twist.angular.z = v, w
+        pub.publish(twist)
+        assert ros.spin_until(lambda: sim.commands >= 1 and (sim.v_held, sim.w_held) != (0, 0))
+        count = len(odoms)
+        assert ros.spin_until(lambda: len(odoms) >= count + 5)
+        assert abs(sim.v_held) <= SPEED_CEILING and abs(sim.w_held) <= TURN_RATE_CEILING
+    last = odoms[-1].pose.pose
+    assert all(math.isfinite(v) for v in (last.position.x, last.position.y,
+                                          last.orientation.z, last.orientation.w))
+    assert ranges and all(math.isfinite(r) for r in ranges)

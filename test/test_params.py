@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
@@ -20,23 +21,23 @@ def test_defaults_are_valid_and_described():
 
 
 INVALID = [
-    ({'safe_radius': 0.0}, 'safe_radius: must be > 0'),
-    ({'safe_radius': -0.1}, 'safe_radius: must be > 0'),
+    ({'safe_radius': 0.0}, 'safe_radius: must be in [0.001, 100] m'),
+    ({'safe_radius': -0.1}, 'safe_radius: must be in [0.001, 100] m'),
     ({'safe_radius': 0.8}, 'safe_radius: must be < desired_radius'),
     ({'sensing_radius': 0.7}, 'sensing_radius: must be > desired_radius'),
     ({'desired_radius': 2.0}, 'sensing_radius: must be > desired_radius'),
-    ({'k1': 0.0}, 'k1: must be > 0'),
-    ({'k2': -1.0}, 'k2: must be > 0'),
-    ({'kappa': 0.0}, 'kappa: must be > 0'),
-    ({'linear_speed': 0.0}, 'linear_speed: must be non-zero'),
+    ({'k1': 0.0}, 'k1: must be in [0.001, 10000]'),
+    ({'k2': -1.0}, 'k2: must be in [0.001, 10000]'),
+    ({'kappa': 0.0}, 'kappa: must be in [0.001, 10000]'),
+    ({'linear_speed': 0.0}, 'linear_speed: must be non-zero, at least 0.001 in magnitude'),
     ({'linear_speed': math.inf}, 'linear_speed: must be a finite number'),
     ({'linear_speed': math.nan}, 'linear_speed: must be a finite number'),
-    ({'wheel_base': 0.0}, 'wheel_base: must be > 0'),
-    ({'max_wheel_speed': -0.8}, 'max_wheel_speed: must be > 0'),
-    ({'range_timeout': 0.0}, 'range_timeout: must be > 0'),
+    ({'wheel_base': 0.0}, 'wheel_base: must be in [0.001, 10] m'),
+    ({'max_wheel_speed': -0.8}, 'max_wheel_speed: must be in [0.001, 100] m/s'),
+    ({'range_timeout': 0.0}, 'range_timeout: must be in [0.01, 60] s'),
     ({'design_function': 'cubic'}, 'design_function: must be one of'),
     ({'design_power': 2}, 'design_power: must be an odd integer'),
-    ({'design_power': 0}, 'design_power: must be an odd integer'),
+    ({'design_power': 0}, 'design_power: must be in [1, 99]'),
     ({'design_power': 3.0}, 'design_power: must be an integer'),
     ({'law': 'bearing'}, 'law: must be one of'),
     ({'saturation': 'soft'}, 'saturation: must be one of'),
@@ -44,21 +45,33 @@ INVALID = [
     ({'z_init': 'zero'}, 'z_init: must be one of'),
     ({'initial_z': math.nan}, 'initial_z: must be a finite number'),
     ({'barrier_margin': 0.3}, 'barrier_margin: must be smaller'),
-    ({'barrier_margin': -0.01}, 'barrier_margin: must be >= 0'),
-    ({'max_turn_rate': -1.0}, 'max_turn_rate: must be >= 0'),
-    ({'step_guard': 1.0}, 'step_guard: must be in'),
-    ({'damping_boost': -1.0}, 'damping_boost: must be >= 0'),
-    ({'damping_boost_limit': 0.5}, 'damping_boost_limit: must be >= 1'),
-    ({'damping_boost_filter': -0.1}, 'damping_boost_filter: must be >= 0'),
+    ({'barrier_margin': -0.01}, 'barrier_margin: must be in [0, 10] m'),
+    ({'max_turn_rate': -1.0}, 'max_turn_rate: must be in [0, 10000] rad/s'),
+    ({'step_guard': 1.0}, 'step_guard: must be in [0, 0.99]'),
+    ({'damping_boost': -1.0}, 'damping_boost: must be in [0, 1e+06]'),
+    ({'damping_boost_limit': 0.5}, 'damping_boost_limit: must be in [1, 1e+09]'),
+    ({'damping_boost_filter': -0.1}, 'damping_boost_filter: must be in [0, 60] s'),
     ({'saturation': 'clip', 'linear_speed': 0.9}, 'linear_speed: |v| must be <'),
     ({'k1': 'fast'}, 'k1: must be a finite number'),
     ({'k1': True}, 'k1: must be a finite number'),
+    # values that pass "> 0" but cannot work (issue 9): denormals, products that overflow
+    ({'kappa': 5e-324}, 'kappa: must be in [0.001, 10000]'),
+    ({'k1': 5e-324}, 'k1: must be in [0.001, 10000]'),
+    ({'k2': 5e-324}, 'k2: must be in [0.001, 10000]'),
+    ({'wheel_base': 5e-324, 'saturation': 'clip'}, 'wheel_base: must be in [0.001, 10] m'),
+    ({'linear_speed': 1e-300}, 'linear_speed: must be non-zero, at least 0.001 in magnitude'),
+    ({'max_turn_rate': 1e-300}, 'max_turn_rate: must be 0 (off) or at least 0.001'),
+    ({'step_guard': 5e-324}, 'step_guard: must be 0 (off) or at least 0.001'),
+    ({'damping_boost_filter': 1e-300}, 'damping_boost_filter: must be 0 (off) or at least'),
+    ({'k1': 2e4}, 'k1: must be in [0.001, 10000]'),
+    # initial_z without z_init value was silently ignored
+    ({'initial_z': -297.95}, 'initial_z: is used only with z_init: value'),
 ]
 
 
 @pytest.mark.parametrize('changes, message', INVALID)
 def test_invalid_sets_are_rejected_with_the_rule(changes, message):
-    with pytest.raises(ValueError, match=message.replace('|', r'\|')):
+    with pytest.raises(ValueError, match=re.escape(message)):
         ControllerParams().with_changes(**changes)
 
 
@@ -69,9 +82,18 @@ def test_a_rejected_change_leaves_the_original():
     assert p.k1 == ControllerParams().k1 and p.safe_radius == 0.5
 
 
-def test_unknown_names_are_rejected():
-    with pytest.raises(ValueError, match='unknown parameter'):
+def test_unknown_names_are_rejected_with_a_suggestion():
+    with pytest.raises(ValueError, match="unknown parameter 'k3' .did you mean k[12]"):
         from_mapping({'k3': 1.0})
+    with pytest.raises(ValueError, match="unknown parameter 'range_timeuot' .did you mean "
+                                         "range_timeout"):
+        ControllerParams().with_changes(range_timeuot=1.0)
+
+
+def test_long_values_are_cut_in_messages():
+    with pytest.raises(ValueError) as info:
+        from_mapping({'design_function': 'x' * 10_000_000})
+    assert len(str(info.value)) < 300 and '...' in str(info.value)
 
 
 def test_integer_values_of_float_parameters_are_accepted():
@@ -108,7 +130,8 @@ def test_experiment_file_is_the_experiment():
 def test_config_errors_name_the_file_and_parameter(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('controller:\n  ros__parameters:\n    k1: -1.0\n')
-    with pytest.raises(config.ConfigError, match='bad.yaml: controller: k1: must be > 0'):
+    with pytest.raises(config.ConfigError,
+                       match=re.escape('bad.yaml: controller: k1: must be in [0.001, 10000]')):
         config.load(bad)
     bad.write_text('controller: [1, 2]\n')
     with pytest.raises(config.ConfigError, match='no ros__parameters'):

@@ -20,6 +20,7 @@ from circumnav_ros.core import damping
 from circumnav_ros.core.barrier import array_clamped
 from circumnav_ros.core.controller import GAP_FLOOR
 from circumnav_ros.core.design_function import design_function
+from circumnav_ros.core.kinematics import TURN_RATE_CEILING
 from circumnav_ros.core.params import ControllerParams
 
 
@@ -183,9 +184,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     half_l = 0.5 * p.wheel_base
     rate_law = p.law == 'range_rate'
     hw_half = 0.5 * s.wheel_base
-    spin = p.max_wheel_speed / half_l  # turning in place at the wheel limit
-    if p.max_turn_rate > 0.0:
-        spin = min(spin, p.max_turn_rate)
+    cap = p.max_turn_rate or TURN_RATE_CEILING
+    spin = min(p.max_wheel_speed / half_l, cap)  # turning in place at the wheel limit
     vk1, vk2, vd = v * p.k1, v * p.k2, v / d
     timeout = p.range_timeout
     boost = not rate_law and damping.boost_scale(p) > 0.0
@@ -275,8 +275,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 # the scalar controller's factors in one: min(1, wheel, turn cap, guard)
                 abs_ang = np.abs(ang)
                 factor = p.max_wheel_speed / (abs(v) + half_l * abs_ang)
-                if p.max_turn_rate > 0.0:
-                    np.minimum(factor, p.max_turn_rate / abs_ang, out=factor)
+                np.minimum(factor, cap / abs_ang, out=factor)
                 if p.step_guard > 0.0:
                     period = dt if steady else np.where(started & (dtk <= timeout), dtk,
                                                         timeout)
@@ -291,8 +290,10 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     lin = np.where(inf, 0.0, lin)
                     ang = np.where(inf, np.copysign(spin, w_nom), ang)
             elif p.saturation == 'clip':
-                limit = max(p.max_wheel_speed - abs(v), 0.0) / half_l
+                limit = min(max(p.max_wheel_speed - abs(v), 0.0) / half_l, TURN_RATE_CEILING)
                 ang = np.clip(ang, -limit, limit)
+            else:
+                ang = np.clip(ang, -TURN_RATE_CEILING, TURN_RATE_CEILING)
             if not finite:
                 bad = ~np.isfinite(ang)
                 lin, ang, factor = (np.where(bad, 0.0, a) for a in (lin, ang, factor))

@@ -13,54 +13,47 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from circumnav_ros.core.controller import Command, RangeController
-from circumnav_ros.core.kinematics import arc_step, wheel_limit
-from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.kinematics import arc_step, SPEED_CEILING, TURN_RATE_CEILING, wheel_limit
+from circumnav_ros.core.params import ControllerParams, parameter, Parameters
 
 CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
 CONVERGED_HOLD = 5.0        # s: ... for the last this long counts as converged
 
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(Parameters):
     """
     Start pose, target, sensing and wheels of one closed-loop run (SI units, radians).
 
-    Field names are the ``sim_robot`` node's parameter names (plus ``duration``).
+    Field names are the ``sim_robot`` node's parameter names (``duration`` is offline only).
     """
 
-    initial_x: float = 1.3
-    initial_y: float = 0.25
-    initial_yaw: float = math.radians(25.0)
-    target_x: float = 0.0
-    target_y: float = 0.0
-    range_rate_hz: float = 100.0
-    noise_std: float = 0.0
-    dropout: float = 0.0
-    latency: float = 0.0
-    limit_wheels: bool = True
-    wheel_base: float = 0.1054
-    max_wheel_speed: float = 0.814
-    seed: int = 0
-    duration: float = 60.0
+    initial_x: float = parameter(1.3, 'initial x position', 'm', -1e3, 1e3)
+    initial_y: float = parameter(0.25, 'initial y position', 'm', -1e3, 1e3)
+    initial_yaw: float = parameter(math.radians(25.0), 'initial heading', 'rad', -10.0, 10.0)
+    target_x: float = parameter(0.0, 'target x position', 'm', -1e3, 1e3)
+    target_y: float = parameter(0.0, 'target y position', 'm', -1e3, 1e3)
+    range_rate_hz: float = parameter(100.0, 'range sample rate (one simulation step per '
+                                     'sample)', 'Hz', 0.1, 1e4)
+    noise_std: float = parameter(0.0, 'Gaussian range noise sigma', 'm', 0.0, 10.0)
+    dropout: float = parameter(0.0, 'probability that a range sample is not published', '',
+                               0.0, 0.99)
+    latency: float = parameter(0.0, 'delay before a command takes effect within a step '
+                               '(< 1/range_rate_hz)', 's', 0.0, 1.0)
+    limit_wheels: bool = parameter(True, 'clip each wheel to max_wheel_speed as hardware '
+                                   'does')
+    wheel_base: float = parameter(0.1054, 'distance between the wheels', 'm', 1e-3, 10.0)
+    max_wheel_speed: float = parameter(0.814, 'wheel speed limit', 'm/s', 1e-3, 100.0)
+    seed: int = parameter(0, 'seed of the noise and dropout streams', '', 0, 2 ** 31 - 1)
+    duration: float = parameter(60.0, 'simulated time of an offline run', 's', 1e-3, 1e7,
+                                ros=False)
 
-    def __post_init__(self) -> None:
-        """Reject a scenario that cannot be simulated."""
-        for name in ('initial_x', 'initial_y', 'initial_yaw', 'target_x', 'target_y'):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f'{name}: must be finite (got {getattr(self, name)!r})')
-        if not (self.duration > 0.0 and math.isfinite(self.duration)):
-            raise ValueError(f'duration: must be > 0 s (got {self.duration!r})')
-        if not (self.range_rate_hz > 0.0 and math.isfinite(self.range_rate_hz)):
-            raise ValueError(f'range_rate_hz: must be > 0 Hz (got {self.range_rate_hz!r})')
-        if not (self.noise_std >= 0.0 and math.isfinite(self.noise_std)):
-            raise ValueError(f'noise_std: must be >= 0 m (got {self.noise_std!r})')
-        if not (self.wheel_base > 0.0 and self.max_wheel_speed > 0.0):
-            raise ValueError('wheel_base and max_wheel_speed: must be > 0')
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f'dropout: must be in [0, 1) (got {self.dropout!r})')
-        if not 0.0 <= self.latency < 1.0 / self.range_rate_hz:
-            raise ValueError(f'latency: must be in [0, 1/range_rate_hz) s '
-                             f'(got {self.latency!r})')
+    def rules(self) -> list[str]:
+        """Return the cross-field rules this scenario breaks."""
+        if not self.latency < 1.0 / self.range_rate_hz:
+            return [f'latency: must be < 1/range_rate_hz ({1.0 / self.range_rate_hz:g} s) '
+                    f'(got {self.latency!r})']
+        return []
 
     @property
     def initial_range(self) -> float:
@@ -83,6 +76,21 @@ class Trajectory(NamedTuple):
     beta: np.ndarray
     factor: np.ndarray
     boost: np.ndarray
+
+
+def hardware_command(v: float, omega: float, s: Scenario) -> tuple[float, float]:
+    """
+    Return the (v, omega) the simulated robot executes for a command (m/s, rad/s).
+
+    Each wheel is clipped to ``max_wheel_speed`` when ``limit_wheels`` (as motor hardware
+    does); in any case speed and turn rate are clipped to the plant's ceilings
+    (``kinematics.SPEED_CEILING``, ``TURN_RATE_CEILING``), so that no command, however
+    absurd, makes the pose non-finite.
+    """
+    if s.limit_wheels:
+        v, omega = wheel_limit(v, omega, s.wheel_base, s.max_wheel_speed)
+    return (min(max(v, -SPEED_CEILING), SPEED_CEILING),
+            min(max(omega, -TURN_RATE_CEILING), TURN_RATE_CEILING))
 
 
 def noise_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -110,7 +118,6 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
     tx, ty = scenario.target_x, scenario.target_y
     v_held, w_held = 0.0, 0.0
     last_ok = 0.0
-    L, vmax, limit = scenario.wheel_base, scenario.max_wheel_speed, scenario.limit_wheels
     for k in range(n):
         t = k * dt
         ex, ey = x - tx, y - ty
@@ -129,8 +136,7 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
             v_new, w_new = v_held, w_held
         else:
             v_new, w_new = cmd.linear, cmd.angular
-        if limit:
-            v_new, w_new = wheel_limit(v_new, w_new, L, vmax)
+        v_new, w_new = hardware_command(v_new, w_new, scenario)
         out[k] = (t, x, y, yaw, r, meas, v_new, w_new,
                   ctrl.z if cmd is None else cmd.z,
                   math.nan if cmd is None else cmd.beta,

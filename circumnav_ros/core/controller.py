@@ -13,12 +13,12 @@ from typing import NamedTuple
 from circumnav_ros.core import damping
 from circumnav_ros.core.barrier import clamped
 from circumnav_ros.core.design_function import design_function
-from circumnav_ros.core.kinematics import saturate
+from circumnav_ros.core.kinematics import saturate, TURN_RATE_CEILING
 from circumnav_ros.core.params import ControllerParams
 
 # Why a sample was not used; keys of the rejection counts in diagnostics and summaries.
 REASONS = ('nan', 'too_close', 'no_return', 'negative', 'out_of_limits', 'stale_stamp',
-           'bad_stamp', 'no_range_rate')
+           'bad_stamp', 'no_range_rate', 'foreign_source')
 
 # step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
 GAP_FLOOR = 1e-4
@@ -84,6 +84,7 @@ class RangeController:
     def __init__(self, params: ControllerParams) -> None:
         self.retune(params)
         self.reset()
+        self.source: str | None = None
 
     def retune(self, params: ControllerParams) -> None:
         """Use ``params`` from the next sample on; z and the sample history are kept."""
@@ -121,15 +122,20 @@ class RangeController:
         return 0.5 * r * r / p.kappa if p.z_init == 'steady' else p.initial_z
 
     def update(self, stamp: float, r: float, range_rate: float | None = None,
-               min_range: float = 0.0, max_range: float = 0.0) -> Command | Rejection:
+               min_range: float = 0.0, max_range: float = 0.0,
+               source: str = '') -> Command | Rejection:
         """
         Take one range sample (stamp in s, r in m) and return the command to hold until the next.
 
         A rejected sample changes nothing. A range at or beyond a barrier (r <= r_i or
         r >= r_o) gives a stop command (zero twist, ``stopped``) and resets z. A gap longer
-        than ``range_timeout`` since the last sample re-initialises z.
+        than ``range_timeout`` since the last sample re-initialises z. ``source`` names the
+        sensor (a Range's frame_id): the first accepted sample fixes it, and samples of any
+        other source are rejected (``foreign_source``: two robots' ranges on one topic).
         """
         reason = classify_range(r, min_range, max_range)
+        if reason is None and self.source is not None and source != self.source:
+            reason = 'foreign_source'
         if reason is None and not math.isfinite(stamp):
             reason = 'bad_stamp'
         if reason is None and stamp <= self.last_stamp:
@@ -139,6 +145,7 @@ class RangeController:
             reason = 'no_range_rate'
         if reason is not None:
             return Rejection(stamp, r, reason)
+        self.source = source
         p = self.params
         d = self._d
         e_r = r - d
@@ -188,8 +195,8 @@ class RangeController:
         lin, ang, factor = saturate(v, omega_nom, p.wheel_base, p.max_wheel_speed, p.saturation)
         if p.saturation == 'scale':
             extra = 1.0
-            cap = p.max_turn_rate
-            if cap > 0.0 and abs(ang) > cap:
+            cap = p.max_turn_rate or TURN_RATE_CEILING
+            if abs(ang) > cap:
                 extra = cap / abs(ang)
             if p.step_guard > 0.0:
                 period = dt if self.started and dt <= p.range_timeout else p.range_timeout

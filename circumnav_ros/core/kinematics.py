@@ -3,6 +3,13 @@ from __future__ import annotations
 
 import math
 
+# rad/s: no command turns faster, whatever the saturation (``none`` is the law as written, for
+# simulation); far above what the law asks inside the annulus, below what would overflow
+# downstream (wheel speeds, joint velocities in rad/s)
+TURN_RATE_CEILING = 1.0e4
+# m/s: no simulated robot moves faster (the controller's speed is at most 5 m/s)
+SPEED_CEILING = 100.0
+
 
 def wheel_speeds(v: float, omega: float, wheel_base: float) -> tuple[float, float]:
     """Return (v_left, v_right) = (v - (L/2) omega, v + (L/2) omega) in m/s."""
@@ -29,7 +36,8 @@ def saturate(v: float, omega: float, wheel_base: float, max_wheel_speed: float,
     policy : str
         ``scale``: v and omega multiplied by one factor so that the faster wheel is at the
         limit (keeps the path's curvature, hence V2 non-increasing); ``clip``: omega clipped,
-        v kept; ``none``: unchanged.
+        v kept; ``none``: unchanged. In every case omega is clipped to
+        +-``TURN_RATE_CEILING`` (an infinite omega gives the ceiling).
 
     Returns
     -------
@@ -38,18 +46,20 @@ def saturate(v: float, omega: float, wheel_base: float, max_wheel_speed: float,
 
     """
     if policy == 'none':
-        return v, omega, 1.0
+        return v, min(max(omega, -TURN_RATE_CEILING), TURN_RATE_CEILING), 1.0
     half_l = 0.5 * wheel_base
     if policy == 'scale':
         if math.isinf(omega):
-            return 0.0, math.copysign(max_wheel_speed / half_l, omega), 0.0
-        fastest = abs(v) + half_l * abs(omega)
-        if fastest <= max_wheel_speed:
+            spin = min(max_wheel_speed / half_l, TURN_RATE_CEILING)
+            return 0.0, math.copysign(spin, omega), 0.0
+        factor = min(1.0, max_wheel_speed / (abs(v) + half_l * abs(omega)))
+        if abs(omega) * factor > TURN_RATE_CEILING:
+            factor = TURN_RATE_CEILING / abs(omega)
+        if factor == 1.0:
             return v, omega, 1.0
-        factor = max_wheel_speed / fastest
         return v * factor, omega * factor, factor
     if policy == 'clip':
-        limit = max(max_wheel_speed - abs(v), 0.0) / half_l
+        limit = min(max(max_wheel_speed - abs(v), 0.0) / half_l, TURN_RATE_CEILING)
         return v, min(max(omega, -limit), limit), 1.0
     raise ValueError(f'saturation: must be one of scale, clip, none (got {policy!r})')
 

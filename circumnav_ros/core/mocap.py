@@ -5,6 +5,9 @@ import math
 from typing import NamedTuple
 
 
+FLOAT32_MAX = 3.4028234663852886e38  # sensor_msgs/Range carries the range as float32
+
+
 class PoseSample(NamedTuple):
     """A planar position (m) with its stamp (s)."""
 
@@ -25,7 +28,8 @@ def range_from_poses(robot: PoseSample, target: PoseSample | None,
 
     Reasons: ``no_target`` (no target pose yet), ``stale_target`` (the target pose is older
     than ``max_target_age`` s relative to the robot pose; 0 or less disables the check, as
-    for a fixed target), ``bad_pose`` (a non-finite coordinate or stamp).
+    for a fixed target), ``bad_pose`` (a non-finite coordinate or stamp, or a distance that
+    a float32 Range cannot carry).
     """
     if target is None:
         return None, 'no_target'
@@ -33,4 +37,7 @@ def range_from_poses(robot: PoseSample, target: PoseSample | None,
         return None, 'bad_pose'
     if max_target_age > 0.0 and abs(robot.stamp - target.stamp) > max_target_age:
         return None, 'stale_target'
-    return planar_range(robot, target), None
+    r = planar_range(robot, target)
+    if not r <= FLOAT32_MAX:
+        return None, 'bad_pose'  # finite poses whose distance is inf as Range's float32
+    return r, None

@@ -1,84 +1,281 @@
 """
-Controller parameters: the one definition of names, defaults, units, ranges and rules.
+Parameters: the one definition of names, defaults, units, ranges and rules.
 
-Every other place (ROS parameter declarations, the YAML files in ``config/``, the offline
-tools) reads this module; a test keeps them equal.
+Every parameter group of the package (the controller's here; the simulated robot's
+``Scenario``; the nodes' own options) is a frozen dataclass whose fields are declared with
+``parameter``: default, description, unit, range and choices in one place. ``check``
+validates a whole set (each field's type and range, then the group's cross-field
+``rules``) and ``build`` makes a validated set from a mapping, naming unknown names with a
+did-you-mean. The ROS nodes declare their parameters from ``specs`` (descriptors with the
+same ranges) and the offline tools read the YAML files through ``build``: one set of rules
+holds in both.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
+import difflib
 import math
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping, NamedTuple, TypeVar
 
 DESIGN_FUNCTIONS = ('linear', 'power', 'tanh', 'arctan', 'algebraic')
 LAWS = ('range_only', 'range_rate')
 SATURATIONS = ('scale', 'clip', 'none')
 Z_CLOCKS = ('adaptive', 'arc_length', 'time')
 Z_INITS = ('steady', 'value')
+SHOWN = 60  # characters of a rejected value repeated in a message
+
+T = TypeVar('T')
 
 
-def _spec(default: Any, description: str, unit: str = '', low: float | None = None,
-          high: float | None = None, choices: tuple[str, ...] = ()) -> Any:
+class Spec(NamedTuple):
+    """
+    One parameter: what a node declares and what every set is checked against.
+
+    ``low`` and ``high`` bound the value (inclusive, None: unbounded); with ``min_abs`` a
+    value must also have ``abs(value) >= min_abs``, except zero when ``off`` (zero then
+    switches the feature off).
+    """
+
+    name: str
+    default: Any
+    type: type
+    description: str
+    unit: str
+    low: float | None
+    high: float | None
+    choices: tuple[str, ...]
+    min_abs: float
+    off: bool
+    ros: bool
+
+
+def parameter(default: Any, description: str, unit: str = '', low: float | None = None,
+              high: float | None = None, choices: tuple[str, ...] = (),
+              min_abs: float = 0.0, off: bool = False, ros: bool = True) -> Any:
+    """Declare one parameter as a dataclass field (``ros=False``: offline tools only)."""
     meta = {'description': description, 'unit': unit, 'low': low, 'high': high,
-            'choices': choices}
+            'choices': choices, 'min_abs': min_abs, 'off': off, 'ros': ros}
     return field(default=default, metadata=meta)
 
 
-@dataclass(frozen=True)
-class ControllerParams:
-    """The controller's parameters (SI units, radians); see ``describe()`` for each one."""
+def specs(cls: type) -> dict[str, Spec]:
+    """Return name -> ``Spec`` of a parameter dataclass, in declaration order."""
+    out = {}
+    for f in fields(cls):
+        kind = {'float': float, 'int': int, 'str': str, 'bool': bool}[str(f.type)]
+        m = f.metadata
+        out[f.name] = Spec(f.name, f.default, kind, m['description'], m['unit'], m['low'],
+                           m['high'], m['choices'], m['min_abs'], m['off'], m['ros'])
+    return out
 
-    linear_speed: float = _spec(0.5, 'forward speed v of the law (non-zero)', 'm/s', -5.0, 5.0)
-    desired_radius: float = _spec(0.75, 'circumnavigation radius d', 'm', 0.0, 100.0)
-    safe_radius: float = _spec(0.5, 'inner barrier r_i (safe distance), 0 < r_i < d', 'm',
-                               0.0, 100.0)
-    sensing_radius: float = _spec(1.4, 'outer barrier r_o (sensing radius), r_o > d', 'm',
-                                  0.0, 100.0)
-    k1: float = _spec(3.0, 'gain k1 on Omega(beta) (eq. control_2a) or Omega(r rdot)', '1/m^2',
-                      0.0, 1.0e4)
-    k2: float = _spec(1.0, 'gain k2 on the barrier term (eq. control_2a)', '1/m', 0.0, 1.0e4)
-    kappa: float = _spec(4.0, 'gain kappa of the auxiliary state z (eq. control_2b)', '1/s',
-                         0.0, 1.0e4)
-    design_function: str = _spec('linear', 'design function Omega', '', choices=DESIGN_FUNCTIONS)
-    design_power: int = _spec(3, 'odd exponent n of Omega(s) = s^n (design_function power)', '',
-                              1, 99)
-    initial_z: float = _spec(0.0, 'z(0) when z_init is value', 'm^2', -1.0e6, 1.0e6)
-    z_init: str = _spec('steady', 'steady: z(0) = y(0)/kappa so beta(0) = 0; value: initial_z',
-                        '', choices=Z_INITS)
-    z_clock: str = _spec('adaptive', 'clock of z: time (the paper), arc_length (z advances '
-                         'with the saturation factor: a time-rescaled law) or adaptive '
-                         '(arc_length, and at least |omega|/kappa so z follows fast turns)',
-                         '', choices=Z_CLOCKS)
-    barrier_margin: float = _spec(0.005, 'barriers moved inwards by this much in the law', 'm',
-                                  0.0, 10.0)
-    law: str = _spec('range_only', 'range_only (eq. control_2) or range_rate (eq. control_1)',
-                     '', choices=LAWS)
-    wheel_base: float = _spec(0.1054, 'distance between the wheels L (Khepera IV)', 'm',
-                              0.0, 10.0)
-    max_wheel_speed: float = _spec(0.814, 'wheel speed limit (Khepera IV)', 'm/s', 0.0, 100.0)
-    saturation: str = _spec('scale', 'scale: v and omega by one factor; clip: omega only; none',
-                            '', choices=SATURATIONS)
-    max_turn_rate: float = _spec(2.0, 'scale: also scale v and omega so |omega| <= this '
-                                 '(0: wheel limit only)', 'rad/s', 0.0, 1.0e4)
-    step_guard: float = _spec(0.3, 'scale: also slow down so that one sample period moves the '
-                              'robot at most this fraction of its gap to the law\'s nearest '
-                              'barrier (0: off)', '', 0.0, 1.0)
-    range_timeout: float = _spec(0.5, 'stop when no range arrives for this long', 's',
-                                 0.0, 60.0)
-    damping_boost: float = _spec(120.0, 'range_only: B of the gain lambda = 1 + B (kappa k2 '
-                                 '/ k1) e^2 / (delta^2 - e^2) on Omega\'s argument, which '
-                                 'raises damping near the barriers (0: the paper\'s law)', '',
-                                 0.0, 1.0e6)
-    damping_boost_limit: float = _spec(3000.0, 'upper limit of lambda (>= 1)', '', 1.0, 1.0e9)
-    damping_boost_filter: float = _spec(0.5, 'time constant of the low-passed range that '
-                                        'lambda is computed from (0: the raw range)', 's',
-                                        0.0, 60.0)
+
+def shown(value: Any) -> str:
+    """Return ``repr(value)``, cut to ``SHOWN`` characters for messages."""
+    text = repr(value)
+    return text if len(text) <= SHOWN else text[:SHOWN - 3] + '...'
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _span(spec: Spec) -> str:
+    unit = f' {spec.unit}' if spec.unit else ''
+    if spec.low is not None and spec.high is not None:
+        return f'in [{spec.low:g}, {spec.high:g}]{unit}'
+    if spec.low is not None:
+        return f'>= {spec.low:g}{unit}'
+    return f'<= {spec.high:g}{unit}'
+
+
+def value_error(spec: Spec, value: Any) -> str | None:
+    """Return the rule ``value`` breaks as 'name: rule (got value)', or None."""
+    rule = None
+    if spec.choices:
+        if value not in spec.choices:
+            rule = f'must be one of {", ".join(spec.choices)}'
+    elif spec.type is bool:
+        if not isinstance(value, bool):
+            rule = 'must be true or false'
+    elif spec.type is str:
+        if not isinstance(value, str):
+            rule = 'must be a string'
+    elif spec.type is int and not (isinstance(value, int) and not isinstance(value, bool)):
+        rule = 'must be an integer'
+    elif spec.type is float and not (_is_number(value) and math.isfinite(value)):
+        rule = 'must be a finite number'
+    elif (spec.low is not None and value < spec.low) or \
+            (spec.high is not None and value > spec.high):
+        rule = f'must be {_span(spec)}'
+    elif abs(value) < spec.min_abs and not (spec.off and value == 0):
+        rule = (f'must be 0 (off) or at least {spec.min_abs:g}' if spec.off
+                else f'must be non-zero, at least {spec.min_abs:g} in magnitude')
+    return None if rule is None else f'{spec.name}: {rule} (got {shown(value)})'
+
+
+class Parameters:
+    """
+    Mixin of the parameter dataclasses: validation on construction, ``with_changes``.
+
+    A subclass is a frozen dataclass of ``parameter`` fields and may define ``rules()``,
+    its cross-field rules as a list of 'name: rule (got value)' messages. Integers given
+    for float parameters are stored as floats.
+    """
 
     def __post_init__(self) -> None:
-        """Validate the whole set; raise ValueError naming the parameter and the rule."""
-        problems = validation_errors(self)
+        """Validate the whole set; raise ValueError naming every broken rule."""
+        problems = []
+        for spec in specs(type(self)).values():
+            value = getattr(self, spec.name)
+            problem = value_error(spec, value)
+            if problem:
+                problems.append(problem)
+            elif spec.type is float and isinstance(value, int):
+                object.__setattr__(self, spec.name, float(value))
+        if not problems:
+            problems = self.rules()
         if problems:
             raise ValueError('; '.join(problems))
+
+    def rules(self) -> list[str]:
+        """Return the cross-field rules this set breaks (none by default)."""
+        return []
+
+    def with_changes(self: T, **changes: Any) -> T:
+        """Return a validated copy with ``changes`` applied (all or nothing)."""
+        check_names(type(self), changes)
+        return replace(self, **changes)  # type: ignore[type-var]
+
+
+_LOOKALIKE = str.maketrans('lIiOo', '11100')  # kl -> k1: typed from a listing or a paper
+
+
+def suggestion(name: str, known: Iterable[str]) -> str:
+    """Return ' (did you mean X?)' for the closest of ``known`` (look-alikes first), or ''."""
+    candidates = list(known)
+    plain = {c.translate(_LOOKALIKE): c for c in candidates}
+    close = difflib.get_close_matches(name.translate(_LOOKALIKE), list(plain), n=1,
+                                      cutoff=0.5)
+    return f' (did you mean {plain[close[0]]}?)' if close else ''
+
+
+def check_names(cls: type, names: Iterable[str], extra: Iterable[str] = ()) -> None:
+    """Raise ValueError for names that are neither parameters of ``cls`` nor ``extra``."""
+    known = [*specs(cls), *extra]
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ValueError('; '.join(f'unknown parameter {shown(n)}{suggestion(str(n), known)}'
+                                   for n in unknown))
+
+
+def build(cls: type[T], values: Mapping[str, Any], base: T | None = None,
+          extra: Iterable[str] = ()) -> T:
+    """
+    Return a validated ``cls`` from a mapping (e.g. a params file's ``ros__parameters``).
+
+    Parameters
+    ----------
+    cls : type
+        A ``Parameters`` dataclass.
+    values : mapping
+        Name -> value; names other than ``cls``'s and ``extra`` are an error.
+    base : cls, optional
+        Values not given are taken from here (the defaults when None).
+    extra : iterable of str
+        Names allowed in ``values`` but not used (another group's parameters).
+
+    """
+    check_names(cls, values, extra)
+    mine = {k: v for k, v in values.items() if k in specs(cls)}
+    if base is None:
+        return cls(**mine)
+    return replace(base, **mine)  # type: ignore[type-var]
+
+
+def names() -> tuple[str, ...]:
+    """Return the controller parameter names in declaration order."""
+    return tuple(specs(ControllerParams))
+
+
+@dataclass(frozen=True)
+class ControllerParams(Parameters):
+    """The controller's parameters (SI units, radians); ``specs(ControllerParams)`` has each."""
+
+    linear_speed: float = parameter(0.5, 'forward speed v of the law (non-zero)', 'm/s',
+                                    -5.0, 5.0, min_abs=1e-3)
+    desired_radius: float = parameter(0.75, 'circumnavigation radius d', 'm', 0.001, 100.0)
+    safe_radius: float = parameter(0.5, 'inner barrier r_i (safe distance), 0 < r_i < d',
+                                   'm', 0.001, 100.0)
+    sensing_radius: float = parameter(1.4, 'outer barrier r_o (sensing radius), r_o > d',
+                                      'm', 0.001, 100.0)
+    k1: float = parameter(3.0, 'gain k1 on Omega(beta) (eq. control_2a) or Omega(r rdot)',
+                          '1/m^2', 0.001, 1.0e4)
+    k2: float = parameter(1.0, 'gain k2 on the barrier term (eq. control_2a)', '1/m',
+                          0.001, 1.0e4)
+    kappa: float = parameter(4.0, 'gain kappa of the auxiliary state z (eq. control_2b)',
+                             '1/s', 0.001, 1.0e4)
+    design_function: str = parameter('linear', 'design function Omega',
+                                     choices=DESIGN_FUNCTIONS)
+    design_power: int = parameter(3, 'odd exponent n of Omega(s) = s^n (design_function '
+                                  'power)', '', 1, 99)
+    initial_z: float = parameter(0.0, 'z(0) when z_init is value', 'm^2', -1.0e6, 1.0e6)
+    z_init: str = parameter('steady', 'steady: z(0) = y(0)/kappa so beta(0) = 0; value: '
+                            'initial_z', choices=Z_INITS)
+    z_clock: str = parameter('adaptive', 'clock of z: time (the paper), arc_length (z '
+                             'advances with the saturation factor: a time-rescaled law) or '
+                             'adaptive (arc_length, and at least |omega|/kappa so z follows '
+                             'fast turns)', choices=Z_CLOCKS)
+    barrier_margin: float = parameter(0.005, 'barriers moved inwards by this much in the law',
+                                      'm', 0.0, 10.0)
+    law: str = parameter('range_only', 'range_only (eq. control_2) or range_rate (eq. '
+                         'control_1)', choices=LAWS)
+    wheel_base: float = parameter(0.1054, 'distance between the wheels L (Khepera IV)', 'm',
+                                  0.001, 10.0)
+    max_wheel_speed: float = parameter(0.814, 'wheel speed limit (Khepera IV)', 'm/s',
+                                       0.001, 100.0)
+    saturation: str = parameter('scale', 'scale: v and omega by one factor; clip: omega '
+                                'only; none', choices=SATURATIONS)
+    max_turn_rate: float = parameter(2.0, 'scale: also scale v and omega so |omega| <= this '
+                                     '(0: wheel limit only)', 'rad/s', 0.0, 1.0e4,
+                                     min_abs=1e-3, off=True)
+    step_guard: float = parameter(0.3, 'scale: also slow down so that one sample period '
+                                  'moves the robot at most this fraction of its gap to the '
+                                  'law\'s nearest barrier (0: off)', '', 0.0, 0.99,
+                                  min_abs=1e-3, off=True)
+    range_timeout: float = parameter(0.5, 'stop when no range arrives for this long', 's',
+                                     0.01, 60.0)
+    damping_boost: float = parameter(120.0, 'range_only: B of the gain lambda = 1 + B (kappa '
+                                     'k2 / k1) e^2 / (delta^2 - e^2) on Omega\'s argument, '
+                                     'which raises damping near the barriers (0: the '
+                                     'paper\'s law)', '', 0.0, 1.0e6, min_abs=1e-6, off=True)
+    damping_boost_limit: float = parameter(3000.0, 'upper limit of lambda (>= 1)', '', 1.0,
+                                           1.0e9)
+    damping_boost_filter: float = parameter(0.5, 'time constant of the low-passed range '
+                                            'that lambda is computed from (0: the raw '
+                                            'range)', 's', 0.0, 60.0, min_abs=1e-3, off=True)
+
+    def rules(self) -> list[str]:
+        """Return the cross-field rules this set breaks."""
+        errs = []
+        d, r_i, r_o = self.desired_radius, self.safe_radius, self.sensing_radius
+        if not r_i < d:
+            errs.append(f'safe_radius: must be < desired_radius ({d:g}) (got {r_i!r})')
+        if not d < r_o:
+            errs.append(f'sensing_radius: must be > desired_radius ({d:g}) (got {r_o!r})')
+        if self.design_power % 2 == 0:
+            errs.append(f'design_power: must be an odd integer >= 1 '
+                        f'(got {self.design_power!r})')
+        if not errs and (self.delta_a <= 0.0 or self.delta_b <= 0.0):
+            errs.append(f'barrier_margin: must be smaller than d - r_i ({d - r_i:g}) and '
+                        f'r_o - d ({r_o - d:g}) (got {self.barrier_margin!r})')
+        if self.saturation == 'clip' and abs(self.linear_speed) >= self.max_wheel_speed:
+            errs.append(f'linear_speed: |v| must be < max_wheel_speed '
+                        f'({self.max_wheel_speed:g}) for saturation clip, or the robot '
+                        f'cannot turn (got {self.linear_speed!r})')
+        if self.z_init == 'steady' and self.initial_z != 0.0:
+            errs.append(f'initial_z: is used only with z_init: value (z_init is steady; '
+                        f'got {self.initial_z!r})')
+        return errs
 
     @property
     def delta_a(self) -> float:
@@ -90,109 +287,13 @@ class ControllerParams:
         """Outer barrier width r_o - d of the law (eq. barriers), margin included."""
         return self.sensing_radius - self.desired_radius - self.barrier_margin
 
-    def with_changes(self, **changes: Any) -> 'ControllerParams':
-        """Return a validated copy with ``changes`` applied (all or nothing)."""
-        unknown = sorted(set(changes) - set(names()))
-        if unknown:
-            raise ValueError(f'unknown parameter(s): {", ".join(unknown)}')
-        return replace(self, **{k: coerce(k, v) for k, v in changes.items()})
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def validation_errors(p: ControllerParams) -> list[str]:
-    """List every rule ``p`` breaks, each as 'name: rule (got value)'."""
-    errs: list[str] = []
-
-    def bad(name: str, rule: str) -> None:
-        errs.append(f'{name}: {rule} (got {getattr(p, name)!r})')
-
-    for f in fields(p):
-        value = getattr(p, f.name)
-        choices = f.metadata['choices']
-        if choices:
-            if value not in choices:
-                bad(f.name, f'must be one of {", ".join(choices)}')
-        elif f.type == 'int' or f.type is int:
-            if not isinstance(value, int) or isinstance(value, bool):
-                bad(f.name, 'must be an integer')
-        elif not _is_number(value) or not math.isfinite(value):
-            bad(f.name, 'must be a finite number')
-    if errs:
-        return errs
-    for name in ('k1', 'k2', 'kappa', 'wheel_base', 'max_wheel_speed', 'range_timeout',
-                 'safe_radius'):
-        if not getattr(p, name) > 0.0:
-            bad(name, 'must be > 0')
-    if p.linear_speed == 0.0:
-        bad('linear_speed', 'must be non-zero')
-    if not p.safe_radius < p.desired_radius:
-        bad('safe_radius', f'must be < desired_radius ({p.desired_radius})')
-    if not p.desired_radius < p.sensing_radius:
-        bad('sensing_radius', f'must be > desired_radius ({p.desired_radius})')
-    if p.design_power < 1 or p.design_power % 2 == 0:
-        bad('design_power', 'must be an odd integer >= 1')
-    if not 0.0 <= p.step_guard < 1.0:
-        bad('step_guard', 'must be in [0, 1)')
-    if p.max_turn_rate < 0.0:
-        bad('max_turn_rate', 'must be >= 0')
-    if p.damping_boost < 0.0:
-        bad('damping_boost', 'must be >= 0')
-    if not p.damping_boost_limit >= 1.0:
-        bad('damping_boost_limit', 'must be >= 1')
-    if p.damping_boost_filter < 0.0:
-        bad('damping_boost_filter', 'must be >= 0')
-    if p.barrier_margin < 0.0:
-        bad('barrier_margin', 'must be >= 0')
-    elif not errs and (p.delta_a <= 0.0 or p.delta_b <= 0.0):
-        bad('barrier_margin', 'must be smaller than d - r_i and r_o - d')
-    if p.saturation == 'clip' and abs(p.linear_speed) >= p.max_wheel_speed:
-        bad('linear_speed', f'|v| must be < max_wheel_speed ({p.max_wheel_speed}) '
-            'for saturation clip, or the robot cannot turn')
-    return errs
-
-
-def names() -> tuple[str, ...]:
-    """Return the parameter names in declaration order."""
-    return tuple(f.name for f in fields(ControllerParams))
-
 
 def describe() -> dict[str, dict[str, Any]]:
-    """Return name -> {default, type, description, unit, low, high, choices}."""
-    out: dict[str, dict[str, Any]] = {}
-    for f in fields(ControllerParams):
-        kind = {'float': float, 'int': int, 'str': str}[str(f.type)]
-        out[f.name] = dict(f.metadata, default=f.default, type=kind)
-    return out
+    """Return name -> {default, type, description, unit, low, high, choices} (controller)."""
+    return {name: s._asdict() for name, s in specs(ControllerParams).items()}
 
 
-def coerce(name: str, value: Any) -> Any:
-    """Convert ``value`` to the type of parameter ``name`` (int -> float where float)."""
-    kind = describe()[name]['type']
-    if kind is float and _is_number(value):
-        return float(value)
-    return value
-
-
-def from_mapping(values: Mapping[str, Any], base: ControllerParams | None = None,
-                 strict: bool = True) -> ControllerParams:
-    """
-    Build validated parameters from a mapping (e.g. a params file's ``ros__parameters``).
-
-    Parameters
-    ----------
-    values : mapping
-        Parameter name -> value; names not in ``names()`` are an error when ``strict``.
-    base : ControllerParams, optional
-        Values not given are taken from here (defaults when None).
-    strict : bool
-        Reject unknown names.
-
-    """
-    known = {k: v for k, v in values.items() if k in names()}
-    if strict and len(known) != len(values):
-        unknown = sorted(set(values) - set(known))
-        raise ValueError(f'unknown parameter(s): {", ".join(unknown)}')
-    return (base or ControllerParams()).with_changes(**known)
+def from_mapping(values: Mapping[str, Any], base: ControllerParams | None = None
+                 ) -> ControllerParams:
+    """Build validated controller parameters from a mapping; unknown names are an error."""
+    return build(ControllerParams, values, base)

@@ -1,0 +1,62 @@
+"""
+The controller's status as a pure function of its state: level, every reason, key values.
+
+``/diagnostics`` shows the most severe level and every reason that holds, most severe
+first: an ERROR (stopped at a barrier, no usable range, halted) never hides a WARN of the
+configuration (certificate, preflight) or of the input (a second range source).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Any, Mapping
+
+OK, WARN, ERROR = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """What the controller node knows, for its status (SI units; counts since start)."""
+
+    halted: str = ''                # why the node stopped for good ('' while running)
+    started: bool = False           # a range was accepted since start
+    at_barrier: bool = False        # the last accepted range was at or beyond a barrier
+    silent_for: float = 0.0         # s without an accepted range (node clock)
+    timed_out: bool = False         # the watchdog is holding the robot stopped
+    last_rejection: str = ''        # reason of the last rejected sample since the last accepted
+    foreign_source: str = ''        # frame_id of a refused second source, if any
+    source: str = ''                # the frame_id the controller follows
+    warnings: tuple[str, ...] = ()  # configuration warnings: certificate, preflight
+    values: Mapping[str, Any] = field(default_factory=dict)
+
+
+def reasons(s: ControllerState) -> list[tuple[int, str]]:
+    """Return every (level, reason) that holds, most severe first."""
+    out: list[tuple[int, str]] = []
+    if s.halted:
+        out.append((ERROR, f'halted: {s.halted}; zero twist sent'))
+    if s.timed_out:
+        why = f' (last sample rejected: {s.last_rejection})' if s.last_rejection else ''
+        out.append((ERROR, f'stopped: no usable range for {s.silent_for:.2f} s{why}'))
+    elif s.at_barrier:
+        out.append((ERROR, 'stopped: range at or beyond a barrier'))
+    if not s.started and not s.timed_out and not s.halted:
+        out.append((WARN, 'waiting for range'))
+    if s.foreign_source:
+        out.append((WARN, f'refused ranges from a second source (frame_id '
+                          f'{s.foreign_source!r}); following {s.source!r}'))
+    out.extend((WARN, w) for w in s.warnings)
+    return sorted(out, key=lambda item: -item[0])
+
+
+def summary(s: ControllerState) -> tuple[int, str]:
+    """Return (level, message): the most severe level and every reason, joined."""
+    found = reasons(s)
+    if not found:
+        return OK, 'circumnavigating'
+    return found[0][0], '; '.join(text for _, text in found)
+
+
+def finite_or_nan(value: float | None) -> float:
+    """Return ``value``, or NaN for None."""
+    return math.nan if value is None else value
