@@ -54,10 +54,6 @@ def stamp_seconds(msg: Range) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
-
-
 class Controller(Node):
     """
     The range-only circumnavigation controller as a ROS 2 node.
@@ -110,6 +106,7 @@ class Controller(Node):
         self._range_rate = math.nan
         self._range_rate_at = self._last_input
         self._level = -1
+        self._key: tuple = ()
         self.monitor = PreflightMonitor(preflight_runner or ProcessRunner())
 
         self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist,
@@ -206,8 +203,11 @@ class Controller(Node):
             last = self.last
             self.publish_command(last.linear, last.angular, last.wheel_left, last.wheel_right,
                                  stamp)
-        if self.state_level() != self._level:
-            self.publish_diagnostics()
+        key = self._status_key()
+        if key != self._key:  # only then can the level have changed: check, publish
+            self._key = key
+            if self.state_level() != self._level:
+                self.publish_diagnostics()
 
     def handle_range(self, msg: Range):
         """Convert and update the core; return the header stamp if accepted, else None."""
@@ -216,7 +216,8 @@ class Controller(Node):
         if stamp == 0.0:
             stamp = now.nanoseconds * 1e-9
         rate = None
-        if (now - self._range_rate_at).nanoseconds * 1e-9 <= self.params.range_timeout:
+        if self.params.law == 'range_rate' and \
+                (now - self._range_rate_at).nanoseconds * 1e-9 <= self.params.range_timeout:
             rate = self._range_rate  # older than range_timeout: not used (no_range_rate)
         result = self.core.update(stamp, msg.range, rate, msg.min_range, msg.max_range,
                                   msg.header.frame_id)
@@ -231,9 +232,9 @@ class Controller(Node):
             self.get_logger().warn(f'range rejected ({result.reason}): {result.range!r} at '
                                    f'{result.stamp!r} s', throttle_duration_sec=1.0)
             return None
-        if not _finite(result.linear, result.angular, result.wheel_left, result.wheel_right,
-                       result.wheel_left / self.wheel_radius,
-                       result.wheel_right / self.wheel_radius):
+        # the wheel speeds are v -+ (L/2) omega: finite joint velocities mean finite all
+        if not (math.isfinite(result.wheel_left / self.wheel_radius)
+                and math.isfinite(result.wheel_right / self.wheel_radius)):
             self.unsafe_outputs += 1  # cannot happen by the core's rules: stop if it does
             result = result._replace(linear=0.0, angular=0.0, wheel_left=0.0,
                                      wheel_right=0.0, stopped=True)
@@ -345,6 +346,12 @@ class Controller(Node):
         self._joints.header.stamp = stamp
         self._joints.velocity = [left / self.wheel_radius, right / self.wheel_radius]
         self.joint_pub.publish(self._joints)
+
+    def _status_key(self) -> tuple:
+        """Return what a range can change of the status (cheap, compared per range)."""
+        last = self.last
+        return (last is None, last is not None and last.stopped, self._timed_out,
+                self.foreign_source, len(self.monitor.warnings), self.monitor.error)
 
     def state(self) -> ControllerState:
         """Return what the status is computed from."""

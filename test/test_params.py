@@ -141,3 +141,39 @@ def test_config_errors_name_the_file_and_parameter(tmp_path):
     bad.write_text('sim_robot:\n  ros__parameters:\n    wheels: 3\n')
     with pytest.raises(config.ConfigError, match='unknown parameter.*wheels'):
         config.load(bad)
+
+
+def test_typos_in_a_params_file_are_errors_with_a_suggestion(tmp_path):
+    bad = tmp_path / 'typo.yaml'
+    for text, message in [
+            ('controller:\n  ros__parameters:\n    kl: 3.0\n', "'kl' (did you mean k1?)"),
+            ('controller:\n  ros__parameters:\n    range_timeuot: 1.0\n',
+             "'range_timeuot' (did you mean range_timeout?)"),
+            ('controler:\n  ros__parameters:\n    k1: 3.0\n',
+             "unknown node section 'controler' (did you mean controller?)"),
+            ('sim_robot:\n  ros__parameters:\n    cmd_timeout: -1.0\n', 'cmd_timeout: must be'),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(config.ConfigError, match=re.escape(message)):
+            config.load(bad)
+
+
+def test_other_nodes_sections_and_wildcards_are_left_to_them(tmp_path):
+    ok = tmp_path / 'shared.yaml'
+    ok.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n'
+                  'khepera_driver:\n  ros__parameters:\n    port: 5\n'
+                  'controller:\n  ros__parameters:\n    k1: 3\n    use_sim_time: true\n')
+    assert config.load(ok)[0].k1 == 3.0
+
+
+@pytest.mark.parametrize('text, value', [('k1=1e4', 1e4), ('k1=-2.5E-3', -2.5e-3),
+                                         ('k1=.5', 0.5), ('k1=3', 3), ('law=range_rate',
+                                                                       'range_rate')])
+def test_set_parses_values_as_rcl_does(text, value):
+    assert config.parse_assignment(text) == (text.split('=')[0], value)
+
+
+def test_set_of_a_long_value_is_cut_in_the_message():
+    with pytest.raises(config.ConfigError) as info:
+        config.parse_assignment('k1' + '=[' * 100_000)
+    assert len(str(info.value)) < 300

@@ -17,6 +17,8 @@ from typing import Any
 from circumnav_ros.bench import Row
 
 RATE_HZ = 1000.0
+COLD_RATE_HZ = 100.0
+COLD_SECONDS = 3.0
 
 
 def echo_main() -> None:
@@ -40,9 +42,13 @@ def echo_main() -> None:
 
 
 def _measure(target: list[str], reply_topic: str, reply_type: Any, seconds: float,
-             env: dict[str, str], domain: int) -> tuple[float, float, float, float]:
+             env: dict[str, str], domain: int, rate_hz: float = RATE_HZ,
+             warm_up: float = 0.5) -> tuple[float, float, float, float]:
     """
-    Send Range at RATE_HZ to a node process; return (lost %, unanswered %, p50, p99 ms).
+    Send Range at ``rate_hz`` to a node process; return (lost %, unanswered %, p50, p99 ms).
+
+    The node process is started here; ranges start as soon as it is connected, after
+    ``warm_up`` s of unmeasured ranges (0: the cold start is measured).
 
     Unanswered: ranges without a reply of their own. Lost: ranges the node never handled,
     from the ``accepted`` count of its /diagnostics when it has one (the controller answers
@@ -102,10 +108,11 @@ def _measure(target: list[str], reply_topic: str, reply_type: Any, seconds: floa
             spin_until(time.perf_counter() + 0.05)
             if time.perf_counter() - start > 30.0:
                 raise RuntimeError(f'{target[2]} did not connect')
-        spin_until(time.perf_counter() + 0.5)
-        period = 1.0 / RATE_HZ
-        n = int(seconds * RATE_HZ)
-        warm = int(0.5 * RATE_HZ)
+        if warm_up:
+            spin_until(time.perf_counter() + 0.5)
+        period = 1.0 / rate_hz
+        n = int(seconds * rate_hz)
+        warm = int(warm_up * rate_hz)
         for phase in (False, True):  # 0.5 s warm-up, then the measured run
             counting[0] = phase
             count = n if phase else warm
@@ -140,13 +147,28 @@ def rows(quick: bool) -> list[Row]:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain))
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     seconds = 2.0 if quick else 10.0
-    echo = _measure([sys.executable, '-m', 'circumnav_ros.bench.node_latency', 'echo'],
-                    'echo', Range, seconds, env, domain)
-    ctrl = _measure([sys.executable, '-m', 'circumnav_ros.controller', '--ros-args',
-                     '-p', 'cmd_vel_stamped:=true', '-p', 'range_timeout:=5.0'],
-                    'cmd_vel', TwistStamped, seconds, env, domain)
+    echo_cmd = [sys.executable, '-m', 'circumnav_ros.bench.node_latency', 'echo']
+    ctrl_cmd = [sys.executable, '-m', 'circumnav_ros.controller', '--ros-args',
+                '-p', 'cmd_vel_stamped:=true', '-p', 'range_timeout:=5.0']
+    echo = _measure(echo_cmd, 'echo', Range, seconds, env, domain)
+    ctrl = _measure(ctrl_cmd, 'cmd_vel', TwistStamped, seconds, env, domain)
     base = f'trivial echo node, default executor ({RATE_HZ:g} Hz, same run)'
+    # cold start (issue 9): the first 3 s of 100 Hz ranges after the node connects, while
+    # its background preflight check runs; three alternating runs each, the median p99
+    cold_echo, cold_ctrl = [], []
+    for _ in range(1 if quick else 3):
+        cold_echo.append(_measure(echo_cmd, 'echo', Range, COLD_SECONDS, env, domain,
+                                  COLD_RATE_HZ, warm_up=0.0)[3])
+        cold_ctrl.append(_measure(ctrl_cmd, 'cmd_vel', TwistStamped, COLD_SECONDS, env,
+                                  domain, COLD_RATE_HZ, warm_up=0.0)[3])
+    echo_p99, ctrl_p99 = sorted(cold_echo)[len(cold_echo) // 2], \
+        sorted(cold_ctrl)[len(cold_ctrl) // 2]
+    cold_goal = 1.5 * echo_p99 + 1.0
     return [
+        Row(f'controller node: cold start p99, first {COLD_SECONDS:g} s at '
+            f'{COLD_RATE_HZ:g} Hz (preflight running)', ctrl_p99, 'ms', echo_p99,
+            f'trivial echo node, cold start the same way (median of {len(cold_echo)})',
+            '<= 1.5 x echo + 1 ms', ctrl_p99 <= cold_goal),
         Row('controller node: Range lost at 1 kHz', ctrl[0], '%', echo[0], base, '0 %',
             ctrl[0] == 0.0),
         Row('controller node: ranges answered together with a newer one', ctrl[1], '%',
