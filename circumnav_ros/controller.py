@@ -46,7 +46,8 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 WATCHDOG_PERIOD = 0.05  # s (wall clock): the watchdog, the preflight poll, the diagnostics
 DIAGNOSTICS_PERIOD = 1.0  # s of the node clock, and at least this often in wall time
-HALT_ACK_TIMEOUT = Duration(seconds=0.5)  # wait for subscribers to take the zero twist
+HALT_ACK_TIMEOUT = Duration(seconds=0.5)
+SIM_TIME_BACKSTOP = 2.0  # s (wall) without a range that stop the robot under use_sim_time  # wait for subscribers to take the zero twist
 
 
 def stamp_seconds(msg: Range) -> float:
@@ -187,7 +188,11 @@ class Controller(Node):
         """
         if self.halted:
             return
-        stamp = self.handle_range(msg)
+        self._answer([msg])
+
+    def _waiting(self) -> list[Range]:
+        """Take the ranges already waiting in the subscription (oldest first)."""
+        out = []
         for _ in range(SENSOR_QOS.depth):
             try:
                 with self.range_sub.handle:
@@ -196,7 +201,14 @@ class Controller(Node):
                 break
             if waiting is None:
                 break
-            newer = self.handle_range(waiting[0])
+            out.append(waiting[0])
+        return out
+
+    def _answer(self, ranges: list[Range]) -> None:
+        """Run ``ranges`` and those waiting through the core; one command, from the newest."""
+        stamp = None
+        for msg in ranges + self._waiting():
+            newer = self.handle_range(msg)
             if newer is not None:
                 stamp = newer
         if stamp is not None:
@@ -263,26 +275,40 @@ class Controller(Node):
         for text in warnings or ():
             self.get_logger().warn(text)
 
-    def silent_for(self) -> float:
-        """Return the time without an accepted range (s): node clock or wall, the longer."""
+    def silence(self) -> tuple[float, bool]:
+        """
+        Return how long no range was accepted (s, the longer clock) and whether that is too long.
+
+        Too long: ``range_timeout`` by the node clock, or by the wall clock as a backstop.
+        With ``use_sim_time`` the wall clock only has to catch a clock that stopped, and a
+        simulation may run slower than real time, so its bound is at least
+        SIM_TIME_BACKSTOP.
+        """
+        timeout = self.params.range_timeout
         ros = (self.get_clock().now() - self._last_input).nanoseconds * 1e-9
         wall = (self._steady.now() - self._last_input_wall).nanoseconds * 1e-9
-        return max(ros, wall)
+        wall_bound = max(timeout, SIM_TIME_BACKSTOP) if self.get_clock().ros_time_is_active \
+            else timeout
+        return max(ros, wall), ros > timeout or wall > wall_bound
 
     def on_tick(self) -> None:
         """
         Wall-clock timer: the watchdog, the preflight poll and the diagnostics cadence.
 
         Once the node has commanded the robot (a range was accepted), a zero twist goes out
-        while no range was accepted for ``range_timeout``, by the node clock or by the wall
-        clock (so a stopped simulated clock cannot switch it off). Before the first range the
-        node publishes no command.
+        while no range was accepted for ``range_timeout`` (``silence``: by the node clock,
+        or by the wall clock, so a stopped simulated clock cannot switch it off).
+        Ranges still waiting in the subscription (the process was stalled) are answered
+        first. Before the first range the node publishes no command.
         """
         if self.halted:
             return
+        waiting = self._waiting()
+        if waiting:
+            self._answer(waiting)
         self._log_new_warnings(self.monitor.poll())
-        silent = self.silent_for()
-        if self.last is not None and silent > self.params.range_timeout:
+        silent, too_long = self.silence()
+        if self.last is not None and too_long:
             if not self._timed_out:
                 self._timed_out = True
                 self.timeouts += 1
@@ -359,7 +385,7 @@ class Controller(Node):
         return ControllerState(
             halted=self.halted, started=last is not None,
             at_barrier=last is not None and last.stopped,
-            silent_for=self.silent_for(), timed_out=self._timed_out,
+            silent_for=self.silence()[0], timed_out=self._timed_out,
             last_rejection=self._last_rejection, foreign_source=self.foreign_source,
             source=self.core.source or '', warnings=tuple(self.configuration_warnings()))
 
