@@ -46,8 +46,8 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 WATCHDOG_PERIOD = 0.05  # s (wall clock): the watchdog, the preflight poll, the diagnostics
 DIAGNOSTICS_PERIOD = 1.0  # s of the node clock, and at least this often in wall time
-HALT_ACK_TIMEOUT = Duration(seconds=0.5)
-SIM_TIME_BACKSTOP = 2.0  # s (wall) without a range that stop the robot under use_sim_time  # wait for subscribers to take the zero twist
+HALT_ACK_TIMEOUT = Duration(seconds=0.5)  # wait for subscribers to take the zero twist
+SIM_TIME_BACKSTOP = 2.0  # s (wall) without a range that stop the robot under use_sim_time
 
 
 def stamp_seconds(msg: Range) -> float:

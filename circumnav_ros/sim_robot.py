@@ -1,7 +1,7 @@
 """
 ``sim_robot`` node: a simulated differential-drive robot that senses its range to a target.
 
-Integrates the unicycle exactly (``core.kinematics.arc_step``) with the held command, clips
+Integrates the unicycle exactly (``core.plant.step``) with the held command, clips
 each wheel as motor hardware does (``wheel_limit``), stops after ``cmd_timeout`` without a
 command, and publishes range (noise, dropout, latency as in ``core.closed_loop``), the true
 range rate, odometry and, when ``tf2_msgs`` is importable, the odom -> base_link TF. It can
@@ -22,8 +22,8 @@ from sensor_msgs.msg import Range
 from std_msgs.msg import Float64
 
 from circumnav_ros import ros_params
-from circumnav_ros.core.closed_loop import hardware_command, noise_streams, Scenario
-from circumnav_ros.core.kinematics import arc_step
+from circumnav_ros.core import plant
+from circumnav_ros.core.scenario import Scenario
 from circumnav_ros.node_options import SimRobotOptions
 from circumnav_ros.spin import run
 
@@ -65,8 +65,8 @@ class SimRobot(Node):
 
         self.dt = 1.0 / s.range_rate_hz
         # the same per-step draws as core.closed_loop.simulate for the same seed
-        self.noise_rng, self.drop_rng = noise_streams(s.seed)
-        self.x, self.y, self.yaw = s.initial_x, s.initial_y, s.initial_yaw
+        self.noise_rng, self.drop_rng = plant.noise_streams(s.seed)
+        self.pose = plant.pose(s.initial_x, s.initial_y, s.initial_yaw)  # (x, y, cos, sin)
         self.step_index = 0
         # the last step published: t = stop_steps * dt (None: run on)
         self.stop_steps = int(round(stop_after * s.range_rate_hz)) if stop_after > 0.0 else None
@@ -109,7 +109,9 @@ class SimRobot(Node):
         if not (math.isfinite(v) and math.isfinite(w)):
             self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
             return
-        self.v_cmd, self.w_cmd = hardware_command(v, w, self.scenario)
+        sc = self.scenario
+        self.v_cmd, self.w_cmd = plant.executed(v, w, sc.limit_wheels, sc.wheel_base,
+                                                sc.max_wheel_speed)
         self.commands += 1
         self._last_cmd_t = self.t
         if self.lockstep and self._waiting:
@@ -159,15 +161,9 @@ class SimRobot(Node):
             return  # stop_after reached: hold still, publish nothing
         if self.t - self._last_cmd_t > self.cmd_timeout:
             self.v_cmd = self.w_cmd = 0.0
-        s = self.scenario
         v_new, w_new = self.v_cmd, self.w_cmd
-        pose = (self.x, self.y, self.yaw)
-        if s.latency > 0.0:
-            pose = arc_step(*pose, self.v_held, self.w_held, s.latency)
-            pose = arc_step(*pose, v_new, w_new, self.dt - s.latency)
-        else:
-            pose = arc_step(*pose, v_new, w_new, self.dt)
-        self.x, self.y, self.yaw = pose
+        self.pose = plant.step(self.pose, (self.v_held, self.w_held), (v_new, w_new), self.dt,
+                               self.scenario.latency)
         self.v_held, self.w_held = v_new, w_new
         self.step_index += 1
         self.publish_step()
@@ -181,13 +177,13 @@ class SimRobot(Node):
             self.clock_pub.publish(ClockMsg(clock=stamp))
         self.publish_odom(stamp)
         s = self.scenario
-        ex, ey = self.x - s.target_x, self.y - s.target_y
-        r = math.hypot(ex, ey)
+        x, y, c, sn = self.pose
+        r = plant.sensed_range(x, y, s.target_x, s.target_y)
         if redraw or not hasattr(self, '_draw'):
             self._draw = (self.noise_rng.standard_normal() * s.noise_std,
                           self.drop_rng.random())
         noise, u = self._draw
-        rate = self.v_held * (ex * math.cos(self.yaw) + ey * math.sin(self.yaw)) / r \
+        rate = plant.range_rate(x, y, c, sn, self.v_held, s.target_x, s.target_y, r) \
             if r > 0.0 else 0.0
         self.rate_pub.publish(Float64(data=rate))
         self._published_at = self._steady.now()
@@ -206,10 +202,12 @@ class SimRobot(Node):
         odom.header.stamp = stamp
         odom.header.frame_id = self.odom_frame
         odom.child_frame_id = self.base_frame
-        odom.pose.pose.position.x = self.x
-        odom.pose.pose.position.y = self.y
-        odom.pose.pose.orientation.z = math.sin(0.5 * self.yaw)
-        odom.pose.pose.orientation.w = math.cos(0.5 * self.yaw)
+        x, y, c, s = self.pose
+        yaw = plant.heading(c, s)
+        odom.pose.pose.position.x = x
+        odom.pose.pose.position.y = y
+        odom.pose.pose.orientation.z = math.sin(0.5 * yaw)
+        odom.pose.pose.orientation.w = math.cos(0.5 * yaw)
         odom.twist.twist.linear.x = self.v_held
         odom.twist.twist.angular.z = self.w_held
         self.odom_pub.publish(odom)
@@ -217,8 +215,8 @@ class SimRobot(Node):
             tf = TransformStamped()
             tf.header = odom.header
             tf.child_frame_id = self.base_frame
-            tf.transform.translation.x = self.x
-            tf.transform.translation.y = self.y
+            tf.transform.translation.x = x
+            tf.transform.translation.y = y
             tf.transform.rotation = odom.pose.pose.orientation
             self.tf_pub.publish(TFMessage(transforms=[tf]))
 

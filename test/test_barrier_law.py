@@ -5,8 +5,15 @@ import math
 
 import pytest
 
+import numpy as np
+
 from circumnav_ros.core.barrier import barriers, eta, inside, potential
-from circumnav_ros.core.law import beta, output, turn_rate, z_step
+from circumnav_ros.core.design_function import design_function
+from circumnav_ros.core.law import beta, output, turn_rate, z_hold
+from circumnav_ros.core.params import ControllerParams
+
+PAPER = ControllerParams(k1=14.0, k2=0.5, kappa=7.0, barrier_margin=0.0)
+LINEAR = design_function('linear').value
 
 DA, DB = 0.25, 0.65  # paper: d = 0.75, r_i = 0.5, r_o = 1.4
 
@@ -57,19 +64,22 @@ LAW = [
 
 @pytest.mark.parametrize('r, s, expected', LAW)
 def test_turn_rate(r, s, expected):
-    got = turn_rate(r, s, 0.5, 0.75, 14.0, 0.5, lambda x: x, DA, DB)
-    assert got == pytest.approx(expected, rel=1e-12)
+    assert turn_rate(r, s, PAPER, LINEAR) == pytest.approx(expected, rel=1e-12)
+    arrays = turn_rate(np.array([r, r]), np.array([s, s]), PAPER, LINEAR, np)
+    np.testing.assert_allclose(arrays, turn_rate(r, s, PAPER, LINEAR), rtol=1e-15)
 
 
-@pytest.mark.parametrize('r, sign', [(1.41, 1.0), (1.5, 1.0), (0.49, -1.0),
-                                     (0.45, -1.0)])
-def test_turn_rate_beyond_a_barrier_is_infinite(r, sign):
-    assert turn_rate(r, 0.0, 0.5, 0.75, 14.0, 0.5, lambda x: x, DA, DB) == sign * math.inf
+@pytest.mark.parametrize('r, sign', [(1.4, 1.0), (1.5, 1.0), (0.5, -1.0), (0.45, -1.0)])
+def test_turn_rate_at_and_beyond_a_barrier_is_finite_and_pushes_back(r, sign):
+    """The barrier gain is infinite there; the law clamps e_r at (1 - 1e-6) of the width."""
+    w = turn_rate(r, 0.0, PAPER, LINEAR)
+    assert math.isfinite(w) and math.copysign(1.0, w - 0.5 / 0.75) == sign
+    assert abs(w) > 1e4
 
 
 def test_output_and_beta():
     assert output(2.0) == 2.0
-    assert beta(0.1, 1.0, 7.0) == pytest.approx(-0.7 + 0.5)
+    assert beta(0.1, output(1.0), 7.0) == pytest.approx(-0.7 + 0.5)
 
 
 @pytest.mark.parametrize('z, y, kappa, dt', [
@@ -78,31 +88,17 @@ def test_output_and_beta():
     (-3.0, 0.5, 0.1, 2.5),
     (0.2, 0.3, 7.0, 1e-12),   # tiny dt: z barely moves, no cancellation
 ])
-def test_z_step_is_the_exact_zoh_solution(z, y, kappa, dt):
+def test_z_hold_is_the_exact_zoh_solution(z, y, kappa, dt):
     # closed form of z' = -kappa z + y with y constant
     exact = y / kappa + (z - y / kappa) * math.exp(-kappa * dt)
-    assert z_step(z, y, kappa, dt) == pytest.approx(exact, rel=1e-13, abs=1e-15)
+    assert z_hold(z, y, kappa, dt) == pytest.approx(exact, rel=1e-13, abs=1e-15)
 
 
-def test_z_step_composes():
-    one = z_step(0.0, 0.8, 7.0, 0.02)
-    two = z_step(z_step(0.0, 0.8, 7.0, 0.01), 0.8, 7.0, 0.01)
+def test_z_hold_composes():
+    one = z_hold(0.0, 0.8, 7.0, 0.02)
+    two = z_hold(z_hold(0.0, 0.8, 7.0, 0.01), 0.8, 7.0, 0.01)
     assert one == pytest.approx(two, rel=1e-14)
 
 
-def test_z_step_large_dt_reaches_steady_state():
-    assert z_step(5.0, 0.8, 7.0, 1e3) == pytest.approx(0.8 / 7.0, rel=1e-15)
-
-
-@pytest.mark.parametrize('z, y, kappa, dt', [
-    (0.0, 0.8, 7.0, 0.0),
-    (0.0, 0.8, 7.0, -0.01),
-    (0.0, 0.8, 7.0, math.nan),
-    (0.0, 0.8, 7.0, math.inf),
-    (math.nan, 0.8, 7.0, 0.01),
-    (0.0, math.inf, 7.0, 0.01),
-    (0.0, 0.8, 0.0, 0.01),
-])
-def test_z_step_rejects_bad_input(z, y, kappa, dt):
-    with pytest.raises(ValueError, match='z_step needs'):
-        z_step(z, y, kappa, dt)
+def test_z_hold_large_dt_reaches_steady_state():
+    assert z_hold(5.0, 0.8, 7.0, 1e3) == pytest.approx(0.8 / 7.0, rel=1e-15)

@@ -1,4 +1,4 @@
-"""Differential drive, saturation policies and the exact unicycle step."""
+"""Differential drive, saturation policies (core.law) and the exact unicycle arc (core.plant)."""
 from __future__ import annotations
 
 import math
@@ -6,8 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from circumnav_ros.core.kinematics import (arc_step, body_speeds, saturate, wheel_limit,
-                                           wheel_speeds)
+from circumnav_ros.core import plant
+from circumnav_ros.core.kinematics import body_speeds, TURN_RATE_CEILING, wheel_limit, wheel_speeds
+from circumnav_ros.core.law import saturate
+from circumnav_ros.core.params import ControllerParams
 
 L, VMAX = 0.1054, 0.814
 
@@ -29,6 +31,8 @@ SAT = [
     ('scale', 0.5, 10.0, (0.5 * VMAX / 1.027, 10.0 * VMAX / 1.027, VMAX / 1.027)),
     ('scale', 0.5, -10.0, (0.5 * VMAX / 1.027, -10.0 * VMAX / 1.027, VMAX / 1.027)),
     ('scale', 0.5, math.inf, (0.0, VMAX / (L / 2), 0.0)),
+    ('none', 0.5, 1e6, (0.5, TURN_RATE_CEILING, 1.0)),
+    ('none', 0.5, -math.inf, (0.5, -TURN_RATE_CEILING, 1.0)),
     ('clip', 0.5, 10.0, (0.5, (VMAX - 0.5) / (L / 2), 1.0)),
     ('clip', 0.5, -10.0, (0.5, -(VMAX - 0.5) / (L / 2), 1.0)),
     ('clip', 0.5, 1.0, (0.5, 1.0, 1.0)),
@@ -37,26 +41,34 @@ SAT = [
 
 @pytest.mark.parametrize('policy, v, omega, expected', SAT)
 def test_saturate(policy, v, omega, expected):
-    got = saturate(v, omega, L, VMAX, policy)
+    p = ControllerParams(saturation=policy, max_turn_rate=0.0, step_guard=0.0)
+    got = saturate(v, omega, 0.75, 0.01, p)
     assert got == pytest.approx(expected, rel=1e-12)
     if policy != 'none':
         assert max(abs(w) for w in wheel_speeds(got[0], got[1], L)) <= VMAX + 1e-12
 
 
-def test_scale_keeps_curvature():
-    v, w, _ = saturate(0.5, 30.0, L, VMAX, 'scale')
-    assert w / v == pytest.approx(30.0 / 0.5)
-
-
-def test_unknown_policy():
-    with pytest.raises(ValueError, match='saturation: must be one of'):
-        saturate(0.5, 1.0, L, VMAX, 'soft')
+@pytest.mark.parametrize('cap, guard', [(0.0, 0.0), (2.0, 0.0), (0.0, 0.3), (2.0, 0.3)])
+def test_scale_keeps_curvature(cap, guard):
+    p = ControllerParams(max_turn_rate=cap, step_guard=guard)
+    v, w, factor = saturate(0.5, 30.0, 0.52, 0.01, p)
+    assert w / v == pytest.approx(30.0 / 0.5) and 0.0 < factor < 1.0
+    if cap:
+        assert abs(w) <= cap * (1 + 1e-12)
+    if guard:  # one period moves at most the guard's fraction of the gap to the barrier
+        assert abs(v) * 0.01 <= guard * (0.52 - (0.5 + p.barrier_margin)) * (1 + 1e-12)
 
 
 def test_hardware_wheel_limit_clips_each_wheel():
     v, w = wheel_limit(0.5, 10.0, L, VMAX)
     left, right = wheel_speeds(v, w, L)
     assert right == pytest.approx(VMAX) and left == pytest.approx(0.5 - 0.527)
+
+
+def arc_step(x, y, th, v, w, dt):
+    """Step the plant's arc from a heading angle, back to an angle."""
+    x, y, c, s = plant.arc(x, y, math.cos(th), math.sin(th), v, w, dt)
+    return x, y, plant.heading(c, s)
 
 
 def _euler(x, y, th, v, w, dt, n=200_000):
@@ -75,6 +87,18 @@ def test_arc_step_matches_fine_integration(v, w, dt):
     ref = _euler(1.3, 0.25, 0.4, v, w, dt)
     assert got[:2] == pytest.approx(ref[:2], abs=2e-6)
     assert got[2] == pytest.approx(math.remainder(ref[2], math.tau), abs=1e-9)
+
+
+def test_arrays_take_the_same_arithmetic_as_floats():
+    """One definition: a vector of arcs equals the arcs one by one, to the bit (but sin)."""
+    w = np.array([0.667, -8.0, 0.0, 1e-9, 2.0, 40.0])
+    v = np.array([0.5, 0.5, 0.3, 0.5, -0.4, 0.5])
+    th = np.linspace(-3.0, 3.0, len(w))
+    got = plant.arc(np.ones(6), np.zeros(6), np.cos(th), np.sin(th), v, w, 0.05, np)
+    for k in range(len(w)):
+        one = plant.arc(1.0, 0.0, math.cos(th[k]), math.sin(th[k]), float(v[k]), float(w[k]),
+                        0.05)
+        np.testing.assert_allclose([g[k] for g in got], one, rtol=1e-14, atol=1e-15)
 
 
 def test_arc_step_is_continuous_as_omega_goes_to_zero():

@@ -80,8 +80,8 @@ def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
     k = np.rint(rows[:, 0] * rate).astype(int)
     np.testing.assert_allclose(rows[:, 1], traj.x[k], atol=1e-6)
     np.testing.assert_allclose(rows[:, 2], traj.y[k], atol=1e-6)
-    assert sim.x == pytest.approx(traj.x[-1], abs=1e-6)
-    assert sim.y == pytest.approx(traj.y[-1], abs=1e-6)
+    assert sim.pose[0] == pytest.approx(traj.x[-1], abs=1e-6)
+    assert sim.pose[1] == pytest.approx(traj.y[-1], abs=1e-6)
     if duration >= 60.0:
         r = np.hypot(rows[:, 1], rows[:, 2])
         t = rows[:, 0]

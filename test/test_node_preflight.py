@@ -54,11 +54,11 @@ def test_the_default_design_passes_and_a_retune_checks_again(ros):
 def test_diagnostics_carry_the_damping_boost_and_a_retune_turns_it_off(ros):
     from rclpy.parameter import Parameter
 
-    from circumnav_ros.core import damping
+    from circumnav_ros.core import law
     ctrl, peer = connect(ros, range_timeout=60.0)
     _feed(ros, ctrl, peer, n=3)
     # constant range: r_f is that range (float32 on the wire)
-    expected = damping.gain(ctrl.last.range, ctrl.params)
+    expected = law.boost(ctrl.last.range, ctrl.params)
     assert expected > 1.0 and math.isclose(ctrl.last.boost, expected, rel_tol=1e-12)
     ctrl.publish_diagnostics()
     assert ros.spin_until(lambda: 'damping_boost_gain' in peer.values)

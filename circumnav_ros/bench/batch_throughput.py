@@ -1,89 +1,30 @@
 """Batch closed-loop throughput (control steps per second) beside scipy's solve_ivp."""
 from __future__ import annotations
 
-import math
 import os
 import time
 
 import numpy as np
 
 from circumnav_ros.bench import Row
-from circumnav_ros.core import damping
-from circumnav_ros.core.barrier import clamped
 from circumnav_ros.core.batch import grid_starts, simulate_batch
-from circumnav_ros.core.closed_loop import Scenario
+from circumnav_ros.core.continuous import model
+from circumnav_ros.core.scenario import Scenario
 from circumnav_ros.core.params import ControllerParams
 
 
-def _paper_rhs(params: ControllerParams):
-    """Return the paper's law (eq. control_2) in continuous time: state (x, y, theta, z)."""
-    d, v, k1, k2, kappa = (params.desired_radius, params.linear_speed, params.k1, params.k2,
-                           params.kappa)
-    da, db = params.delta_a, params.delta_b
-
-    def rhs(_t, s):
-        x, y, th, z = s
-        r = math.hypot(x, y)
-        e = r - d
-        delta = db if e > 0.0 else da
-        beta = -kappa * z + 0.5 * r * r
-        w = v / d + v * k1 * beta + v * k2 * (e / r) / max(delta * delta - e * e, 1e-12)
-        return [v * math.cos(th), v * math.sin(th), w, beta]
-
-    return rhs, lambda x0: [x0, 0.0, 0.0, 0.5 * x0 * x0 / kappa]
-
-
-def _guarded_rhs(params: ControllerParams):
-    """
-    Return the package's design in continuous time: state (x, y, theta, z, r_f).
-
-    The law with the damping boost lambda(r_f), time-rescaled by the wheel factor and the
-    turn cap (the step guard vanishes as the sample period goes to 0), the adaptive z clock
-    and the ratchet as the extra z clock (d ln lambda / dt)^+ / kappa (docs/design.md).
-    """
-    d, v, k1, k2, kappa = (params.desired_radius, params.linear_speed, params.k1, params.k2,
-                           params.kappa)
-    da, db = params.delta_a, params.delta_b
-    half_l, vmax, cap = 0.5 * params.wheel_base, params.max_wheel_speed, params.max_turn_rate
-    tau, limit, b = params.damping_boost_filter, params.damping_boost_limit, \
-        damping.boost_scale(params)
-
-    def rhs(_t, s):
-        x, y, th, z, r_f = s
-        r = math.hypot(x, y)
-        e, delta = clamped(r - d, da, db)
-        u = 0.5 * r * r - kappa * z
-        ef, df = clamped(r_f - d, da, db)
-        gap = df * df - ef * ef
-        lam = 1.0 + b * ef * ef / gap
-        rf_dot = (r - r_f) / tau
-        if lam >= limit:
-            lam, lam_dot = limit, 0.0
-        else:
-            lam_dot = b * 2.0 * ef * df * df / (gap * gap) * rf_dot
-        w = v / d + v * k1 * lam * u + v * k2 * (e / r) / (delta * delta - e * e)
-        f = min(1.0, vmax / (abs(v) + half_l * abs(w)))
-        if cap > 0.0 and abs(w) * f > cap:
-            f = cap / abs(w)
-        rho = max(f, abs(w) * f / kappa)
-        z_dot = rho * u + max(lam_dot, 0.0) / lam * u / kappa
-        return [f * v * math.cos(th), f * v * math.sin(th), f * w, z_dot, rf_dot]
-
-    return rhs, lambda x0: [x0, 0.0, 0.0, 0.5 * x0 * x0 / kappa, x0]
-
-
-def _solve_ivp_seconds(model, starts, duration: float) -> float | None:
-    """Time solve_ivp (rtol 1e-8) of ``model`` = (rhs, initial state) per trajectory."""
+def _solve_ivp_seconds(params: ControllerParams, starts, duration: float,
+                       limit_wheels: bool) -> float | None:
+    """Time solve_ivp (rtol 1e-8) of ``core.continuous`` per trajectory."""
     try:
         from scipy.integrate import solve_ivp
     except ImportError:
         return None
-    rhs, initial = model
     start = time.perf_counter()
     for x0, th0 in zip(starts.x, starts.yaw):
-        s0 = initial(float(x0))
-        s0[2] = float(th0)
-        solve_ivp(rhs, (0.0, duration), s0, rtol=1e-8)
+        m = model(params, Scenario(initial_x=float(x0), initial_y=0.0,
+                                   initial_yaw=float(th0), limit_wheels=limit_wheels))
+        solve_ivp(m.rhs, (0.0, duration), m.initial, rtol=1e-8)
     return (time.perf_counter() - start) / len(starts.x)
 
 
@@ -106,8 +47,11 @@ def rows(quick: bool) -> list[Row]:
     many = _throughput(params, starts, duration, cpus) if cpus > 1 else one
     pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
     sub = type(starts)(*(a[pick] for a in starts))
-    ivp = _solve_ivp_seconds(_paper_rhs(params), sub, duration)
-    ivp_same = _solve_ivp_seconds(_guarded_rhs(params), sub, duration)
+    paper = params.with_changes(saturation='none', z_clock='time', z_init='value',
+                                initial_z=0.0, barrier_margin=0.0, max_turn_rate=0.0,
+                                step_guard=0.0, damping_boost=0.0)
+    ivp = _solve_ivp_seconds(paper, sub, duration, limit_wheels=False)
+    ivp_same = _solve_ivp_seconds(params, sub, duration, limit_wheels=True)
     label = f'({len(starts.x)} runs x {duration:g} s, 100 Hz)'
     out = [Row(f'batch closed loop, 1 process {label}', one, 'steps/s', float('nan'), '-',
                '>= 1e7 steps/s', one >= 1e7),

@@ -3,11 +3,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-# e_r is clamped this close to a law barrier that lies inside the annulus (barrier_margin > 0)
-E_R_CLAMP = 1.0 - 1e-6
-
 
 def barriers(desired_radius: float, safe_radius: float, sensing_radius: float,
              margin: float = 0.0) -> tuple[float, float]:
@@ -25,26 +20,6 @@ def eta(e_r: float, delta_a: float, delta_b: float) -> float:
     delta = delta_b if e_r > 0.0 else delta_a
     gap = delta * delta - e_r * e_r
     return 1.0 / gap if gap > 0.0 else math.inf
-
-
-def clamped(e_r: float, delta_a: float, delta_b: float) -> tuple[float, float]:
-    """
-    Return (e, delta): e_r clamped to E_R_CLAMP times its side's barrier width, and that width.
-
-    delta is delta_b for e_r > 0 and delta_a otherwise, as in eq. (eta); the clamp keeps the
-    law finite for a measured range at or beyond a law barrier that lies inside the annulus
-    (barrier_margin > 0).
-    """
-    if e_r > 0.0:
-        return min(e_r, delta_b * E_R_CLAMP), delta_b
-    return max(e_r, -delta_a * E_R_CLAMP), delta_a
-
-
-def array_clamped(e_r: np.ndarray, delta_a: float,
-                  delta_b: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``clamped`` for arrays, as (e, delta^2)."""
-    delta_sq = np.where(e_r > 0.0, delta_b * delta_b, delta_a * delta_a)
-    return np.minimum(np.maximum(e_r, -delta_a * E_R_CLAMP), delta_b * E_R_CLAMP), delta_sq
 
 
 def potential(e_r: float, delta_a: float, delta_b: float) -> float:

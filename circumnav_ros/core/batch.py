@@ -10,18 +10,15 @@ from __future__ import annotations
 from concurrent.futures import ProcessPoolExecutor
 import math
 import multiprocessing
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
-                                            noise_streams, Scenario)
-from circumnav_ros.core import damping
-from circumnav_ros.core.barrier import array_clamped
-from circumnav_ros.core.controller import GAP_FLOOR
+from circumnav_ros.core import law, plant
+from circumnav_ros.core.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE, steps
 from circumnav_ros.core.design_function import design_function
-from circumnav_ros.core.kinematics import TURN_RATE_CEILING
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.scenario import Scenario
 
 
 class Starts(NamedTuple):
@@ -60,32 +57,6 @@ def grid_starts(r_low: float, r_high: float, n_ranges: int, n_headings: int,
     rr, hh = np.meshgrid(ranges, headings, indexing='ij')
     n = rr.size
     return Starts(rr.ravel(), np.zeros(n), hh.ravel(), seed + np.arange(n))
-
-
-def _arc(x, y, c, s, v, w, dt):
-    """
-    Integrate exact unicycle arcs (as ``kinematics.arc_step``) for arrays.
-
-    The heading is carried as (c, s) = (cos, sin) of yaw, rotated by each step; the arc is
-    x += (v / w) (sin(yaw + w dt) - sin(yaw)), y -= (v / w) (cos(yaw + w dt) - cos(yaw)),
-    with the series of ``arc_step`` when some |w dt| < 1e-6.
-    """
-    dth = w * dt
-    sin_d = np.sin(dth)
-    size = np.abs(dth)
-    # cos from sin: one transcendental fewer, the costliest part of a step
-    cos_d = np.sqrt(1.0 - sin_d * sin_d) if size.max() <= 1.5 else np.cos(dth)
-    c_new, s_new = c * cos_d - s * sin_d, s * cos_d + c * sin_d
-    if size.min() < 1e-6:
-        small = size < 1e-6
-        safe = np.where(small, 1.0, dth)
-        sinc = np.where(small, 1.0 - dth * dth / 6.0, sin_d / safe)
-        cosc = np.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - cos_d) / safe)
-        dist = v * dt
-        return (x + dist * (sinc * c - cosc * s), y + dist * (sinc * s + cosc * c),
-                c_new, s_new)
-    radius = v / w
-    return x + radius * (s_new - s), y - radius * (c_new - c), c_new, s_new
 
 
 def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
@@ -139,7 +110,7 @@ class _Draws:
         self.noise = None if s.noise_std == 0.0 else []
         self.drop = None if s.dropout == 0.0 else []
         for seed in seeds:
-            noise_rng, drop_rng = noise_streams(int(seed))
+            noise_rng, drop_rng = plant.noise_streams(int(seed))
             if self.noise is not None:
                 self.noise.append(noise_rng)
             if self.drop is not None:
@@ -173,179 +144,122 @@ class _Draws:
 
 
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
-    n_steps = int(round(s.duration * s.range_rate_hz)) + 1
+    """
+    Run the vector form of ``RangeController.update`` and ``closed_loop.simulate``.
+
+    The equations are ``core.law``'s and ``core.plant``'s, evaluated on arrays; only the
+    per-sample state machine (accepted, fresh, at a barrier, held) is written here again,
+    with a fast path for steps where every run is live at a uniform period.
+    """
+    n_steps = steps(s)
     dt = 1.0 / s.range_rate_hz
     m = len(starts.x)
     draws = _Draws(starts.seed, s, n_steps)
-    omega_fn = design_function(p.design_function, p.design_power).array_value
+    omega = design_function(p.design_function, p.design_power).value
     d, v, kappa = p.desired_radius, p.linear_speed, p.kappa
-    r_i, r_o, da, db = p.safe_radius, p.sensing_radius, p.delta_a, p.delta_b
-    lo_b, hi_b = d - da, d + db
-    half_l = 0.5 * p.wheel_base
+    r_i, r_o = p.safe_radius, p.sensing_radius
     rate_law = p.law == 'range_rate'
-    hw_half = 0.5 * s.wheel_base
-    cap = p.max_turn_rate or TURN_RATE_CEILING
-    spin = min(p.max_wheel_speed / half_l, cap)  # turning in place at the wheel limit
-    vk1, vk2, vd = v * p.k1, v * p.k2, v / d
     timeout = p.range_timeout
-    boost = not rate_law and damping.boost_scale(p) > 0.0
+    boost = not rate_law and p.boost_scale > 0.0
     tau = p.damping_boost_filter
-    steady_weight = damping.filter_weight(dt, tau)
+    tx, ty = s.target_x, s.target_y
+    hw_half = 0.5 * s.wheel_base
 
-    # positions relative to the target
-    x, y = starts.x - s.target_x, starts.y - s.target_y
+    x, y, c, sn = starts.x.astype(float), starts.y.astype(float), np.cos(starts.yaw), \
+        np.sin(starts.yaw)
     z = np.full(m, np.nan)
     started = np.zeros(m, dtype=bool)
     last_stamp = np.full(m, -np.inf)
     last_y = np.full(m, np.nan)
-    last_clock = np.ones(m)
+    last_clock: Any = np.ones(m)
     r_f = np.full(m, np.nan)
-    last_lam = np.ones(m)
-    lam = last_lam
+    last_lam: Any = np.ones(m)
+    lam: Any = 1.0
     last_ok = np.zeros(m)
-    v_held, w_held = np.zeros(m), np.zeros(m)
+    v_held: Any = np.zeros(m)
+    w_held: Any = np.zeros(m)
     r_min = np.full(m, np.inf)
     r_max = np.full(m, -np.inf)
     last_out = np.full(m, -1)
     max_wheel = np.zeros(m)
     max_w = np.zeros(m)
     r = np.zeros(m)
-    ones = np.ones(m)
-    c, sn = np.cos(starts.yaw), np.sin(starts.yaw)
     prev_all_live = False
     old = np.seterr(all='ignore')
     try:
         for k in range(n_steps):
             t = k * dt
-            r = np.sqrt(x * x + y * y)
+            r = plant.sensed_range(x, y, tx, ty, np)
             np.minimum(r_min, r, out=r_min)
             np.maximum(r_max, r, out=r_max)
             np.copyto(last_out, k, where=np.abs(r - d) >= CONVERGED_TOLERANCE)
             noise, dropped = draws.at(k)
             meas = r if noise is None else r + noise
-            if dropped is None:
-                live = (meas > r_i) & (meas < r_o)  # r_i > 0: a live range is accepted
-                all_live = bool(live.all())
-                if not all_live:
-                    accepted = meas >= 0.0
-                    at_barrier = accepted & ~live
-            else:
-                accepted = (meas >= 0.0) & ~dropped
-                at_barrier = accepted & ((meas <= r_i) | (meas >= r_o))
-                live = accepted & ~at_barrier
-                all_live = bool(live.all())
-            # steady: every run was live at the previous sample, so dt and state are uniform
+            accepted = meas >= 0.0 if dropped is None else (meas >= 0.0) & ~dropped
+            live = accepted & (meas > r_i) & (meas < r_o)
+            all_live = bool(live.all())
+            at_barrier = accepted & ~live
+            # steady: every run was live at the previous sample, (k - 1) dt ago
             steady = k > 0 and prev_all_live and dt <= timeout
-            dtk = dt if steady else t - last_stamp
-            yv = 0.5 * meas * meas
-            decay = np.exp((-kappa * dtk) * last_clock)
-            z_new = decay * z + (1.0 - decay) * (last_y / kappa)
+            dtk = t - (k - 1) * dt if steady else t - last_stamp
+            y_out = law.output(meas)
+            z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
             fresh = None if steady else ~started | (dtk > timeout)
             if fresh is not None and fresh.any():
-                z0 = yv / kappa if p.z_init == 'steady' else np.full(m, p.initial_z)
+                z0 = law.steady_z(y_out, kappa) if p.z_init == 'steady' \
+                    else np.full(m, p.initial_z)
                 z_new = np.where(fresh, z0, z_new)
             if rate_law:
-                sig = meas * (v * (x * c + y * sn) / r)
+                b = arg = meas * plant.range_rate(x, y, c, sn, v, tx, ty, r)
             else:
-                sig = yv - kappa * z_new
+                b = law.beta(z_new, y_out, kappa)
+                arg = b
                 if boost:
-                    if steady:
-                        r_f_new = r_f + steady_weight * (meas - r_f)
+                    smoothed = law.lowpass(r_f, meas, law.filter_weight(dtk, tau, np))
+                    r_f_new = smoothed if fresh is None else np.where(fresh, meas, smoothed)
+                    lam = law.boost(r_f_new, p, np)
+                    b_r, z_r = law.ratchet(b, z_new, y_out, last_lam, lam, kappa, np)
+                    if fresh is None:
+                        b, z_new = b_r, z_r
                     else:
-                        weight = 1.0 if tau <= 0.0 else -np.expm1(-dtk / tau)
-                        r_f_new = np.where(fresh, meas, r_f + weight * (meas - r_f))
-                    lam = damping.array_gain(r_f_new, p)
-                    up = lam > last_lam
-                    if fresh is not None:
-                        up &= ~fresh
-                    if up.any():
-                        sig = np.where(up, sig * (last_lam / lam), sig)
-                        z_new = np.where(up, (yv - sig) / kappa, z_new)
-            e, delta_sq = array_clamped(meas - d, da, db)
-            w_nom = vk1 * omega_fn(lam * sig if boost else sig)
-            w_nom += vd
-            w_nom += vk2 * (e / meas) / (delta_sq - e * e)
-            finite = bool(np.isfinite(w_nom).all())
-            if not finite:
-                w_nom[np.isnan(w_nom)] = np.inf
-            lin = np.full(m, v)
-            ang = w_nom
-            factor = ones
-            if p.saturation == 'scale':
-                # the scalar controller's factors in one: min(1, wheel, turn cap, guard)
-                abs_ang = np.abs(ang)
-                factor = p.max_wheel_speed / (abs(v) + half_l * abs_ang)
-                np.minimum(factor, cap / abs_ang, out=factor)
-                if p.step_guard > 0.0:
-                    period = dt if steady else np.where(started & (dtk <= timeout), dtk,
-                                                        timeout)
-                    gap = np.maximum(np.minimum(meas - lo_b, hi_b - meas), GAP_FLOOR)
-                    np.minimum(factor, gap * (p.step_guard / abs(v)) / period, out=factor)
-                np.minimum(factor, 1.0, out=factor)
-                lin, ang = v * factor, ang * factor
-                if not finite:
-                    # an unbounded turn rate (NaN is +inf here, as in the controller): turn in
-                    # place at the wheel limit or the turn cap, factor 0 (kinematics.saturate)
-                    inf = np.isinf(w_nom)
-                    lin = np.where(inf, 0.0, lin)
-                    ang = np.where(inf, np.copysign(spin, w_nom), ang)
-            elif p.saturation == 'clip':
-                limit = min(max(p.max_wheel_speed - abs(v), 0.0) / half_l, TURN_RATE_CEILING)
-                ang = np.clip(ang, -limit, limit)
-            else:
-                ang = np.clip(ang, -TURN_RATE_CEILING, TURN_RATE_CEILING)
-            if not finite:
-                bad = ~np.isfinite(ang)
-                lin, ang, factor = (np.where(bad, 0.0, a) for a in (lin, ang, factor))
-            if p.z_clock == 'time':
-                clock = ones
-            elif p.z_clock == 'arc_length':
-                clock = factor
-            else:
-                clock = np.maximum(factor, np.abs(ang) / kappa)
+                        b, z_new = np.where(fresh, b, b_r), np.where(fresh, z_new, z_r)
+                    arg = lam * b
+            period = dtk if fresh is None else np.where(fresh, timeout, dtk)
+            lin, ang, factor, _ = law.command(meas, arg, period, p, omega, np)
+            clock = law.z_rate(factor, ang, p, np)
             prev_all_live = all_live
             if all_live:
-                z, last_y, last_clock = z_new, yv, clock
+                z, last_y, last_clock = z_new, y_out, clock
                 if boost:
                     r_f, last_lam = r_f_new, lam
                 if not steady:
-                    started = ones.astype(bool)
+                    started = np.ones(m, dtype=bool)
                     last_stamp = np.full(m, t)
-                    last_ok = last_stamp
                 v_new, w_new = lin, ang
+                last_ok = t
             else:
                 if steady:
-                    last_stamp = np.full(m, t - dt)
-                    last_ok = last_stamp
+                    last_stamp = np.full(m, (k - 1) * dt)
                 z = np.where(live, z_new, np.where(at_barrier, np.nan, z))
                 started = np.where(live, True, np.where(at_barrier, False, started))
                 last_stamp = np.where(accepted, t, last_stamp)
-                last_y = np.where(live, yv, np.where(at_barrier, np.nan, last_y))
+                last_y = np.where(live, y_out, np.where(at_barrier, np.nan, last_y))
                 last_clock = np.where(live, clock, np.where(at_barrier, 1.0, last_clock))
                 if boost:
-                    r_f = np.where(live, r_f_new, r_f)
-                    last_lam = np.where(live, lam, last_lam)
-                stop = at_barrier | (~accepted & (t - last_ok > timeout))
-                v_new = np.where(live, lin, np.where(stop, 0.0, v_held))
-                w_new = np.where(live, ang, np.where(stop, 0.0, w_held))
+                    r_f = np.where(live, r_f_new, np.where(at_barrier, np.nan, r_f))
+                    last_lam = np.where(live, lam, np.where(at_barrier, 1.0, last_lam))
+                lin = np.where(at_barrier, 0.0, lin)
+                ang = np.where(at_barrier, 0.0, ang)
+                v_new = law.hold(accepted, lin, v_held, t - last_ok, timeout, np)
+                w_new = law.hold(accepted, ang, w_held, t - last_ok, timeout, np)
                 last_ok = np.where(accepted, t, last_ok)
+            v_new, w_new = plant.executed(v_new, w_new, s.limit_wheels, s.wheel_base,
+                                          s.max_wheel_speed, np)
             abs_w = np.abs(w_new)
-            wheel = np.abs(v_new) + hw_half * abs_w
-            if s.limit_wheels and wheel.max() > s.max_wheel_speed:
-                hw = hw_half * w_new
-                vm = s.max_wheel_speed
-                left = np.minimum(np.maximum(v_new - hw, -vm), vm)
-                right = np.minimum(np.maximum(v_new + hw, -vm), vm)
-                v_new, w_new = 0.5 * (left + right), (right - left) / s.wheel_base
-                abs_w = np.abs(w_new)
-                wheel = np.abs(v_new) + hw_half * abs_w
-            np.maximum(max_wheel, wheel, out=max_wheel)
+            np.maximum(max_wheel, np.abs(v_new) + hw_half * abs_w, out=max_wheel)
             np.maximum(max_w, abs_w, out=max_w)
-            if s.latency > 0.0:
-                x, y, c, sn = _arc(x, y, c, sn, v_held, w_held, s.latency)
-                x, y, c, sn = _arc(x, y, c, sn, v_new, w_new, dt - s.latency)
-            else:
-                x, y, c, sn = _arc(x, y, c, sn, v_new, w_new, dt)
+            x, y, c, sn = plant.step((x, y, c, sn), (v_held, w_held), (v_new, w_new), dt,
+                                     s.latency, np)
             v_held, w_held = v_new, w_new
     finally:
         np.seterr(**old)

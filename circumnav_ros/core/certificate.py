@@ -9,9 +9,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from circumnav_ros.core import damping
+from circumnav_ros.core import law
 from circumnav_ros.core.barrier import potential
 from circumnav_ros.core.design_function import design_function
+from circumnav_ros.core.lyapunov import storage
 from circumnav_ros.core.params import ControllerParams
 
 
@@ -75,7 +76,7 @@ def initial_v(ebar_sq: float, r0: float, beta0: float, p: ControllerParams) -> f
     v = 0.5 * ebar_sq + d * p.k2 * potential(r0 - d, p.delta_a, p.delta_b)
     if p.law == 'range_only':
         integral = design_function(p.design_function, p.design_power).integral
-        v += d * p.k1 * damping.storage(beta0, damping.gain(r0, p), integral)
+        v += d * p.k1 * storage(beta0, law.boost(r0, p), integral)
     return v
 
 

@@ -10,18 +10,14 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from circumnav_ros.core import damping
-from circumnav_ros.core.barrier import clamped
+from circumnav_ros.core import law
 from circumnav_ros.core.design_function import design_function
-from circumnav_ros.core.kinematics import saturate, TURN_RATE_CEILING
+from circumnav_ros.core.kinematics import wheel_speeds
 from circumnav_ros.core.params import ControllerParams
 
 # Why a sample was not used; keys of the rejection counts in diagnostics and summaries.
 REASONS = ('nan', 'too_close', 'no_return', 'negative', 'out_of_limits', 'stale_stamp',
            'bad_stamp', 'no_range_rate', 'foreign_source')
-
-# step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
-GAP_FLOOR = 1e-4
 
 
 class Command(NamedTuple):
@@ -74,6 +70,10 @@ class RangeController:
     """
     Range-only circumnavigation controller (eq. control_2, or control_1 with range rate).
 
+    The scalar form of the per-sample state machine: which sample is accepted, fresh (z
+    re-initialised) or at a barrier (stop); the equations are ``core.law``'s, which the
+    batch simulator's vector form evaluates too.
+
     Parameters
     ----------
     params : ControllerParams
@@ -89,18 +89,9 @@ class RangeController:
     def retune(self, params: ControllerParams) -> None:
         """Use ``params`` from the next sample on; z and the sample history are kept."""
         self.params = params
-        self.omega_fn = design_function(params.design_function, params.design_power).value
-        self._d = params.desired_radius
-        self._v = params.linear_speed
-        self._r_i = params.safe_radius
-        self._r_o = params.sensing_radius
-        self._da = params.delta_a
-        self._db = params.delta_b
-        self._lo = params.desired_radius - params.delta_a
-        self._hi = params.desired_radius + params.delta_b
-        self._clock = params.z_clock
+        self.omega = design_function(params.design_function, params.design_power).value
         self._rate = params.law == 'range_rate'
-        self._boost = not self._rate and damping.boost_scale(params) > 0.0
+        self._boost = not self._rate and params.boost_scale > 0.0
 
     def reset(self) -> None:
         """Forget the sample history: the next sample re-initialises z."""
@@ -119,7 +110,7 @@ class RangeController:
     def initial_z(self, r: float) -> float:
         """Return z(0) for a first range ``r``: y/kappa (beta(0) = 0) or ``initial_z``."""
         p = self.params
-        return 0.5 * r * r / p.kappa if p.z_init == 'steady' else p.initial_z
+        return law.steady_z(law.output(r), p.kappa) if p.z_init == 'steady' else p.initial_z
 
     def update(self, stamp: float, r: float, range_rate: float | None = None,
                min_range: float = 0.0, max_range: float = 0.0,
@@ -147,77 +138,39 @@ class RangeController:
             return Rejection(stamp, r, reason)
         self.source = source
         p = self.params
-        d = self._d
-        e_r = r - d
-        if not (self._r_i < r < self._r_o):
+        if not (p.safe_radius < r < p.sensing_radius):
             self.reset()
             self.last_stamp = stamp
-            return Command(stamp, r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, math.nan, e_r,
-                           True)
+            return Command(stamp, r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, math.nan,
+                           r - p.desired_radius, True)
         kappa = p.kappa
-        y = 0.5 * r * r
+        y = law.output(r)
         dt = stamp - self.last_stamp
         fresh = not self.started or dt > p.range_timeout
         if fresh:
             z = self.initial_z(r)
         else:
-            h = dt * self._last_clock
-            decay = math.exp(-kappa * h)
-            z = decay * self.z + (1.0 - decay) * self._last_y / kappa
+            z = law.z_hold(self.z, self._last_y, kappa, dt * self._last_clock)
         lam = 1.0
         if self._rate:
             b = s = r * range_rate  # type: ignore[operator]
         else:
-            b = -kappa * z + y
+            b = law.beta(z, y, kappa)
             if self._boost:
-                # damping boost (core/damping.py): lambda from the low-passed range, and the
-                # ratchet that keeps lambda beta when lambda rises (V2 does not increase)
-                if fresh:
-                    r_f = r
-                else:
-                    r_f = self._r_f + damping.filter_weight(dt, p.damping_boost_filter) * (
-                        r - self._r_f)
-                lam = damping.gain(r_f, p)
-                if not fresh and lam > self._lam:
-                    b = damping.ratchet(b, self._lam, lam)
-                    z = (y - b) / kappa
+                r_f = r if fresh else law.lowpass(
+                    self._r_f, r, law.filter_weight(dt, p.damping_boost_filter))
+                lam = law.boost(r_f, p)
+                if not fresh:
+                    b, z = law.ratchet(b, z, y, self._lam, lam, kappa)
                 self._r_f = r_f
                 self._lam = lam
             s = lam * b
-        # eq. (eta) with e_r clamped inside the law's barriers when they lie inside the annulus
-        e, delta = clamped(e_r, self._da, self._db)
-        v = self._v
-        omega_nom = (v / d + v * p.k1 * self.omega_fn(s)
-                     + v * p.k2 * (e / r) / (delta * delta - e * e))
-        if not math.isfinite(omega_nom):
-            omega_nom = math.copysign(math.inf, omega_nom) if not math.isnan(omega_nom) \
-                else math.inf
-        lin, ang, factor = saturate(v, omega_nom, p.wheel_base, p.max_wheel_speed, p.saturation)
-        if p.saturation == 'scale':
-            extra = 1.0
-            cap = p.max_turn_rate or TURN_RATE_CEILING
-            if abs(ang) > cap:
-                extra = cap / abs(ang)
-            if p.step_guard > 0.0:
-                period = dt if self.started and dt <= p.range_timeout else p.range_timeout
-                gap = max(min(r - self._lo, self._hi - r), GAP_FLOOR)
-                room = p.step_guard * gap / period
-                if abs(lin) * extra > room:
-                    extra = room / abs(lin)
-            if extra < 1.0:
-                lin, ang, factor = lin * extra, ang * extra, factor * extra
-        if not math.isfinite(ang):
-            # saturation none with an overflowing Omega: stop rather than send inf
-            lin, ang, factor = 0.0, 0.0, 0.0
-        half = 0.5 * p.wheel_base * ang
+        period = p.range_timeout if fresh else dt
+        lin, ang, factor, nominal = law.command(r, s, period, p, self.omega)
+        left, right = wheel_speeds(lin, ang, p.wheel_base)
         self.z = z
         self.last_stamp = stamp
         self._last_y = y
-        if self._clock == 'time':
-            self._last_clock = 1.0
-        elif self._clock == 'arc_length':
-            self._last_clock = factor
-        else:
-            self._last_clock = max(factor, abs(ang) / kappa)
-        return Command(stamp, r, lin, ang, lin - half, lin + half, factor, omega_nom, z, b, e_r,
-                       False, lam)
+        self._last_clock = law.z_rate(factor, ang, p)
+        return Command(stamp, r, lin, ang, left, right, factor, nominal, z, b,
+                       r - p.desired_radius, False, lam)

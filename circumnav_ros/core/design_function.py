@@ -3,25 +3,25 @@ Design functions Omega of the paper (preliminaries, properties P1 and P2).
 
 Each is odd, with s Omega(s) > 0 for s != 0 (P1), and an even integral
 I(s) = int_0^s Omega that serves as both class-K_inf bounds alpha_1 = alpha_2 of (P2).
+``value(s, xp)`` is the one definition of Omega for a float (``xp = core.xp.SCALAR``, the
+default) and for a numpy array (``xp = numpy``).
 """
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple
-
-import numpy as np
+from typing import Any, Callable, NamedTuple
 
 from circumnav_ros.core.params import DESIGN_FUNCTIONS
+from circumnav_ros.core.xp import SCALAR
 
 
 class DesignFunction(NamedTuple):
-    """Omega, its integral I(s) = int_0^s Omega, the inverse of I on s >= 0, Omega on arrays."""
+    """Omega(s, xp), its integral I(s) = int_0^s Omega and the inverse of I on s >= 0."""
 
     name: str
-    value: Callable[[float], float]
+    value: Callable[..., Any]
     integral: Callable[[float], float]
     inverse_integral: Callable[[float], float]
-    array_value: Callable[[np.ndarray], np.ndarray]
 
 
 def _arctan_integral(s: float) -> float:
@@ -57,11 +57,8 @@ def _tanh_inverse(c: float) -> float:
 
 
 def _power(n: int) -> DesignFunction:
-    def value(s: float) -> float:
-        try:
-            return s ** n
-        except OverflowError:
-            return math.copysign(math.inf, s)
+    def value(s: Any, xp: Any = SCALAR) -> Any:
+        return xp.power(s, n)
 
     def integral(s: float) -> float:
         try:
@@ -69,12 +66,24 @@ def _power(n: int) -> DesignFunction:
         except OverflowError:
             return math.inf
 
-    def array_value(s: np.ndarray) -> np.ndarray:
-        with np.errstate(over='ignore'):
-            return np.power(s, n)
-
     return DesignFunction('power', value, integral,
-                          lambda c: (max(c, 0.0) * (n + 1)) ** (1.0 / (n + 1)), array_value)
+                          lambda c: (max(c, 0.0) * (n + 1)) ** (1.0 / (n + 1)))
+
+
+def _linear(s: Any, xp: Any = SCALAR) -> Any:
+    return s
+
+
+def _tanh(s: Any, xp: Any = SCALAR) -> Any:
+    return xp.tanh(s)
+
+
+def _arctan(s: Any, xp: Any = SCALAR) -> Any:
+    return xp.arctan(s)
+
+
+def _algebraic(s: Any, xp: Any = SCALAR) -> Any:
+    return s / xp.sqrt(1.0 + s * s)
 
 
 def design_function(name: str, power: int = 3) -> DesignFunction:
@@ -96,20 +105,18 @@ def design_function(name: str, power: int = 3) -> DesignFunction:
 
     """
     if name == 'linear':
-        return DesignFunction(name, lambda s: s, lambda s: 0.5 * s * s,
-                              lambda c: math.sqrt(2.0 * max(c, 0.0)), lambda s: s)
+        return DesignFunction(name, _linear, lambda s: 0.5 * s * s,
+                              lambda c: math.sqrt(2.0 * max(c, 0.0)))
     if name == 'power':
         if not isinstance(power, int) or power < 1 or power % 2 == 0:
             raise ValueError(f'design_power: must be an odd integer >= 1 (got {power!r})')
         return _power(power)
     if name == 'tanh':
-        return DesignFunction(name, math.tanh, _cosh_log, _tanh_inverse, np.tanh)
+        return DesignFunction(name, _tanh, _cosh_log, _tanh_inverse)
     if name == 'arctan':
-        return DesignFunction(name, math.atan, _arctan_integral, _arctan_inverse, np.arctan)
+        return DesignFunction(name, _arctan, _arctan_integral, _arctan_inverse)
     if name == 'algebraic':
-        return DesignFunction(name, lambda s: s / math.sqrt(1.0 + s * s),
-                              lambda s: math.sqrt(1.0 + s * s) - 1.0,
-                              lambda c: math.sqrt(max(c, 0.0) * (max(c, 0.0) + 2.0)),
-                              lambda s: s / np.sqrt(1.0 + s * s))
+        return DesignFunction(name, _algebraic, lambda s: math.sqrt(1.0 + s * s) - 1.0,
+                              lambda c: math.sqrt(max(c, 0.0) * (max(c, 0.0) + 2.0)))
     raise ValueError(f'design_function: must be one of {", ".join(DESIGN_FUNCTIONS)} '
                      f'(got {name!r})')

@@ -1,50 +1,216 @@
-"""The two control laws of the paper: eq. (control_1) and eq. (control_2a, control_2b)."""
+"""
+The control law, each equation once.
+
+Eq. (control_1), (control_2a, control_2b), the barrier, the damping boost, the saturation
+and its guards, the z clock.
+
+Every function takes a float or a numpy array (operators work on both) and a namespace
+``xp`` for the rest (``core.xp.SCALAR`` by default, ``numpy`` for arrays). The scalar
+controller (``controller.RangeController``), the batch simulator (``batch``), the simulated
+robot and the continuous-time model all evaluate these lines; only the per-sample state
+machine (which sample is fresh, what is held) has a scalar and a vector form.
+"""
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Any, Callable
 
-from circumnav_ros.core.barrier import eta
+from circumnav_ros.core.kinematics import TURN_RATE_CEILING
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.xp import SCALAR
 
-
-def turn_rate(r: float, s: float, v: float, d: float, k1: float, k2: float,
-              omega_fn: Callable[[float], float], delta_a: float, delta_b: float) -> float:
-    """
-    Turn rate omega of eq. (control_1) / (control_2a).
-
-    omega = v/d + v k1 Omega(s) + v k2 ((r - d)/r) eta(r), with s = r rdot for
-    eq. (control_1) and s = beta = -kappa z + y for eq. (control_2a). Units: r, d in m,
-    v in m/s, result in rad/s; +-inf at or beyond a barrier.
-    """
-    e_r = r - d
-    return v / d + v * k1 * omega_fn(s) + v * k2 * (e_r / r) * eta(e_r, delta_a, delta_b)
+# e_r is clamped this close to a law barrier (keeps the law finite at and beyond it)
+E_R_CLAMP = 1.0 - 1e-6
+# step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
+GAP_FLOOR = 1e-4
+_TINY = 1e-300  # |omega| below this is 0 for the turn cap (no division by zero)
 
 
-def output(r: float) -> float:
-    """Output y = r^2 / 2 of the dynamic output feedback (section III-B)."""
+def output(r: Any) -> Any:
+    """Output y = r^2 / 2 of the dynamic output feedback (section III-B), m^2."""
     return 0.5 * r * r
 
 
-def beta(z: float, r: float, kappa: float) -> float:
+def beta(z: Any, y: Any, kappa: float) -> Any:
     """Signal beta = -kappa z + y (eq. beta_dynamics), the range-only stand-in for r rdot."""
-    return -kappa * z + 0.5 * r * r
+    return y - kappa * z
 
 
-def z_step(z: float, y: float, kappa: float, dt: float) -> float:
+def steady_z(y: Any, kappa: float) -> Any:
+    """Return z = y / kappa, the z of beta = 0 (``z_init: steady``)."""
+    return y / kappa
+
+
+def z_hold(z: Any, y: Any, kappa: float, h: Any, xp: Any = SCALAR) -> Any:
     """
-    Advance z' = -kappa z + y (eq. control_2b) exactly over ``dt`` with y held (zero-order hold).
+    Advance z' = -kappa z + y (eq. control_2b) exactly over ``h`` with y held (zero-order hold).
 
-    z(t + dt) = exp(-kappa dt) z(t) + (1 - exp(-kappa dt)) y / kappa.
-
-    Raises
-    ------
-    ValueError
-        When dt <= 0 or any input is not finite: such a step is never integrated.
-
+    z(t + h) = exp(-kappa h) z(t) + (1 - exp(-kappa h)) y / kappa; ``h`` is the sample
+    period times the z clock (``z_rate``).
     """
-    if not (dt > 0.0 and math.isfinite(dt) and math.isfinite(z) and math.isfinite(y)
-            and kappa > 0.0 and math.isfinite(kappa)):
-        raise ValueError(f'z_step needs finite z, y, kappa > 0 and dt > 0 '
-                         f'(got z={z}, y={y}, kappa={kappa}, dt={dt})')
-    decay = math.exp(-kappa * dt)
-    return decay * z + (1.0 - decay) * y / kappa
+    decay = xp.exp(-kappa * h)
+    return decay * z + (1.0 - decay) * (y / kappa)
+
+
+def clamped(e_r: Any, delta_a: float, delta_b: float, xp: Any = SCALAR) -> tuple[Any, Any]:
+    """
+    Return (e, delta^2): e_r clamped inside the law's barriers and its side's width squared.
+
+    delta is delta_b for e_r > 0 and delta_a otherwise (the logic parameter sigma of
+    eq. Vr); the clamp at E_R_CLAMP of the width keeps the law finite for a range at or
+    beyond a law barrier.
+    """
+    e = xp.minimum(xp.maximum(e_r, -delta_a * E_R_CLAMP), delta_b * E_R_CLAMP)
+    return e, xp.where(e_r > 0.0, delta_b * delta_b, delta_a * delta_a)
+
+
+def barrier_curvature(r: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
+    """Return ((r - d) / r) eta(r), the barrier term of eq. (control_2a) per unit k2 v (1/m)."""
+    e, delta_sq = clamped(r - p.desired_radius, p.delta_a, p.delta_b, xp)
+    return (e / r) / (delta_sq - e * e)
+
+
+def turn_rate(r: Any, s: Any, p: ControllerParams, omega: Callable[..., Any],
+              xp: Any = SCALAR) -> Any:
+    """
+    Turn rate of eq. (control_1) / (control_2a), rad/s.
+
+    omega = v/d + v k1 Omega(s) + v k2 ((r - d)/r) eta(r), with s = r rdot for
+    eq. (control_1) and s = lambda beta (the boosted beta) for eq. (control_2a).
+    """
+    v = p.linear_speed
+    return (v / p.desired_radius + v * p.k1 * omega(s, xp)
+            + v * p.k2 * barrier_curvature(r, p, xp))
+
+
+def boost(r_f: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
+    """
+    Return the damping boost lambda(r_f) = min(L, 1 + B (kappa k2/k1) e^2/(delta^2 - e^2)).
+
+    e = r_f - d of the low-passed range, clamped inside the law's barriers, so lambda
+    reaches ``damping_boost_limit`` at and beyond a barrier; 1 on the circle and with
+    ``damping_boost`` 0 (docs/design.md, section 4).
+    """
+    e, delta_sq = clamped(r_f - p.desired_radius, p.delta_a, p.delta_b, xp)
+    return xp.minimum(p.damping_boost_limit,
+                      1.0 + p.boost_scale * (e * e) / (delta_sq - e * e))
+
+
+def boost_slope(r_f: float, p: ControllerParams) -> float:
+    """
+    Return d lambda / d r_f of ``boost`` (1/m): 0 where the clamp or the limit holds it.
+
+    For the continuous-time model, where the ratchet becomes the extra z clock
+    (d ln lambda / dt)^+ / kappa.
+    """
+    e_r = r_f - p.desired_radius
+    e, delta_sq = clamped(e_r, p.delta_a, p.delta_b)
+    if e != e_r or boost(r_f, p) >= p.damping_boost_limit:
+        return 0.0
+    gap = delta_sq - e * e
+    return p.boost_scale * 2.0 * e * delta_sq / (gap * gap)
+
+
+def filter_weight(dt: Any, tau: float, xp: Any = SCALAR) -> Any:
+    """Return the weight 1 - exp(-dt / tau) of a new range in r_f (1 when tau = 0)."""
+    return 1.0 if tau <= 0.0 else -xp.expm1(-dt / tau)
+
+
+def lowpass(r_f: Any, r: Any, weight: Any) -> Any:
+    """Return the low-passed range after one sample: r_f + weight (r - r_f)."""
+    return r_f + weight * (r - r_f)
+
+
+def ratchet(b: Any, z: Any, y: Any, previous: Any, lam: Any, kappa: float,
+            xp: Any = SCALAR) -> tuple[Any, Any]:
+    """
+    Return (beta, z) after lambda moved from ``previous`` to ``lam``.
+
+    Where lambda rose, beta is scaled by previous / lambda (so Omega's argument lambda beta
+    is kept and the storage (1/lambda) I(lambda beta) of V2 falls) and z moves to match,
+    z = (y - beta) / kappa; elsewhere both are unchanged (docs/design.md, section 4).
+    """
+    up = lam > previous
+    scaled = b * (previous / lam)
+    return xp.where(up, scaled, b), xp.where(up, (y - scaled) / kappa, z)
+
+
+def saturate(v: float, omega: Any, r: Any, period: Any, p: ControllerParams,
+             xp: Any = SCALAR) -> tuple[Any, Any, Any]:
+    """
+    Fit the nominal command (v, omega) to the robot; return (v, omega, factor).
+
+    ``scale`` multiplies v and omega by one factor, the smallest of 1, the wheel factor
+    max_wheel_speed / (|v| + (L/2)|omega|), the turn cap max_turn_rate / |omega| and the
+    step guard step_guard * gap / (|v| period) (gap: the measured range's distance to the
+    law's nearest barrier, at least GAP_FLOOR): a time rescaling, which keeps V2
+    non-increasing (docs/design.md, section 1). An infinite omega turns in place at the
+    wheel limit or the cap (factor 0). ``clip`` clips omega to what the wheels allow at
+    speed v; ``none`` passes the law as written. No omega exceeds TURN_RATE_CEILING.
+    """
+    half = 0.5 * p.wheel_base
+    vmax = p.max_wheel_speed
+    if p.saturation == 'scale':
+        cap = p.max_turn_rate or TURN_RATE_CEILING
+        size = abs(omega)
+        factor = xp.minimum(vmax / (abs(v) + half * size), cap / xp.maximum(size, _TINY))
+        if p.step_guard > 0.0:
+            lo, hi = p.desired_radius - p.delta_a, p.desired_radius + p.delta_b
+            gap = xp.maximum(xp.minimum(r - lo, hi - r), GAP_FLOOR)
+            factor = xp.minimum(factor, gap * (p.step_guard / abs(v)) / period)
+        factor = xp.minimum(factor, 1.0)
+        lin, ang = v * factor, omega * factor
+        infinite = xp.isinf(omega)
+        if xp.any(infinite):
+            spin = min(vmax / half, cap)
+            lin = xp.where(infinite, 0.0, lin)
+            ang = xp.where(infinite, xp.copysign(spin, omega), ang)
+            factor = xp.where(infinite, 0.0, factor)
+        return lin, ang, factor
+    if p.saturation == 'clip':
+        limit = min(max(vmax - abs(v), 0.0) / half, TURN_RATE_CEILING)
+    else:
+        limit = TURN_RATE_CEILING
+    return v, xp.minimum(xp.maximum(omega, -limit), limit), 1.0
+
+
+def command(r: Any, s: Any, period: Any, p: ControllerParams, omega: Callable[..., Any],
+            xp: Any = SCALAR) -> tuple[Any, Any, Any, Any]:
+    """
+    Return (v, omega, factor, omega_nominal) for range ``r`` and Omega's argument ``s``.
+
+    ``turn_rate`` then ``saturate``; ``period`` is the sample period the step guard
+    assumes (s). A NaN nominal turn rate counts as +inf (never sent).
+    """
+    nominal = turn_rate(r, s, p, omega, xp)
+    undefined = nominal != nominal
+    if xp.any(undefined):
+        nominal = xp.where(undefined, math.inf, nominal)
+    lin, ang, factor = saturate(p.linear_speed, nominal, r, period, p, xp)
+    return lin, ang, factor, nominal
+
+
+def z_rate(factor: Any, omega: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
+    """
+    Return the z clock rho for the next hold (``z_clock``).
+
+    ``time``: 1 (the paper); ``arc_length``: the saturation factor (z follows the
+    time-rescaled law); ``adaptive``: max(factor, |omega| / kappa), so z keeps up with fast
+    turns (docs/design.md, section 1).
+    """
+    if p.z_clock == 'time':
+        return 1.0
+    if p.z_clock == 'arc_length':
+        return factor
+    return xp.maximum(factor, abs(omega) / p.kappa)
+
+
+def hold(accepted: Any, new: Any, held: Any, silent: Any, timeout: float,
+         xp: Any = SCALAR) -> Any:
+    """
+    Return the command in force after a sample: the new one if accepted, else the held one.
+
+    The controller's watchdog: once no range was accepted for more than ``timeout``
+    (``silent`` s), the command is zero.
+    """
+    return xp.where(accepted, new, xp.where(silent > timeout, 0.0, held))

@@ -4,9 +4,13 @@ from __future__ import annotations
 import math
 
 from circumnav_ros.core.barrier import potential
-from circumnav_ros.core.damping import storage
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
+
+
+def storage(b: float, lam: float, integral) -> float:
+    """Return (1 / lambda) I(lambda beta): the z part of V2 with the boost, divided by d k1."""
+    return integral(lam * b) / lam
 
 
 def transformed_errors(x: float, y: float, theta: float, target_x: float, target_y: float,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
 import difflib
+from functools import cached_property
 import math
 from typing import Any, Iterable, Mapping, NamedTuple, TypeVar
 
@@ -277,15 +278,20 @@ class ControllerParams(Parameters):
                         f'got {self.initial_z!r})')
         return errs
 
-    @property
+    @cached_property
     def delta_a(self) -> float:
         """Inner barrier width d - r_i of the law (eq. barriers), margin included."""
         return self.desired_radius - self.safe_radius - self.barrier_margin
 
-    @property
+    @cached_property
     def delta_b(self) -> float:
         """Outer barrier width r_o - d of the law (eq. barriers), margin included."""
         return self.sensing_radius - self.desired_radius - self.barrier_margin
+
+    @cached_property
+    def boost_scale(self) -> float:
+        """B kappa k2 / k1: the coefficient of e^2 / (delta^2 - e^2) in the boost lambda."""
+        return self.damping_boost * self.kappa * self.k2 / self.k1
 
 
 def describe() -> dict[str, dict[str, Any]]:

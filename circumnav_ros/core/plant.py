@@ -1,0 +1,109 @@
+"""
+The simulated robot, each equation once.
+
+The exact unicycle arc (eq. system_model), the hardware's wheel limit, and what the robot
+senses (range, range rate).
+
+The pose is (x, y, c, s) with (c, s) = (cos, sin) of the heading, rotated by each step (one
+transcendental per step fewer than carrying the angle). Every function takes floats
+(``xp = core.xp.SCALAR``) or numpy arrays (``xp = numpy``); the scalar closed loop, the
+batch simulator and the ``sim_robot`` node all step with ``step``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from circumnav_ros.core.kinematics import SPEED_CEILING, TURN_RATE_CEILING, wheel_limit
+from circumnav_ros.core.xp import SCALAR
+
+SERIES = 1e-6  # |omega dt| below this: the arc's series expansion (no 0 / 0)
+COS_FROM_SIN = 1.5  # |omega dt| up to this: cos from sin, sqrt(1 - sin^2) (cos >= 0 there)
+
+
+def arc(x: Any, y: Any, c: Any, s: Any, v: Any, omega: Any, dt: float,
+        xp: Any = SCALAR) -> tuple[Any, Any, Any, Any]:
+    """
+    Integrate the unicycle exactly over ``dt`` with (v, omega) held; return (x, y, c, s).
+
+    The path is a circular arc: x += v dt (sinc c - cosc s), y += v dt (sinc s + cosc c)
+    with sinc = sin(omega dt) / (omega dt), cosc = (1 - cos(omega dt)) / (omega dt) (their
+    series to O(dth^3) for tiny turns, so the step is continuous as omega -> 0), and the
+    heading (c, s) rotated by omega dt.
+    """
+    dth = omega * dt
+    sin_d = xp.sin(dth)
+    size = abs(dth)
+    if xp.all(size <= COS_FROM_SIN):
+        cos_d = xp.sqrt(1.0 - sin_d * sin_d)
+    else:
+        cos_d = xp.where(size <= COS_FROM_SIN, xp.sqrt(xp.maximum(1.0 - sin_d * sin_d, 0.0)),
+                         xp.cos(dth))
+    if xp.any(size < SERIES):
+        small = size < SERIES
+        safe = xp.where(small, 1.0, dth)
+        sinc = xp.where(small, 1.0 - dth * dth / 6.0, sin_d / safe)
+        cosc = xp.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - cos_d) / safe)
+    else:
+        sinc, cosc = sin_d / dth, (1.0 - cos_d) / dth
+    dist = v * dt
+    return (x + dist * (sinc * c - cosc * s), y + dist * (sinc * s + cosc * c),
+            c * cos_d - s * sin_d, s * cos_d + c * sin_d)
+
+
+def step(pose: tuple[Any, Any, Any, Any], held: tuple[Any, Any], new: tuple[Any, Any],
+         dt: float, latency: float, xp: Any = SCALAR) -> tuple[Any, Any, Any, Any]:
+    """Return the pose after one sample period: ``held`` over ``latency``, then ``new``."""
+    if latency > 0.0:
+        pose = arc(*pose, *held, latency, xp)
+        return arc(*pose, *new, dt - latency, xp)
+    return arc(*pose, *new, dt, xp)
+
+
+def executed(v: Any, omega: Any, limit_wheels: bool, wheel_base: float,
+             max_wheel_speed: float, xp: Any = SCALAR) -> tuple[Any, Any]:
+    """
+    Return the (v, omega) the robot executes for a command (m/s, rad/s).
+
+    Each wheel is clipped to ``max_wheel_speed`` when ``limit_wheels`` (as motor hardware
+    does); in any case speed and turn rate are clipped to the plant's ceilings
+    (``kinematics.SPEED_CEILING``, ``TURN_RATE_CEILING``), so that no command, however
+    absurd, makes the pose non-finite.
+    """
+    if limit_wheels:
+        over = abs(v) + (0.5 * wheel_base) * abs(omega) > max_wheel_speed
+        if xp.any(over):
+            lv, lw = wheel_limit(v, omega, wheel_base, max_wheel_speed, xp)
+            v, omega = xp.where(over, lv, v), xp.where(over, lw, omega)
+    return (xp.minimum(xp.maximum(v, -SPEED_CEILING), SPEED_CEILING),
+            xp.minimum(xp.maximum(omega, -TURN_RATE_CEILING), TURN_RATE_CEILING))
+
+
+def sensed_range(x: Any, y: Any, target_x: Any, target_y: Any, xp: Any = SCALAR) -> Any:
+    """Return the true range r = |p - p_T| (m)."""
+    ex, ey = x - target_x, y - target_y
+    return xp.sqrt(ex * ex + ey * ey)
+
+
+def range_rate(x: Any, y: Any, c: Any, s: Any, v: Any, target_x: Any, target_y: Any,
+               r: Any) -> Any:
+    """Return the true range rate rdot = v (e . heading) / r (eq. range_dynamics), m/s."""
+    return v * ((x - target_x) * c + (y - target_y) * s) / r
+
+
+def heading(c: Any, s: Any, xp: Any = SCALAR) -> Any:
+    """Return the heading angle atan2(s, c) in (-pi, pi]."""
+    return xp.arctan2(s, c)
+
+
+def pose(x: float, y: float, yaw: float) -> tuple[float, float, float, float]:
+    """Return (x, y, cos yaw, sin yaw), the plant pose of a start pose."""
+    return x, y, math.cos(yaw), math.sin(yaw)
+
+
+def noise_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """Return the independent (noise, dropout) generators of a run's seed."""
+    a, b = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(a), np.random.default_rng(b)

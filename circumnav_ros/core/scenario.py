@@ -1,0 +1,48 @@
+"""The simulated robot's scenario: start pose, target, sensing and wheels (``sim_robot``'s)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from circumnav_ros.core.params import parameter, Parameters
+
+
+@dataclass(frozen=True)
+class Scenario(Parameters):
+    """
+    Start pose, target, sensing and wheels of one closed-loop run (SI units, radians).
+
+    Field names are the ``sim_robot`` node's parameter names (``duration`` is offline only).
+    """
+
+    initial_x: float = parameter(1.3, 'initial x position', 'm', -1e3, 1e3)
+    initial_y: float = parameter(0.25, 'initial y position', 'm', -1e3, 1e3)
+    initial_yaw: float = parameter(math.radians(25.0), 'initial heading', 'rad', -10.0, 10.0)
+    target_x: float = parameter(0.0, 'target x position', 'm', -1e3, 1e3)
+    target_y: float = parameter(0.0, 'target y position', 'm', -1e3, 1e3)
+    range_rate_hz: float = parameter(100.0, 'range sample rate (one simulation step per '
+                                     'sample)', 'Hz', 0.1, 1e4)
+    noise_std: float = parameter(0.0, 'Gaussian range noise sigma', 'm', 0.0, 10.0)
+    dropout: float = parameter(0.0, 'probability that a range sample is not published', '',
+                               0.0, 0.99)
+    latency: float = parameter(0.0, 'delay before a command takes effect within a step '
+                               '(< 1/range_rate_hz)', 's', 0.0, 1.0)
+    limit_wheels: bool = parameter(True, 'clip each wheel to max_wheel_speed as hardware '
+                                   'does')
+    wheel_base: float = parameter(0.1054, 'distance between the wheels', 'm', 1e-3, 10.0)
+    max_wheel_speed: float = parameter(0.814, 'wheel speed limit', 'm/s', 1e-3, 100.0)
+    seed: int = parameter(0, 'seed of the noise and dropout streams', '', 0, 2 ** 31 - 1)
+    duration: float = parameter(60.0, 'simulated time of an offline run', 's', 1e-3, 1e7,
+                                ros=False)
+
+    def rules(self) -> list[str]:
+        """Return the cross-field rules this scenario breaks."""
+        if not self.latency < 1.0 / self.range_rate_hz:
+            return [f'latency: must be < 1/range_rate_hz ({1.0 / self.range_rate_hz:g} s) '
+                    f'(got {self.latency!r})']
+        return []
+
+    @property
+    def initial_range(self) -> float:
+        """Return the true range at t = 0 (m)."""
+        return math.hypot(self.initial_x - self.target_x, self.initial_y - self.target_y)

@@ -1,0 +1,29 @@
+"""
+Array namespaces: one equation, evaluated on a float or on a numpy array.
+
+The core writes each equation once with operators (which work on floats and arrays alike)
+and takes the few other calls from a namespace argument ``xp``: ``numpy`` for arrays,
+``SCALAR`` for floats (``math`` under numpy's names), as array-API code does. ``where``
+evaluates both branches on either, so a scalar and a vector run take the same arithmetic
+and give the same bits.
+"""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+
+def _power(s: float, n: int) -> float:
+    """Return s**n for an odd n, +-inf where it overflows (as numpy gives)."""
+    try:
+        return s ** n
+    except OverflowError:
+        return math.copysign(math.inf, s)
+
+
+SCALAR = SimpleNamespace(
+    exp=math.exp, expm1=math.expm1, sqrt=math.sqrt, sin=math.sin, cos=math.cos,
+    tanh=math.tanh, arctan=math.atan, arctan2=math.atan2, copysign=math.copysign,
+    isfinite=math.isfinite, isinf=math.isinf, isnan=math.isnan, power=_power,
+    minimum=min, maximum=max, all=bool, any=bool,
+    where=lambda condition, a, b: a if condition else b)
