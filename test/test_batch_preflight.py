@@ -71,10 +71,10 @@ def test_batch_agrees_with_the_scalar_loop_on_an_unbounded_turn_rate(saturation)
 
 
 def test_paper_mode_matches_design_table():
-    """DESIGN.md section 2: the law as written at 100 Hz keeps about 70 % of starts inside."""
+    """The reference table (docs/design.md section 0): the law as written keeps about 70 %."""
     base = ControllerParams(**PAPER_GAINS)
     starts = preflight.start_grid(base, 12, 48)
-    assert (starts.x.min(), starts.x.max()) == pytest.approx((0.52, 1.38))  # DESIGN.md's
+    assert (starts.x.min(), starts.x.max()) == pytest.approx((0.52, 1.38))  # the reference grid
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=60.0)
     res = preflight.run(base, ('paper', 'clip'), 12, 48, sensing)
     paper, clip = (preflight.summarize(r, 12, 48) for r in res)
@@ -147,10 +147,12 @@ def test_preflight_cli_json(capsys, tmp_path):
 def test_preflight_cli_set_overrides_the_file(capsys):
     args = ['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), '--ranges', '2',
             '--headings', '4', '--duration', '5', '--modes', 'config', '--json']
-    assert main(args + ['--set', 'damping_boost=0']) in (0, 1)
+    status = main(args + ['--set', 'damping_boost=0'])
     plain = json.loads(capsys.readouterr().out)['rows'][0]
-    assert main(args) in (0, 1)
+    assert status == (0 if plain['safe_fraction'] == 1.0 else 1)  # exit 1: the file is unsafe
+    status = main(args)
     boosted = json.loads(capsys.readouterr().out)['rows'][0]
+    assert status == (0 if boosted['safe_fraction'] == 1.0 else 1)
     assert plain['worst_margin'] != boosted['worst_margin']  # a different law ran
     assert main(args + ['--set', 'damping_boost=-1']) == 2
     assert 'damping_boost: must be in [0, 1e+06]' in capsys.readouterr().err

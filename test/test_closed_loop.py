@@ -22,7 +22,7 @@ def paper_run():
 
 
 def test_paper_reference_values(paper_run):
-    """DESIGN.md section 1: independent solve_ivp integration (rtol 1e-9)."""
+    """The reference values (docs/design.md section 0): solve_ivp, rtol 1e-9."""
     p, _, traj = paper_run
     s = summarize(traj, p)
     assert s['final_range'] == pytest.approx(0.750, abs=0.001)
@@ -87,8 +87,9 @@ EXPERIMENT = Scenario(initial_x=1.05, initial_y=0.2, initial_yaw=math.pi / 2,
                       range_rate_hz=100.0, duration=120.0)
 
 
-@pytest.mark.parametrize('name, power', [('linear', 1), ('power', 1), ('tanh', 1),
-                                         ('arctan', 1), ('algebraic', 1)])
+# s^3 has its own test below (it converges too slowly for this table's 120 s); s^1 is linear
+@pytest.mark.parametrize('name, power', [('linear', 1), ('tanh', 1), ('arctan', 1),
+                                         ('algebraic', 1)])
 @pytest.mark.parametrize('gains', [(14.0, 0.5, 7.0), (3.0, 1.0, 4.0)])
 def test_every_design_function_converges(name, power, gains):
     k1, k2, kappa = gains

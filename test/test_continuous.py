@@ -52,7 +52,7 @@ def test_the_default_design_in_continuous_time_matches_the_sampled_loop():
 
 
 def test_the_paper_reference_minimum_in_continuous_time():
-    """DESIGN.md section 1: min r = 0.5251 m, r(60 s) = 0.75000 (solve_ivp, rtol 1e-9)."""
+    """The reference values (docs/design.md section 0): min r 0.5251 m, r(60 s) 0.75000."""
     p = ControllerParams(**PAPER_LAW)
     sc = Scenario(duration=60.0, limit_wheels=False, **START)
     rows = integrate(model(p, sc), 60.0, 1e-3)

@@ -54,8 +54,8 @@ def test_z_follows_the_zoh_update():
     (1.0, math.inf, 'no_return'),
     (1.0, -math.inf, 'too_close'),
     (1.0, -1.0, 'negative'),
-    (0.5, 0.8, 'stale_stamp'),        # older
-    (0.5 + 0.0, 0.8, 'stale_stamp'),  # duplicate
+    (0.4, 0.8, 'stale_stamp'),        # older than the last (0.5)
+    (0.5, 0.8, 'stale_stamp'),        # the same as the last
     (math.nan, 0.8, 'bad_stamp'),
     (math.inf, 0.8, 'bad_stamp'),
 ])

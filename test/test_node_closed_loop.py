@@ -88,7 +88,7 @@ def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
         omega = np.full_like(r, ctrl.last.angular)
         s = summarize(Trajectory(t, rows[:, 1], rows[:, 2], rows[:, 3], r, r, omega, omega,
                                  omega, omega, omega, omega), params)
-        # the paper's numbers (DESIGN.md section 1), tolerances of test_closed_loop
+        # the paper's numbers (docs/design.md, reference values), tolerances of test_closed_loop
         assert s['final_range'] == pytest.approx(0.750, abs=0.001)
         assert ctrl.last.angular == pytest.approx(0.6667, abs=0.001)
         assert s['min_range'] == pytest.approx(0.5251, abs=0.005)

@@ -29,8 +29,8 @@ def test_free_running_sim_limits_each_wheel_and_stops_without_commands(ros):
     # stopped after cmd_timeout of simulated steps (0.2 s at 100 Hz: about 20 steps)
     assert sim.step_index - start >= 20
     x, y = sim.pose[:2]
-    ros.spin_until(lambda: sim.step_index > start + 40, timeout=5.0)
-    assert sim.pose[:2] == (x, y)
+    assert ros.spin_until(lambda: sim.step_index > start + 40)  # it keeps stepping ...
+    assert sim.pose[:2] == (x, y)  # ... and stays where it stopped
 
 
 def test_range_rate_law_over_dds_stays_inside_and_approaches_d(ros):

@@ -31,7 +31,7 @@ _PAPER = dict(saturation='none', z_clock='time', z_init='value', initial_z=0.0,
               barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0, damping_boost=0.0)
 DEFAULT_MODE = 'guarded'
 MODES = ('paper', 'clip', 'scale', DEFAULT_MODE, 'config')
-# m: starts span [r_i + 2 cm, r_o - 2 cm], DESIGN.md's grid, inside (r_i + 1 cm, r_o - 1 cm)
+# m: starts span [r_i + 2 cm, r_o - 2 cm], the grid of docs/design.md section 0
 START_MARGIN = 0.02
 
 
