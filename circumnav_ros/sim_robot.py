@@ -45,6 +45,7 @@ class SimRobot(Node):
     """Simulated unicycle robot with a range sensor to a fixed target."""
 
     NAME = 'sim_robot'
+    EVENTS_EXECUTOR = True  # its lockstep recovers a message taken late (spin.run)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(self.NAME, **kwargs)

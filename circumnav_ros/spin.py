@@ -29,16 +29,15 @@ SPIN_TIMEOUT = 0.1  # s: the longest a stop request waits for the executor
 
 
 def spin_nodes(nodes: Sequence[Node], until: Callable[[], bool] | None = None,
-               timeout_sec: float = SPIN_TIMEOUT, events: bool = True) -> None:
+               timeout_sec: float = SPIN_TIMEOUT, events: bool = False) -> None:
     """
     Spin ``nodes`` until their context shuts down (or ``until()`` is true).
 
-    ``rclpy.experimental.EventsExecutor`` is several times faster than the default executor
-    in these wheels, but only when driven by ``spin_once``: its ``spin()`` delivers nothing.
-    Its events are edge-triggered: under load one can be missed, and that message is then
-    taken only with the next one on its topic. ``events=False`` spins the default
-    (wait-set) executor instead, which takes whatever is waiting: use it to drain the last
-    messages of a run. An exception raised in a callback propagates.
+    The default (wait-set) executor takes whatever is waiting, so no message is ever left
+    behind. ``events=True`` spins ``rclpy.experimental.EventsExecutor`` instead: several
+    times faster in these wheels when driven by ``spin_once`` (its ``spin()`` delivers
+    nothing), but its events are edge-triggered, and a missed one leaves a message waiting
+    until the next arrives on its topic. An exception raised in a callback propagates.
     """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
@@ -93,7 +92,9 @@ def run(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> in
     0 after SIGINT, SIGTERM or an external shutdown; 1 with one ``error:`` line for
     arguments or parameters that do not validate, and 1 after an exception in a callback
     (its traceback follows the line: it is a bug). The node's ``halt(reason)``, if it has
-    one, runs before the node is destroyed in every case but the first.
+    one, runs before the node is destroyed in every case but the first. A node class with
+    ``EVENTS_EXECUTOR = True`` is spun by the EventsExecutor (speed over the guarantee
+    that no message waits: the simulator, whose lockstep recovers a late message).
     """
     argv = list(sys.argv if args is None else args)
     name = getattr(node_class, 'NAME', '')
@@ -117,7 +118,8 @@ def run(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> in
         try:
             gc.collect()
             gc.freeze()  # start-up objects out of the collector's way: fewer pauses
-            spin_nodes([node], until=lambda: bool(stop))
+            spin_nodes([node], until=lambda: bool(stop),
+                       events=getattr(node_class, 'EVENTS_EXECUTOR', False))
             reason = stop.reason or 'context shut down'
         except (KeyboardInterrupt, ExternalShutdownException):
             reason = stop.reason or 'interrupted'

@@ -11,16 +11,16 @@ DOMAIN_ID = os.getpid() % 100 + 100
 
 
 class Ros:
-    """A private rclpy Context with one executor (EventsExecutor driven by spin_once)."""
+    """A private rclpy Context with one executor (the nodes' own: the wait-set executor)."""
 
     def __init__(self) -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.experimental import EventsExecutor
+        from rclpy.executors import SingleThreadedExecutor
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.executor = EventsExecutor(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes: list[Any] = []
 
     def add(self, node_class: Callable[..., Any], overrides: Mapping[str, Any] | None = None,

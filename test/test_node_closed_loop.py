@@ -34,11 +34,16 @@ class Odometer:
 
 
 def run_loop(ros, path, duration, **sim_overrides):
-    """Run controller + sim (lockstep, /clock) for ``duration`` simulated s."""
+    """
+    Run controller + sim (lockstep, /clock) for ``duration`` simulated s.
+
+    The lockstep waits for every command (a lost one would break the equality anyway), so a
+    loaded machine only makes the run slower, never different.
+    """
     s = sections(path)
     ctrl = ros.add(Controller, dict(s['controller'], use_sim_time=True))
     sim = ros.add(SimRobot, dict(s['sim_robot'], publish_clock=True, lockstep=True,
-                                 **sim_overrides))
+                                 lockstep_timeout=60.0, **sim_overrides))
     odom = Odometer(ros)
     assert ros.spin_until(lambda: sim.t >= duration - 1e-9, timeout=300.0)
     assert ros.spin_until(lambda: len(odom.rows) >= round(duration * sim.scenario.range_rate_hz),
@@ -53,9 +58,9 @@ def test_khepera_config_converges_to_d(ros):
     d = ctrl.params.desired_radius
     assert np.all(np.abs(r[rows[:, 0] >= 80.0] - d) < 0.01)
     assert np.all((r > ctrl.params.safe_radius) & (r < ctrl.params.sensing_radius))
-    assert ctrl.accepted >= round(90.0 * sim.scenario.range_rate_hz)
-    assert sum(ctrl.rejected.values()) == 0
-    assert ctrl.certificate is not None
+    assert ctrl.supervisor.accepted >= round(90.0 * sim.scenario.range_rate_hz)
+    assert sum(ctrl.supervisor.rejected.values()) == 0
+    assert ctrl.supervisor.certificate is not None
 
 
 def test_dds_loop_with_noise_and_wheel_limits_equals_the_offline_simulation(ros):
@@ -85,12 +90,12 @@ def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
     if duration >= 60.0:
         r = np.hypot(rows[:, 1], rows[:, 2])
         t = rows[:, 0]
-        omega = np.full_like(r, ctrl.last.angular)
+        omega = np.full_like(r, ctrl.supervisor.last.angular)
         s = summarize(Trajectory(t, rows[:, 1], rows[:, 2], rows[:, 3], r, r, omega, omega,
                                  omega, omega, omega, omega), params)
         # the paper's numbers (docs/design.md, reference values), tolerances of test_closed_loop
         assert s['final_range'] == pytest.approx(0.750, abs=0.001)
-        assert ctrl.last.angular == pytest.approx(0.6667, abs=0.001)
+        assert ctrl.supervisor.last.angular == pytest.approx(0.6667, abs=0.001)
         assert s['min_range'] == pytest.approx(0.5251, abs=0.005)
         assert s['max_range'] == pytest.approx(1.3804, abs=0.005)
         assert s['barrier_held'] and s['converged']

@@ -122,10 +122,10 @@ def test_an_exception_in_a_callback_ends_in_a_zero_twist_and_exit_1(ros, tmp_pat
         from circumnav_ros.spin import run
 
         class Faulty(Controller):
-            def handle_range(self, msg):
-                if self.accepted >= 5:
+            def on_range(self, msg):
+                if self.supervisor.accepted >= 5:
                     raise ZeroDivisionError('injected fault')
-                return super().handle_range(msg)
+                return super().on_range(msg)
 
         sys.exit(run(Faulty, ['controller', '--ros-args', '-p', 'range_timeout:=30.0']))
     ''', tmp_path)
@@ -159,7 +159,7 @@ def test_the_watchdog_works_when_the_clock_stops(ros):
     w.send()
     assert ros.spin_until(lambda: w.twists and w.twists[-1][0] > 0.0)
     assert ctrl.get_clock().now().nanoseconds == 0  # no /clock: the node clock is frozen
-    assert ros.spin_until(lambda: ctrl.timeouts == 1 and w.twists[-1] == (0.0, 0.0))
+    assert ros.spin_until(lambda: ctrl.supervisor.timeouts == 1 and w.twists[-1] == (0.0, 0.0))
     assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'no usable range' in m
                                       for lv, m in w.status))
     # diagnostics keep coming at least once a wall second although the node clock stands
@@ -174,15 +174,16 @@ def test_a_range_rate_older_than_the_timeout_is_not_used(ros):
     assert ros.spin_until(lambda: rate.get_subscription_count() > 0
                           and w.pub.get_subscription_count() > 0)
     rate.publish(Float64(data=0.1))
-    assert ros.spin_until(lambda: ctrl._range_rate == 0.1)
+    assert ros.spin_until(lambda: ctrl.supervisor.range_rate[0] == 0.1)
     w.send()
-    assert ros.spin_until(lambda: ctrl.accepted == 1)
+    assert ros.spin_until(lambda: ctrl.supervisor.accepted == 1)
     # the range_rate publisher dies: once its last value is older than range_timeout ...
     clock = ctrl.get_clock()
-    assert ros.spin_until(lambda: (clock.now() - ctrl._range_rate_at).nanoseconds > 2e8)
+    arrived = ctrl.supervisor.range_rate[1]
+    assert ros.spin_until(lambda: clock.now().nanoseconds * 1e-9 - arrived > 0.2)
     w.send()
-    assert ros.spin_until(lambda: ctrl.rejected['no_range_rate'] == 1)
-    assert ctrl.accepted == 1
+    assert ros.spin_until(lambda: ctrl.supervisor.rejected['no_range_rate'] == 1)
+    assert ctrl.supervisor.accepted == 1
     assert ros.spin_until(lambda: any('no usable range' in m and 'no_range_rate' in m
                                       for _, m in w.status))
 
@@ -195,10 +196,11 @@ def test_a_second_source_on_the_range_topic_is_refused_and_named(ros):
     for k in range(20):
         w.send(0.9, 'robot1')
         w.send(0.6, 'robot2')
-        assert ros.spin_until(lambda: ctrl.accepted + ctrl.rejected['foreign_source']
+        sup = ctrl.supervisor
+        assert ros.spin_until(lambda: sup.accepted + sup.rejected['foreign_source']
                               == 2 * (k + 1))
-    assert ctrl.accepted == 20 and ctrl.rejected['foreign_source'] == 20
-    assert ctrl.core.source == 'robot1' and ctrl.last.range == pytest.approx(0.9)
+    assert ctrl.supervisor.accepted == 20 and ctrl.supervisor.rejected['foreign_source'] == 20
+    assert ctrl.core.source == 'robot1' and ctrl.supervisor.last.range == pytest.approx(0.9)
     ctrl.publish_diagnostics()
     assert ros.spin_until(lambda: any(
         lv == DiagnosticStatus.WARN and "second source (frame_id 'robot2')" in m
@@ -223,4 +225,4 @@ def test_halt_publishes_zero_and_nothing_after(ros):
     w.send()
     assert ros.spin_until(lambda: len(heard) == 2)
     ros.spin_for(50)  # let the controller take them too
-    assert len(w.twists) == count and ctrl.accepted == 1
+    assert len(w.twists) == count and ctrl.supervisor.accepted == 1

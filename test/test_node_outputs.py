@@ -31,7 +31,7 @@ def test_stamped_twist_wheel_speeds_and_joint_velocities(ros):
     cmd, wheels, joints = got['cmd'][0], got['wheels'][0], got['joints'][0]
     assert (cmd.header.stamp.sec, cmd.header.stamp.nanosec) == (12, 345)
     assert cmd.header.frame_id == 'khepera_base'
-    last = ctrl.last
+    last = ctrl.supervisor.last
     assert cmd.twist.linear.x == pytest.approx(last.linear)
     assert cmd.twist.angular.z == pytest.approx(last.angular)
     assert list(wheels.data) == pytest.approx([last.wheel_left, last.wheel_right])

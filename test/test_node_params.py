@@ -129,7 +129,7 @@ def test_a_set_valid_only_as_a_whole_is_applied_atomically(ros):
     assert not node.set_parameters([change[0]])[0].successful  # alone: rejected
     assert node.set_parameters_atomically(change).successful
     assert node.core.params.desired_radius == 1.6 and node.core.params.sensing_radius == 2.0
-    assert node.retunes == 1
+    assert node.supervisor.retunes == 1
 
 
 def test_retune_mid_run_through_the_parameter_service(ros):
@@ -157,18 +157,18 @@ def test_retune_mid_run_through_the_parameter_service(ros):
         return future.result().result
 
     send(1)
-    assert ros.spin_until(lambda: node.accepted == 1)
-    omega_before = node.last.angular
+    assert ros.spin_until(lambda: node.supervisor.accepted == 1)
+    omega_before = node.supervisor.last.angular
     bad = call(k2=2.0, safe_radius=0.9)
     assert not bad.successful and 'safe_radius: must be < desired_radius' in bad.reason
     assert node.params.k2 == 1.0
     good = call(k2=2.0, k1=6.0)
     assert good.successful
     assert node.core.params.k2 == 2.0 and node.core.params.k1 == 6.0
-    assert node.certificate is not None and node.certificate.range_low > 0.0
+    assert node.supervisor.certificate is not None and node.supervisor.certificate.range_low > 0.0
     send(2)
-    assert ros.spin_until(lambda: node.accepted == 2)
-    assert node.core.started and node.last.angular != omega_before
+    assert ros.spin_until(lambda: node.supervisor.accepted == 2)
+    assert node.core.started and node.supervisor.last.angular != omega_before
 
 
 def test_sim_robot_and_mocap_parameters_have_descriptors(ros):

@@ -21,15 +21,15 @@ PAPER_LAW = dict(k1=14.0, k2=0.5, kappa=7.0, saturation='clip', z_clock='time',
 def _feed(ros, ctrl, peer, n: int = 30, period_ns: int = 10_000_000) -> None:
     for k in range(1, n + 1):
         peer.send(0.9, sec=k * period_ns // 10 ** 9, nanosec=k * period_ns % 10 ** 9)
-        assert ros.spin_until(lambda: ctrl.accepted == k)
+        assert ros.spin_until(lambda: ctrl.supervisor.accepted == k)
 
 
 def test_a_configuration_the_grid_marks_unsafe_warns_even_while_stopped(ros):
     """The WARN of the preflight shows beside the watchdog's ERROR: nothing masks it."""
     ctrl, peer = connect(ros, range_timeout=0.2, **PAPER_LAW)
     _feed(ros, ctrl, peer)
-    # the check ran (synchronously in tests) at the measured 100 Hz
-    assert ctrl.monitor.rate == 100.0
+    # the check ran (synchronously in tests) at the measured 100 Hz; the timer takes it
+    assert ros.spin_until(lambda: ctrl.monitor.rate == 100.0)
     assert ctrl.monitor.warnings and 'cross a barrier at 100 Hz' in ctrl.monitor.warnings[0]
     # ranges stop: ERROR (no usable range) and the preflight WARN reason, together
     assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'no usable range' in m
@@ -40,12 +40,13 @@ def test_the_default_design_passes_and_a_retune_checks_again(ros):
     from rclpy.parameter import Parameter
     ctrl, peer = connect(ros, range_timeout=60.0)
     _feed(ros, ctrl, peer)
-    assert ctrl.monitor.rate == 100.0 and ctrl.monitor.warnings == []
+    assert ros.spin_until(lambda: ctrl.monitor.rate == 100.0)
+    assert ctrl.monitor.warnings == []
     assert ctrl.set_parameters_atomically([Parameter(k, value=v) for k, v in PAPER_LAW.items()])
     assert ctrl.params.saturation == 'clip'
     peer.send(0.9, sec=1)
-    assert ros.spin_until(lambda: ctrl.accepted == 31)
-    assert ctrl.monitor.warnings != []
+    assert ros.spin_until(lambda: ctrl.supervisor.accepted == 31)
+    assert ros.spin_until(lambda: ctrl.monitor.warnings != [])
     ctrl.publish_diagnostics()
     assert ros.spin_until(lambda: any(lv == DiagnosticStatus.WARN and 'preflight' in m
                                       for lv, m in peer.levels))
@@ -58,15 +59,15 @@ def test_diagnostics_carry_the_damping_boost_and_a_retune_turns_it_off(ros):
     ctrl, peer = connect(ros, range_timeout=60.0)
     _feed(ros, ctrl, peer, n=3)
     # constant range: r_f is that range (float32 on the wire)
-    expected = law.boost(ctrl.last.range, ctrl.params)
-    assert expected > 1.0 and math.isclose(ctrl.last.boost, expected, rel_tol=1e-12)
+    expected = law.boost(ctrl.supervisor.last.range, ctrl.params)
+    assert expected > 1.0 and math.isclose(ctrl.supervisor.last.boost, expected, rel_tol=1e-12)
     ctrl.publish_diagnostics()
     assert ros.spin_until(lambda: 'damping_boost_gain' in peer.values)
     assert math.isclose(float(peer.values['damping_boost_gain']), expected, rel_tol=1e-6)
     assert ctrl.set_parameters([Parameter('damping_boost', value=0.0)])[0].successful
     peer.send(0.9, sec=1)
-    assert ros.spin_until(lambda: ctrl.accepted == 4)
-    assert ctrl.last.boost == 1.0
+    assert ros.spin_until(lambda: ctrl.supervisor.accepted == 4)
+    assert ctrl.supervisor.last.boost == 1.0
 
 
 class _Recorder:

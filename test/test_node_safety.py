@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
@@ -56,14 +55,14 @@ def test_watchdog_stops_and_z_restarts_on_resume(ros):
     assert ros.spin_until(lambda: len(peer.twists) == 1)
     assert peer.twists[0][0] > 0.0
     # no more range: the watchdog publishes zero twists and reports ERROR
-    assert ros.spin_until(lambda: ctrl.timeouts == 1 and len(peer.twists) > 1
+    assert ros.spin_until(lambda: ctrl.supervisor.timeouts == 1 and len(peer.twists) > 1
                           and peer.twists[-1] == (0.0, 0.0))
     assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'no usable range' in m
                                       for lv, m in peer.levels))
     assert not ctrl.core.started
     peer.send(0.8)
-    assert ros.spin_until(lambda: ctrl.accepted == 2)
-    assert ctrl.core.z == ctrl.core.initial_z(ctrl.last.range)
+    assert ros.spin_until(lambda: ctrl.supervisor.accepted == 2)
+    assert ctrl.core.z == ctrl.core.initial_z(ctrl.supervisor.last.range)
     assert ros.spin_until(lambda: peer.twists and peer.twists[-1][0] > 0.0)
 
 
@@ -73,15 +72,15 @@ def test_range_at_a_barrier_stops_until_inside(ros):
     for k, r in enumerate([0.9, 0.5], start=1):  # 0.5: at r_i
         peer.send(r, sec=k)
         assert ros.spin_until(lambda: len(peer.twists) == k)
-    assert peer.twists[1] == (0.0, 0.0) and ctrl.last.stopped
+    assert peer.twists[1] == (0.0, 0.0) and ctrl.supervisor.last.stopped
     assert ros.spin_until(lambda: any(lv == DiagnosticStatus.ERROR and 'barrier' in m
                                       for lv, m in peer.levels))
     for k, r in [(3, 1.5), (4, 0.9)]:  # beyond r_o: still stopped; inside: moving, new z
         peer.send(r, sec=k)
         assert ros.spin_until(lambda: len(peer.twists) == k)
     assert peer.twists[2] == (0.0, 0.0)
-    assert peer.twists[3][0] > 0.0 and not ctrl.last.stopped
-    assert ctrl.core.z == ctrl.core.initial_z(ctrl.last.range)
+    assert peer.twists[3][0] > 0.0 and not ctrl.supervisor.last.stopped
+    assert ctrl.core.z == ctrl.core.initial_z(ctrl.supervisor.last.range)
 
 
 def hostile(rng: np.random.Generator, k: int) -> tuple[float, int, int, float, float]:
@@ -105,41 +104,29 @@ def test_fuzz_ten_thousand_hostile_ranges(ros):
             peer.send(r, sec, nanosec, min_range=low, max_range=high)
             sent += 1
         # let the controller catch up (best-effort input: a lost message is allowed)
-        ros.spin_until(lambda: ctrl.accepted + sum(ctrl.rejected.values()) >= sent, 2.0)
-    handled = ctrl.accepted + sum(ctrl.rejected.values())
+        sup = ctrl.supervisor
+        ros.spin_until(lambda: sup.accepted + sum(sup.rejected.values()) >= sent, 2.0)
+    handled = ctrl.supervisor.accepted + sum(ctrl.supervisor.rejected.values())
     assert 0.9 * sent <= handled <= sent
-    assert ctrl.accepted > 500 and sum(ctrl.rejected.values()) > 5000
+    assert ctrl.supervisor.accepted > 500 and sum(ctrl.supervisor.rejected.values()) > 5000
     assert {'nan', 'no_return', 'too_close', 'negative', 'out_of_limits', 'stale_stamp'} \
-        <= {k for k, v in ctrl.rejected.items() if v}
+        <= {k for k, v in ctrl.supervisor.rejected.items() if v}
     # still alive: a valid range with a newer stamp than any before gets a finite command
     peer.send(0.9, sec=2 ** 31 - 1)
-    assert ros.spin_until(lambda: ctrl.last is not None and ctrl.last.stamp >= 2 ** 31 - 1)
+    sup = ctrl.supervisor
+    assert ros.spin_until(lambda: sup.last is not None and sup.last.stamp >= 2 ** 31 - 1)
     # ranges that waited together give one command, from the newest accepted (on_range)
     assert ros.spin_until(lambda: len(peer.twists) >= 90, 5.0)
     assert all(math.isfinite(v) and math.isfinite(w) for v, w in peer.twists)
 
 
-def test_ranges_left_waiting_are_taken_with_the_next_one(ros):
-    """A missed executor notification must not leave the controller one range behind."""
-    from circumnav_ros.controller import SENSOR_QOS
+def test_a_burst_of_ranges_gets_one_command_each_in_order(ros):
+    """The wait-set executor takes every waiting range: none is left behind or skipped."""
     ctrl, peer = connect(ros)
-    ros.executor.remove_node(ctrl)  # its notifications go unhandled from here on
-    probe = ros.add(Node, node_name='probe')
-    heard = []
-    probe.create_subscription(Range, 'range', heard.append, SENSOR_QOS)
-    assert ros.spin_until(lambda: peer.pub.get_subscription_count() >= 2)
-    for k in range(1, 4):
-        peer.send(0.9 + 0.01 * k, sec=k)
-    assert ros.spin_until(lambda: len(heard) == 3)  # delivered (to the controller as well)
-    first = None
-    deadline = time.monotonic() + 10.0
-    while first is None and time.monotonic() < deadline:
-        with ctrl.range_sub.handle:
-            first = ctrl.range_sub.handle.take_message(Range, False)
-    assert first is not None
-    before = len(peer.twists)
-    ctrl.on_range(first[0])  # as the executor would for the one notification it saw
-    assert ctrl.accepted == 3 and ctrl.last.stamp == 3.0
-    assert ctrl.last.range == pytest.approx(0.93, abs=1e-6)
-    assert ros.spin_until(lambda: len(peer.twists) == before + 1)  # one command, the newest
-    assert peer.twists[-1] == pytest.approx((ctrl.last.linear, ctrl.last.angular))
+    for k in range(1, 51):
+        peer.send(0.9 + 0.001 * k, sec=k)
+    assert ros.spin_until(lambda: len(peer.twists) == 50)
+    assert ctrl.supervisor.accepted == 50 and ctrl.supervisor.last.stamp == 50.0
+    assert ctrl.supervisor.last.range == pytest.approx(0.95, abs=1e-6)
+    assert peer.twists[-1] == pytest.approx((ctrl.supervisor.last.linear,
+                                             ctrl.supervisor.last.angular))

@@ -44,8 +44,8 @@ def test_range_rate_law_over_dds_stays_inside_and_approaches_d(ros):
     probe.create_subscription(Range, 'range', lambda m: ranges.append(m.range), 1000)
     assert ros.spin_until(lambda: sim.t >= 30.0, timeout=120.0)
     r = np.array(ranges)
-    assert ctrl.accepted >= 2900
-    assert ctrl.rejected['no_range_rate'] == 0
+    assert ctrl.supervisor.accepted >= 2900
+    assert ctrl.supervisor.rejected['no_range_rate'] == 0
     assert np.all((r > 0.5) & (r < 1.4))
     assert abs(r[-1] - 0.75) < 0.01
 

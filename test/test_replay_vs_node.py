@@ -54,10 +54,10 @@ def test_replay_gives_the_live_nodes_commands(ros, tmp_path, capsys):
         msg.range = r
         pub.publish(msg)
         assert ros.spin_until(
-            lambda: ctrl.accepted + sum(ctrl.rejected.values()) == k + 1
-            and len(got) == ctrl.accepted, timeout=30.0), k
-    assert ctrl.rejected['nan'] == 1 and ctrl.rejected['no_return'] == 1
-    assert ctrl.rejected['stale_stamp'] == 1 and ctrl.timeouts == 0
+            lambda: ctrl.supervisor.accepted + sum(ctrl.supervisor.rejected.values()) == k + 1
+            and len(got) == ctrl.supervisor.accepted, timeout=30.0), k
+    assert ctrl.supervisor.rejected['nan'] == 1 and ctrl.supervisor.rejected['no_return'] == 1
+    assert ctrl.supervisor.rejected['stale_stamp'] == 1 and ctrl.supervisor.timeouts == 0
 
     bag = write_bag(tmp_path / 'in', {'/range': data})
     out = tmp_path / 'out'

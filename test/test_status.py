@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from circumnav_ros.status import ControllerState, ERROR, OK, summary, WARN
+from circumnav_ros.core.status import ControllerState, ERROR, OK, summary, WARN
 
 PREFLIGHT = 'preflight: 3 of 48 grid starts cross a barrier at 100 Hz'
 

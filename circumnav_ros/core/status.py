@@ -8,7 +8,6 @@ configuration (certificate, preflight) or of the input (a second range source).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 from typing import Any, Mapping
 
 OK, WARN, ERROR = 0, 1, 2
@@ -55,8 +54,3 @@ def summary(s: ControllerState) -> tuple[int, str]:
     if not found:
         return OK, 'circumnavigating'
     return found[0][0], '; '.join(text for _, text in found)
-
-
-def finite_or_nan(value: float | None) -> float:
-    """Return ``value``, or NaN for None."""
-    return math.nan if value is None else value

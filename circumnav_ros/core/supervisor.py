@@ -1,0 +1,219 @@
+"""
+What the controller node decides, without ROS: input rules, the watchdog, counts, status.
+
+``Supervisor`` wraps ``RangeController`` with what a node adds around the law: the range
+rate's age, the watchdog on two clocks, the first range and its certificate, the counts of
+every rejection, the background configuration check, the halt, and the state the status is
+computed from (``status.summary``). Times are injected (seconds of the node clock and of a
+steady wall clock), so every rule is tested without rclpy; the node only converts messages,
+calls one method and publishes what it returns.
+"""
+from __future__ import annotations
+
+from collections import Counter
+import math
+from typing import Any, Protocol
+
+from circumnav_ros.core.certificate import Certificate, worst_case
+from circumnav_ros.core.controller import Command, RangeController, REASONS, Rejection
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.status import ControllerState
+
+SIM_TIME_BACKSTOP = 2.0  # s (wall) without a range that stop the robot under use_sim_time
+
+
+class Monitor(Protocol):
+    """The background configuration check (``preflight_monitor.PreflightMonitor``)."""
+
+    warnings: list[str]
+    error: str
+    rate: float
+
+    def on_sample(self, stamp: float, params: ControllerParams) -> None:
+        """Record an accepted range; start a check when one is due."""
+
+    def poll(self) -> list[str] | None:
+        """Return new warnings once a check finished, else None."""
+
+
+class Supervisor:
+    """
+    The controller node's rules around ``RangeController``.
+
+    Parameters
+    ----------
+    params : ControllerParams
+        The validated parameters (``retune`` replaces them).
+    monitor : Monitor, optional
+        The background configuration check; None: no check.
+    sim_time : bool
+        The node clock is simulated time: the wall-clock backstop then waits at least
+        SIM_TIME_BACKSTOP (a simulation may run slower than real time).
+
+    """
+
+    def __init__(self, params: ControllerParams, monitor: Monitor | None = None,
+                 sim_time: bool = False) -> None:
+        self.params = params
+        self.core = RangeController(params)
+        self.monitor = monitor
+        self.sim_time = sim_time
+        self.rejected: Counter[str] = Counter({reason: 0 for reason in REASONS})
+        self.accepted = self.timeouts = self.retunes = self.unsafe_outputs = 0
+        self.last: Command | None = None
+        self.certificate: Certificate | None = None
+        self.halted = ''
+        self.foreign_source = ''
+        self.timed_out = False
+        self.last_rejection = ''
+        self.first_range = math.nan
+        self._input = (0.0, 0.0)  # (node clock, wall clock) of the last accepted range
+        self.range_rate = (math.nan, -math.inf)  # the last range rate (m/s), its arrival (s)
+
+    def start(self, now: float, wall: float) -> None:
+        """Start the clocks of the watchdog (the node's start-up)."""
+        self._input = (now, wall)
+
+    def retune(self, params: ControllerParams) -> None:
+        """Use ``params`` from the next range on (z is kept); renew the certificate."""
+        self.params = params
+        self.core.retune(params)
+        self.retunes += 1
+        self._certify()
+
+    def _certify(self) -> None:
+        if self.core.started and math.isfinite(self.first_range):
+            self.certificate = worst_case(self.first_range, self.core.z, self.params)
+
+    def on_range_rate(self, value: float, now: float) -> None:
+        """Keep the latest range rate (m/s) and its arrival time (law range_rate)."""
+        self.range_rate = (value, now)
+
+    def on_range(self, stamp: float, r: float, min_range: float, max_range: float,
+                 source: str, now: float, wall: float) -> Command | Rejection:
+        """
+        Take one range (stamp in s, 0: use ``now``); return the command or the rejection.
+
+        A range rate older than ``range_timeout`` is not used (``no_range_rate``). A
+        command whose wheel speeds would not be finite is replaced by a stop (it cannot
+        happen by the core's rules; counted in ``unsafe_outputs``).
+        """
+        if self.halted:
+            return Rejection(stamp, r, 'halted')
+        value, at = self.range_rate
+        rate = value if now - at <= self.params.range_timeout else None
+        result = self.core.update(stamp if stamp != 0.0 else now, r, rate, min_range,
+                                  max_range, source)
+        if isinstance(result, Rejection):
+            self.rejected[result.reason] += 1
+            self.last_rejection = result.reason
+            if result.reason == 'foreign_source' and not self.foreign_source:
+                self.foreign_source = source
+            return result
+        if not (math.isfinite(result.wheel_left) and math.isfinite(result.wheel_right)):
+            self.unsafe_outputs += 1
+            result = result._replace(linear=0.0, angular=0.0, wheel_left=0.0,
+                                     wheel_right=0.0, stopped=True)
+        self.accepted += 1
+        self._input = (now, wall)
+        self.last_rejection = ''
+        self.timed_out = False
+        if not math.isfinite(self.first_range) and not result.stopped:
+            self.first_range = result.range
+            self._certify()
+        if not result.stopped and self.monitor is not None:
+            self.monitor.on_sample(result.stamp, self.params)
+        self.last = result
+        return result
+
+    def silence(self, now: float, wall: float) -> tuple[float, bool]:
+        """
+        Return how long no range was accepted (s, the longer clock) and whether too long.
+
+        Too long: ``range_timeout`` by the node clock, or by the wall clock as a backstop
+        (at least SIM_TIME_BACKSTOP with simulated time, which may stop or run slow).
+        """
+        timeout = self.params.range_timeout
+        ros, steady = now - self._input[0], wall - self._input[1]
+        bound = max(timeout, SIM_TIME_BACKSTOP) if self.sim_time else timeout
+        return max(ros, steady), ros > timeout or steady > bound
+
+    def tick(self, now: float, wall: float) -> tuple[bool, list[str]]:
+        """
+        Run the watchdog and poll the background check; return (stop, new warnings).
+
+        ``stop``: publish a zero twist now. Once a range was accepted, the robot is held
+        stopped while no range arrives for too long (``silence``); the first tick of a
+        silence resets z (re-initialised on resume) and counts a timeout. Before the first
+        range nothing is commanded.
+        """
+        warnings = (self.monitor.poll() if self.monitor is not None else None) or []
+        if self.halted or self.last is None or not self.silence(now, wall)[1]:
+            return False, warnings
+        if not self.timed_out:
+            self.timed_out = True
+            self.timeouts += 1
+            self.core.reset()
+        return True, warnings
+
+    def halt(self, reason: str) -> None:
+        """Stop for good (the node publishes its last zero twist)."""
+        if not self.halted:
+            self.halted = reason
+            self.core.reset()
+
+    def warnings(self) -> list[str]:
+        """Return the configuration warnings: the certificate, then the preflight."""
+        out = []
+        if self.certificate is not None and not self.certificate.covers:
+            out.append('certified range envelope does not cover the start: the barrier '
+                       'guarantee of Theorem 4 does not hold for the worst-case heading')
+        if self.monitor is not None:
+            if self.monitor.error:
+                out.append(f'preflight check failed: {self.monitor.error}')
+            out.extend(self.monitor.warnings)
+        return out
+
+    def state(self, now: float, wall: float) -> ControllerState:
+        """Return what the status is computed from."""
+        last = self.last
+        return ControllerState(
+            halted=self.halted, started=last is not None,
+            at_barrier=last is not None and last.stopped,
+            silent_for=self.silence(now, wall)[0], timed_out=self.timed_out,
+            last_rejection=self.last_rejection, foreign_source=self.foreign_source,
+            source=self.core.source or '', warnings=tuple(self.warnings()))
+
+    def status_key(self) -> tuple:
+        """Return what a range can change of the status (cheap, compared per range)."""
+        last = self.last
+        monitor = self.monitor
+        return (last is None, last is not None and last.stopped, self.timed_out,
+                self.foreign_source, self.certificate is not None and self.certificate.covers,
+                len(monitor.warnings) if monitor else 0, monitor.error if monitor else '')
+
+    def values(self) -> dict[str, Any]:
+        """Return the key values of the diagnostics (SI units; counts since start)."""
+        last = self.last
+        cert = self.certificate
+        moving = last is not None and not self.halted and not self.timed_out
+        values: dict[str, Any] = {
+            'z': last.z if last else math.nan,
+            'beta': last.beta if last else math.nan,
+            'damping_boost_gain': last.boost if last else math.nan,
+            'e_r': last.e_r if last else math.nan,
+            'saturation_factor': last.factor if last else math.nan,
+            'linear': last.linear if moving else 0.0,
+            'angular': last.angular if moving else 0.0,
+            'certified_range_low': cert.range_low if cert else math.nan,
+            'certified_range_high': cert.range_high if cert else math.nan,
+            'certificate_covers': cert.covers if cert else False,
+            'preflight_rate': self.monitor.rate if self.monitor else math.nan,
+            'source': self.core.source or '',
+            'accepted': self.accepted,
+            'timeouts': self.timeouts,
+            'retunes': self.retunes,
+            'unsafe_outputs': self.unsafe_outputs,
+        }
+        values.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
+        return values

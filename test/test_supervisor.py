@@ -1,0 +1,102 @@
+"""The controller node's rules without ROS: watchdog on two clocks, inputs, counts, status."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from circumnav_ros.core.controller import Command, Rejection
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.status import ERROR, summary, WARN
+from circumnav_ros.core.supervisor import SIM_TIME_BACKSTOP, Supervisor
+
+
+def started(params=None, **kwargs) -> Supervisor:
+    s = Supervisor(params or ControllerParams(range_timeout=0.5), **kwargs)
+    s.start(0.0, 100.0)
+    return s
+
+
+def test_nothing_is_commanded_before_the_first_range():
+    s = started()
+    assert s.tick(10.0, 110.0) == (False, [])  # silent for 10 s, but never commanded
+    level, message = summary(s.state(10.0, 110.0))
+    assert level == WARN and message == 'waiting for range'
+
+
+@pytest.mark.parametrize('now, wall, stop', [
+    (0.4, 100.4, False),   # both clocks within range_timeout
+    (0.6, 100.4, True),    # the node clock says too long
+    (0.0, 100.6, True),    # the node clock stands still: the wall clock says too long
+])
+def test_the_watchdog_counts_on_both_clocks(now, wall, stop):
+    s = started()
+    assert isinstance(s.on_range(0.0, 0.9, 0.0, 0.0, '', 0.0, 100.0), Command)
+    assert s.tick(now, wall)[0] is stop
+    assert s.timeouts == int(stop) and s.core.started is not stop
+
+
+def test_with_simulated_time_the_wall_clock_backstop_is_longer():
+    s = started(sim_time=True)
+    s.on_range(0.0, 0.9, 0.0, 0.0, '', 0.0, 100.0)
+    assert not s.tick(0.0, 100.0 + SIM_TIME_BACKSTOP - 0.1)[0]  # a slow simulation
+    assert s.tick(0.0, 100.0 + SIM_TIME_BACKSTOP + 0.1)[0]      # a stopped clock
+    level, message = summary(s.state(0.0, 102.5))
+    assert level == ERROR and 'no usable range for 2.50 s' in message
+
+
+def test_a_range_rate_older_than_the_timeout_is_not_used():
+    s = started(ControllerParams(law='range_rate', range_timeout=0.5))
+    s.on_range_rate(0.1, 0.0)
+    assert isinstance(s.on_range(0.3, 0.9, 0.0, 0.0, '', 0.3, 100.3), Command)
+    got = s.on_range(0.7, 0.9, 0.0, 0.0, '', 0.7, 100.7)
+    assert isinstance(got, Rejection) and got.reason == 'no_range_rate'
+    assert s.rejected['no_range_rate'] == 1
+    assert s.tick(1.0, 101.0)[0]
+    assert '(last sample rejected: no_range_rate)' in summary(s.state(1.0, 101.0))[1]
+
+
+def test_a_zero_stamp_takes_the_receive_time():
+    s = started()
+    assert s.on_range(0.0, 0.9, 0.0, 0.0, '', 12.5, 100.0).stamp == 12.5
+
+
+def test_a_second_source_is_refused_and_named():
+    s = started()
+    s.on_range(1.0, 0.9, 0.0, 0.0, 'robot1', 1.0, 101.0)
+    got = s.on_range(1.01, 0.6, 0.0, 0.0, 'robot2', 1.01, 101.01)
+    assert got.reason == 'foreign_source' and s.foreign_source == 'robot2'
+    level, message = summary(s.state(1.01, 101.01))
+    assert level == WARN and "second source (frame_id 'robot2'); following 'robot1'" in message
+
+
+def test_the_first_range_gives_the_certificate_and_a_retune_renews_it():
+    s = started()
+    s.on_range(1.0, 0.9, 0.0, 0.0, '', 1.0, 101.0)
+    first = s.certificate
+    assert first is not None and first.covers and s.first_range == pytest.approx(0.9)
+    s.retune(s.params.with_changes(k2=2.0))
+    assert s.retunes == 1 and s.certificate != first
+
+
+def test_halt_stops_for_good():
+    s = started()
+    s.on_range(1.0, 0.9, 0.0, 0.0, '', 1.0, 101.0)
+    s.halt('SIGTERM received')
+    assert s.on_range(1.01, 0.9, 0.0, 0.0, '', 1.01, 101.01).reason == 'halted'
+    assert s.tick(5.0, 105.0)[0] is False  # no more commands at all (halt sent the last)
+    level, message = summary(s.state(5.0, 105.0))
+    assert level == ERROR and message.startswith('halted: SIGTERM received')
+    values = s.values()
+    assert values['linear'] == 0.0 and values['angular'] == 0.0 and values['accepted'] == 1
+
+
+def test_values_report_every_count_and_the_state():
+    s = started()
+    s.on_range(1.0, 0.9, 0.0, 0.0, '', 1.0, 101.0)
+    s.on_range(1.0, math.nan, 0.0, 0.0, '', 1.0, 101.0)
+    values = s.values()
+    assert values['accepted'] == 1 and values['rejected_nan'] == 1
+    assert values['linear'] > 0.0 and values['certificate_covers'] is True
+    assert {'z', 'beta', 'e_r', 'saturation_factor', 'damping_boost_gain', 'timeouts',
+            'retunes', 'unsafe_outputs', 'preflight_rate', 'source'} <= set(values)
