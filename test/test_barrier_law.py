@@ -8,12 +8,10 @@ import pytest
 import numpy as np
 
 from circumnav_ros.core.barrier import barriers, eta, inside, potential
-from circumnav_ros.core.design_function import design_function
-from circumnav_ros.core.law import beta, output, turn_rate, z_hold
+from circumnav_ros.core.law import beta, Law, output, z_hold
 from circumnav_ros.core.params import ControllerParams
 
-PAPER = ControllerParams(k1=14.0, k2=0.5, kappa=7.0, barrier_margin=0.0)
-LINEAR = design_function('linear').value
+PAPER = Law(ControllerParams(k1=14.0, k2=0.5, kappa=7.0, barrier_margin=0.0))
 
 DA, DB = 0.25, 0.65  # paper: d = 0.75, r_i = 0.5, r_o = 1.4
 
@@ -64,15 +62,15 @@ LAW = [
 
 @pytest.mark.parametrize('r, s, expected', LAW)
 def test_turn_rate(r, s, expected):
-    assert turn_rate(r, s, PAPER, LINEAR) == pytest.approx(expected, rel=1e-12)
-    arrays = turn_rate(np.array([r, r]), np.array([s, s]), PAPER, LINEAR, np)
-    np.testing.assert_allclose(arrays, turn_rate(r, s, PAPER, LINEAR), rtol=1e-15)
+    assert PAPER.turn_rate(r, s) == pytest.approx(expected, rel=1e-12)
+    arrays = PAPER.turn_rate(np.array([r, r]), np.array([s, s]), np)
+    np.testing.assert_allclose(arrays, PAPER.turn_rate(r, s), rtol=1e-15)
 
 
 @pytest.mark.parametrize('r, sign', [(1.4, 1.0), (1.5, 1.0), (0.5, -1.0), (0.45, -1.0)])
 def test_turn_rate_at_and_beyond_a_barrier_is_finite_and_pushes_back(r, sign):
     """The barrier gain is infinite there; the law clamps e_r at (1 - 1e-6) of the width."""
-    w = turn_rate(r, 0.0, PAPER, LINEAR)
+    w = PAPER.turn_rate(r, 0.0)
     assert math.isfinite(w) and math.copysign(1.0, w - 0.5 / 0.75) == sign
     assert abs(w) > 1e4
 

@@ -22,11 +22,11 @@ def test_gain_by_hand():
     da = 0.75 - 0.5 - 0.005
     e = 0.6 - 0.75
     expected = 1.0 + 120.0 * 4.0 * 1.0 / 3.0 * e * e / (da * da - e * e)
-    assert law.boost(0.6, p) == pytest.approx(expected, rel=1e-12)
-    assert law.boost(0.75, p) == 1.0
+    assert law.Law(p).boost(0.6) == pytest.approx(expected, rel=1e-12)
+    assert law.Law(p).boost(0.75) == 1.0
     # the boost scales with kappa k2 / k1: the paper's gains give 0.25 / (4 / 3) of it
     q = ControllerParams(**PAPER_GAINS)
-    assert law.boost(0.6, q) - 1.0 == pytest.approx(
+    assert law.Law(q).boost(0.6) - 1.0 == pytest.approx(
         (expected - 1.0) * (7.0 * 0.5 / 14.0) / (4.0 / 3.0), rel=1e-12)
 
 
@@ -35,12 +35,12 @@ def test_gain_grows_towards_each_barrier_up_to_the_limit():
     inner = np.linspace(0.75, 0.5, 200)
     outer = np.linspace(0.75, 1.4, 200)
     for ranges in (inner, outer):
-        lam = np.array([law.boost(r, p) for r in ranges])
+        lam = np.array([law.Law(p).boost(r) for r in ranges])
         assert lam[0] == 1.0 and np.all(np.diff(lam) >= 0.0)
         assert lam[-1] == p.damping_boost_limit
-        np.testing.assert_allclose(law.boost(ranges, p, np), lam, rtol=1e-12)
+        np.testing.assert_allclose(law.Law(p).boost(ranges, np), lam, rtol=1e-12)
     beyond = np.array([0.3, 0.501, 1.396, 2.0])
-    assert np.all(law.boost(beyond, p, np) == p.damping_boost_limit)
+    assert np.all(law.Law(p).boost(beyond, np) == p.damping_boost_limit)
 
 
 def test_boost_zero_is_the_paper_law():
@@ -49,9 +49,9 @@ def test_boost_zero_is_the_paper_law():
     c.update(0.0, 0.62)
     cmd = c.update(0.01, 0.61)
     assert cmd.boost == 1.0
-    expected = law.turn_rate(0.61, cmd.beta, p, design_function('linear').value)
+    expected = law.Law(p).turn_rate(0.61, cmd.beta)
     assert cmd.angular_nominal == pytest.approx(expected, rel=1e-12)
-    assert law.boost(np.array([0.55, 1.3]), p, np).tolist() == [1.0, 1.0]
+    assert law.Law(p).boost(np.array([0.55, 1.3]), np).tolist() == [1.0, 1.0]
 
 
 @pytest.mark.parametrize('name', DESIGN_FUNCTIONS)
@@ -75,10 +75,10 @@ def test_controller_applies_the_ratchet_and_the_filter():
                          damping_boost_filter=0.1)
     c = RangeController(p)
     first = c.update(0.0, 0.62)
-    assert first.boost == pytest.approx(law.boost(0.62, p))
+    assert first.boost == pytest.approx(law.Law(p).boost(0.62))
     cmd = c.update(0.01, 0.60)  # closer to the inner barrier: lambda rises
     r_f = 0.62 + (1.0 - math.exp(-0.01 / 0.1)) * (0.60 - 0.62)
-    lam = law.boost(r_f, p)
+    lam = law.Law(p).boost(r_f)
     decay = math.exp(-p.kappa * 0.01)
     z = decay * first.z + (1.0 - decay) * 0.5 * 0.62 ** 2 / p.kappa
     beta = (0.5 * 0.60 ** 2 - p.kappa * z) * first.boost / lam
@@ -96,7 +96,7 @@ def test_filter_zero_takes_the_raw_range():
     c = RangeController(p)
     c.update(0.0, 0.9)
     cmd = c.update(0.01, 0.6)
-    assert cmd.boost == law.boost(0.6, p)
+    assert cmd.boost == law.Law(p).boost(0.6)
 
 
 def test_certificate_v0_is_the_boosted_v2():
@@ -106,7 +106,7 @@ def test_certificate_v0_is_the_boosted_v2():
     r0, yaw = 0.6, 1.0
     ebx, eby = transformed_errors(r0, 0.0, yaw, 0.0, 0.0, p.desired_radius)
     beta0 = 0.5 * r0 * r0 - p.kappa * p.initial_z
-    lam0 = law.boost(r0, p)
+    lam0 = law.Law(p).boost(r0)
     assert lam0 > 10.0
     expected = v2(ebx, eby, r0, beta0, p, lam0)
     assert initial_v(ebx * ebx + eby * eby, r0, beta0, p) == pytest.approx(expected, rel=1e-12)

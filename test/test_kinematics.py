@@ -8,7 +8,7 @@ import pytest
 
 from circumnav_ros.core import plant
 from circumnav_ros.core.kinematics import body_speeds, TURN_RATE_CEILING, wheel_limit, wheel_speeds
-from circumnav_ros.core.law import saturate
+from circumnav_ros.core.law import Law
 from circumnav_ros.core.params import ControllerParams
 
 L, VMAX = 0.1054, 0.814
@@ -42,7 +42,7 @@ SAT = [
 @pytest.mark.parametrize('policy, v, omega, expected', SAT)
 def test_saturate(policy, v, omega, expected):
     p = ControllerParams(saturation=policy, max_turn_rate=0.0, step_guard=0.0)
-    got = saturate(v, omega, 0.75, 0.01, p)
+    got = Law(p.with_changes(linear_speed=v)).saturate(omega, 0.75, 0.01)
     assert got == pytest.approx(expected, rel=1e-12)
     if policy != 'none':
         assert max(abs(w) for w in wheel_speeds(got[0], got[1], L)) <= VMAX + 1e-12
@@ -51,7 +51,7 @@ def test_saturate(policy, v, omega, expected):
 @pytest.mark.parametrize('cap, guard', [(0.0, 0.0), (2.0, 0.0), (0.0, 0.3), (2.0, 0.3)])
 def test_scale_keeps_curvature(cap, guard):
     p = ControllerParams(max_turn_rate=cap, step_guard=guard)
-    v, w, factor = saturate(0.5, 30.0, 0.52, 0.01, p)
+    v, w, factor = Law(p).saturate(30.0, 0.52, 0.01)
     assert w / v == pytest.approx(30.0 / 0.5) and 0.0 < factor < 1.0
     if cap:
         assert abs(w) <= cap * (1 + 1e-12)

@@ -59,7 +59,7 @@ def test_diagnostics_carry_the_damping_boost_and_a_retune_turns_it_off(ros):
     ctrl, peer = connect(ros, range_timeout=60.0)
     _feed(ros, ctrl, peer, n=3)
     # constant range: r_f is that range (float32 on the wire)
-    expected = law.boost(ctrl.supervisor.last.range, ctrl.params)
+    expected = law.Law(ctrl.params).boost(ctrl.supervisor.last.range)
     assert expected > 1.0 and math.isclose(ctrl.supervisor.last.boost, expected, rel_tol=1e-12)
     ctrl.publish_diagnostics()
     assert ros.spin_until(lambda: 'damping_boost_gain' in peer.values)

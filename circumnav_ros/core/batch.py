@@ -16,7 +16,6 @@ import numpy as np
 
 from circumnav_ros.core import law, plant
 from circumnav_ros.core.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE, steps
-from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.scenario import Scenario
 
@@ -155,7 +154,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     dt = 1.0 / s.range_rate_hz
     m = len(starts.x)
     draws = _Draws(starts.seed, s, n_steps)
-    omega = design_function(p.design_function, p.design_power).value
+    lw = law.Law(p)
     d, v, kappa = p.desired_radius, p.linear_speed, p.kappa
     r_i, r_o = p.safe_radius, p.sensing_radius
     rate_law = p.law == 'range_rate'
@@ -217,7 +216,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if boost:
                     smoothed = law.lowpass(r_f, meas, law.filter_weight(dtk, tau, np))
                     r_f_new = smoothed if fresh is None else np.where(fresh, meas, smoothed)
-                    lam = law.boost(r_f_new, p, np)
+                    lam = lw.boost(r_f_new, np)
                     b_r, z_r = law.ratchet(b, z_new, y_out, last_lam, lam, kappa, np)
                     if fresh is None:
                         b, z_new = b_r, z_r
@@ -225,8 +224,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                         b, z_new = np.where(fresh, b, b_r), np.where(fresh, z_new, z_r)
                     arg = lam * b
             period = dtk if fresh is None else np.where(fresh, timeout, dtk)
-            lin, ang, factor, _ = law.command(meas, arg, period, p, omega, np)
-            clock = law.z_rate(factor, ang, p, np)
+            lin, ang, factor, _ = lw.command(meas, arg, period, np)
+            clock = lw.z_rate(factor, ang, np)
             prev_all_live = all_live
             if all_live:
                 z, last_y, last_clock = z_new, y_out, clock

@@ -76,7 +76,7 @@ def initial_v(ebar_sq: float, r0: float, beta0: float, p: ControllerParams) -> f
     v = 0.5 * ebar_sq + d * p.k2 * potential(r0 - d, p.delta_a, p.delta_b)
     if p.law == 'range_only':
         integral = design_function(p.design_function, p.design_power).integral
-        v += d * p.k1 * storage(beta0, law.boost(r0, p), integral)
+        v += d * p.k1 * storage(beta0, law.Law(p).boost(r0), integral)
     return v
 
 

@@ -20,7 +20,6 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from circumnav_ros.core import law, plant
-from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.scenario import Scenario
 
@@ -36,7 +35,7 @@ def model(params: ControllerParams, scenario: Scenario) -> Model:
     """Return the continuous-time closed loop of ``params`` from ``scenario``'s start."""
     p = params
     p_rate = replace(p, step_guard=0.0)  # the guard's bound grows without limit as T -> 0
-    omega = design_function(p.design_function, p.design_power).value
+    lw, lw_rate = law.Law(p), law.Law(p_rate)
     kappa, v = p.kappa, p.linear_speed
     tx, ty = scenario.target_x, scenario.target_y
     rate_law = p.law == 'range_rate'
@@ -58,16 +57,16 @@ def model(params: ControllerParams, scenario: Scenario) -> Model:
                     rf_dot = (r - r_f) / tau
                 else:
                     r_f = r  # the raw range: lambda follows r itself
-                lam = law.boost(r_f, p)
+                lam = lw.boost(r_f)
             arg = lam * b
-        lin, ang, factor, _ = law.command(r, arg, 1.0, p_rate, omega)
+        lin, ang, factor, _ = lw_rate.command(r, arg, 1.0)
         lin, ang = plant.executed(lin, ang, scenario.limit_wheels, scenario.wheel_base,
                                   scenario.max_wheel_speed)
-        rho = law.z_rate(factor, ang, p)
+        rho = lw.z_rate(factor, ang)
         z_dot = rho * b
         if boosted:
             moving = rf_dot if tau > 0.0 else plant.range_rate(x, y, c, s, lin, tx, ty, r)
-            z_dot += max(law.boost_slope(r_f, p) * moving / lam, 0.0) * b / kappa
+            z_dot += max(lw.boost_slope(r_f) * moving / lam, 0.0) * b / kappa
         return [lin * c, lin * s, ang, z_dot, rf_dot]
 
     r0 = scenario.initial_range

@@ -11,7 +11,6 @@ import math
 from typing import NamedTuple
 
 from circumnav_ros.core import law
-from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.kinematics import wheel_speeds
 from circumnav_ros.core.params import ControllerParams
 
@@ -89,7 +88,7 @@ class RangeController:
     def retune(self, params: ControllerParams) -> None:
         """Use ``params`` from the next sample on; z and the sample history are kept."""
         self.params = params
-        self.omega = design_function(params.design_function, params.design_power).value
+        self.law = law.Law(params)
         self._rate = params.law == 'range_rate'
         self._boost = not self._rate and params.boost_scale > 0.0
 
@@ -125,15 +124,15 @@ class RangeController:
         other source are rejected (``foreign_source``: two robots' ranges on one topic).
         """
         reason = classify_range(r, min_range, max_range)
-        if reason is None and self.source is not None and source != self.source:
-            reason = 'foreign_source'
-        if reason is None and not math.isfinite(stamp):
-            reason = 'bad_stamp'
-        if reason is None and stamp <= self.last_stamp:
-            reason = 'stale_stamp'
-        if reason is None and self._rate and (
-                range_rate is None or not math.isfinite(range_rate)):
-            reason = 'no_range_rate'
+        if reason is None:
+            if self.source is not None and source != self.source:
+                reason = 'foreign_source'
+            elif not math.isfinite(stamp):
+                reason = 'bad_stamp'
+            elif stamp <= self.last_stamp:
+                reason = 'stale_stamp'
+            elif self._rate and (range_rate is None or not math.isfinite(range_rate)):
+                reason = 'no_range_rate'
         if reason is not None:
             return Rejection(stamp, r, reason)
         self.source = source
@@ -144,13 +143,15 @@ class RangeController:
             return Command(stamp, r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, math.nan,
                            r - p.desired_radius, True)
         kappa = p.kappa
+        lw = self.law
         y = law.output(r)
         dt = stamp - self.last_stamp
-        fresh = not self.started or dt > p.range_timeout
+        z = self.z
+        fresh = z != z or dt > p.range_timeout  # z is NaN until started
         if fresh:
             z = self.initial_z(r)
         else:
-            z = law.z_hold(self.z, self._last_y, kappa, dt * self._last_clock)
+            z = law.z_hold(z, self._last_y, kappa, dt * self._last_clock)
         lam = 1.0
         if self._rate:
             b = s = r * range_rate  # type: ignore[operator]
@@ -159,18 +160,18 @@ class RangeController:
             if self._boost:
                 r_f = r if fresh else law.lowpass(
                     self._r_f, r, law.filter_weight(dt, p.damping_boost_filter))
-                lam = law.boost(r_f, p)
+                lam = lw.boost(r_f)
                 if not fresh:
                     b, z = law.ratchet(b, z, y, self._lam, lam, kappa)
                 self._r_f = r_f
                 self._lam = lam
             s = lam * b
         period = p.range_timeout if fresh else dt
-        lin, ang, factor, nominal = law.command(r, s, period, p, self.omega)
+        lin, ang, factor, nominal = lw.command(r, s, period)
         left, right = wheel_speeds(lin, ang, p.wheel_base)
         self.z = z
         self.last_stamp = stamp
         self._last_y = y
-        self._last_clock = law.z_rate(factor, ang, p)
+        self._last_clock = lw.z_rate(factor, ang)
         return Command(stamp, r, lin, ang, left, right, factor, nominal, z, b,
                        r - p.desired_radius, False, lam)

@@ -5,16 +5,18 @@ Eq. (control_1), (control_2a, control_2b), the barrier, the damping boost, the s
 and its guards, the z clock.
 
 Every function takes a float or a numpy array (operators work on both) and a namespace
-``xp`` for the rest (``core.xp.SCALAR`` by default, ``numpy`` for arrays). The scalar
-controller (``controller.RangeController``), the batch simulator (``batch``), the simulated
-robot and the continuous-time model all evaluate these lines; only the per-sample state
+``xp`` for the rest (``core.xp.SCALAR`` by default, ``numpy`` for arrays). The equations
+that need the parameters are the methods of ``Law``, built once per parameter set. The
+scalar controller (``controller.RangeController``), the batch simulator (``batch``) and the
+continuous-time model (``continuous``) all evaluate these lines; only the per-sample state
 machine (which sample is fresh, what is held) has a scalar and a vector form.
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from typing import Any
 
+from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.kinematics import TURN_RATE_CEILING
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.xp import SCALAR
@@ -52,65 +54,6 @@ def z_hold(z: Any, y: Any, kappa: float, h: Any, xp: Any = SCALAR) -> Any:
     return decay * z + (1.0 - decay) * (y / kappa)
 
 
-def clamped(e_r: Any, delta_a: float, delta_b: float, xp: Any = SCALAR) -> tuple[Any, Any]:
-    """
-    Return (e, delta^2): e_r clamped inside the law's barriers and its side's width squared.
-
-    delta is delta_b for e_r > 0 and delta_a otherwise (the logic parameter sigma of
-    eq. Vr); the clamp at E_R_CLAMP of the width keeps the law finite for a range at or
-    beyond a law barrier.
-    """
-    e = xp.minimum(xp.maximum(e_r, -delta_a * E_R_CLAMP), delta_b * E_R_CLAMP)
-    return e, xp.where(e_r > 0.0, delta_b * delta_b, delta_a * delta_a)
-
-
-def barrier_curvature(r: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
-    """Return ((r - d) / r) eta(r), the barrier term of eq. (control_2a) per unit k2 v (1/m)."""
-    e, delta_sq = clamped(r - p.desired_radius, p.delta_a, p.delta_b, xp)
-    return (e / r) / (delta_sq - e * e)
-
-
-def turn_rate(r: Any, s: Any, p: ControllerParams, omega: Callable[..., Any],
-              xp: Any = SCALAR) -> Any:
-    """
-    Turn rate of eq. (control_1) / (control_2a), rad/s.
-
-    omega = v/d + v k1 Omega(s) + v k2 ((r - d)/r) eta(r), with s = r rdot for
-    eq. (control_1) and s = lambda beta (the boosted beta) for eq. (control_2a).
-    """
-    v = p.linear_speed
-    return (v / p.desired_radius + v * p.k1 * omega(s, xp)
-            + v * p.k2 * barrier_curvature(r, p, xp))
-
-
-def boost(r_f: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
-    """
-    Return the damping boost lambda(r_f) = min(L, 1 + B (kappa k2/k1) e^2/(delta^2 - e^2)).
-
-    e = r_f - d of the low-passed range, clamped inside the law's barriers, so lambda
-    reaches ``damping_boost_limit`` at and beyond a barrier; 1 on the circle and with
-    ``damping_boost`` 0 (docs/design.md, section 4).
-    """
-    e, delta_sq = clamped(r_f - p.desired_radius, p.delta_a, p.delta_b, xp)
-    return xp.minimum(p.damping_boost_limit,
-                      1.0 + p.boost_scale * (e * e) / (delta_sq - e * e))
-
-
-def boost_slope(r_f: float, p: ControllerParams) -> float:
-    """
-    Return d lambda / d r_f of ``boost`` (1/m): 0 where the clamp or the limit holds it.
-
-    For the continuous-time model, where the ratchet becomes the extra z clock
-    (d ln lambda / dt)^+ / kappa.
-    """
-    e_r = r_f - p.desired_radius
-    e, delta_sq = clamped(e_r, p.delta_a, p.delta_b)
-    if e != e_r or boost(r_f, p) >= p.damping_boost_limit:
-        return 0.0
-    gap = delta_sq - e * e
-    return p.boost_scale * 2.0 * e * delta_sq / (gap * gap)
-
-
 def filter_weight(dt: Any, tau: float, xp: Any = SCALAR) -> Any:
     """Return the weight 1 - exp(-dt / tau) of a new range in r_f (1 when tau = 0)."""
     return 1.0 if tau <= 0.0 else -xp.expm1(-dt / tau)
@@ -131,78 +74,157 @@ def ratchet(b: Any, z: Any, y: Any, previous: Any, lam: Any, kappa: float,
     z = (y - beta) / kappa; elsewhere both are unchanged (docs/design.md, section 4).
     """
     up = lam > previous
+    if not xp.any(up):
+        return b, z
     scaled = b * (previous / lam)
     return xp.where(up, scaled, b), xp.where(up, (y - scaled) / kappa, z)
 
 
-def saturate(v: float, omega: Any, r: Any, period: Any, p: ControllerParams,
-             xp: Any = SCALAR) -> tuple[Any, Any, Any]:
+class Law:
     """
-    Fit the nominal command (v, omega) to the robot; return (v, omega, factor).
+    The law of one parameter set: its equations, with the constants they need computed once.
 
-    ``scale`` multiplies v and omega by one factor, the smallest of 1, the wheel factor
-    max_wheel_speed / (|v| + (L/2)|omega|), the turn cap max_turn_rate / |omega| and the
-    step guard step_guard * gap / (|v| period) (gap: the measured range's distance to the
-    law's nearest barrier, at least GAP_FLOOR): a time rescaling, which keeps V2
-    non-increasing (docs/design.md, section 1). An infinite omega turns in place at the
-    wheel limit or the cap (factor 0). ``clip`` clips omega to what the wheels allow at
-    speed v; ``none`` passes the law as written. No omega exceeds TURN_RATE_CEILING.
+    Build one per parameter set (``Law(params)``: the scalar controller at each retune, the
+    batch simulator per chunk); each method takes a float or an array and ``xp``.
     """
-    half = 0.5 * p.wheel_base
-    vmax = p.max_wheel_speed
-    if p.saturation == 'scale':
-        cap = p.max_turn_rate or TURN_RATE_CEILING
+
+    __slots__ = ('p', 'omega', 'v', 'v_over_d', 'vk1', 'vk2', 'd', 'clamp_low', 'clamp_high',
+                 'delta_a_sq', 'delta_step', 'boost_scale', 'boost_limit', 'half', 'vmax',
+                 'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa')
+
+    def __init__(self, p: ControllerParams) -> None:
+        self.p = p
+        self.omega = design_function(p.design_function, p.design_power).value
+        self.v = v = p.linear_speed
+        self.d = p.desired_radius
+        self.v_over_d, self.vk1, self.vk2 = v / p.desired_radius, v * p.k1, v * p.k2
+        self.kappa = p.kappa
+        self.clamp_low, self.clamp_high = -p.delta_a * E_R_CLAMP, p.delta_b * E_R_CLAMP
+        self.delta_a_sq = p.delta_a * p.delta_a
+        self.delta_step = p.delta_b * p.delta_b - self.delta_a_sq  # delta_b^2 - delta_a^2
+        self.boost_scale, self.boost_limit = p.boost_scale, p.damping_boost_limit
+        self.half, self.vmax = 0.5 * p.wheel_base, p.max_wheel_speed
+        self.cap = p.max_turn_rate or TURN_RATE_CEILING
+        self.spin = min(self.vmax / self.half, self.cap)
+        self.lo, self.hi = p.desired_radius - p.delta_a, p.desired_radius + p.delta_b
+        self.guard = p.step_guard / abs(v)
+        limit = max(self.vmax - abs(v), 0.0) / self.half if p.saturation == 'clip' \
+            else TURN_RATE_CEILING
+        self.clip_limit = min(limit, TURN_RATE_CEILING)
+
+    def clamped(self, e_r: Any, xp: Any = SCALAR) -> tuple[Any, Any]:
+        """
+        Return (e, delta^2): e_r clamped inside the law's barriers and its side's width squared.
+
+        delta is delta_b for e_r > 0 and delta_a otherwise (the logic parameter sigma of
+        eq. Vr); the clamp at E_R_CLAMP of the width keeps the law finite for a range at or
+        beyond a law barrier.
+        """
+        e = xp.minimum(xp.maximum(e_r, self.clamp_low), self.clamp_high)
+        return e, self.delta_a_sq + self.delta_step * (e_r > 0.0)
+
+    def barrier_curvature(self, r: Any, xp: Any = SCALAR) -> Any:
+        """Return ((r - d) / r) eta(r), the barrier term of eq. (control_2a) per k2 v (1/m)."""
+        e, delta_sq = self.clamped(r - self.d, xp)
+        return (e / r) / (delta_sq - e * e)
+
+    def turn_rate(self, r: Any, s: Any, xp: Any = SCALAR) -> Any:
+        """
+        Turn rate of eq. (control_1) / (control_2a), rad/s.
+
+        omega = v/d + v k1 Omega(s) + v k2 ((r - d)/r) eta(r), with s = r rdot for
+        eq. (control_1) and s = lambda beta (the boosted beta) for eq. (control_2a).
+        """
+        return (self.v_over_d + self.vk1 * self.omega(s, xp)
+                + self.vk2 * self.barrier_curvature(r, xp))
+
+    def boost(self, r_f: Any, xp: Any = SCALAR) -> Any:
+        """
+        Return the damping boost lambda(r_f) = min(L, 1 + B (kappa k2/k1) e^2/(delta^2 - e^2)).
+
+        e = r_f - d of the low-passed range, clamped inside the law's barriers, so lambda
+        reaches ``damping_boost_limit`` at and beyond a barrier; 1 on the circle and with
+        ``damping_boost`` 0 (docs/design.md, section 4).
+        """
+        e, delta_sq = self.clamped(r_f - self.d, xp)
+        e2 = e * e
+        return xp.minimum(self.boost_limit, 1.0 + self.boost_scale * e2 / (delta_sq - e2))
+
+    def boost_slope(self, r_f: float) -> float:
+        """
+        Return d lambda / d r_f of ``boost`` (1/m): 0 where the clamp or the limit holds it.
+
+        For the continuous-time model, where the ratchet becomes the extra z clock
+        (d ln lambda / dt)^+ / kappa.
+        """
+        e_r = r_f - self.d
+        e, delta_sq = self.clamped(e_r)
+        if e != e_r or self.boost(r_f) >= self.boost_limit:
+            return 0.0
+        gap = delta_sq - e * e
+        return self.boost_scale * 2.0 * e * delta_sq / (gap * gap)
+
+    def saturate(self, omega: Any, r: Any, period: Any, xp: Any = SCALAR
+                 ) -> tuple[Any, Any, Any]:
+        """
+        Fit the nominal command (v, omega) to the robot; return (v, omega, factor).
+
+        ``scale`` multiplies v and omega by one factor, the smallest of 1, the wheel factor
+        max_wheel_speed / (|v| + (L/2)|omega|), the turn cap max_turn_rate / |omega| and the
+        step guard step_guard * gap / (|v| period) (gap: the measured range's distance to
+        the law's nearest barrier, at least GAP_FLOOR): a time rescaling, which keeps V2
+        non-increasing (docs/design.md, section 1). An infinite omega turns in place at the
+        wheel limit or the cap (factor 0). ``clip`` clips omega to what the wheels allow at
+        speed v; ``none`` passes the law as written. No omega exceeds TURN_RATE_CEILING.
+        """
+        v = self.v
+        if self.p.saturation != 'scale':
+            limit = self.clip_limit
+            return v, xp.minimum(xp.maximum(omega, -limit), limit), 1.0
         size = abs(omega)
-        factor = xp.minimum(vmax / (abs(v) + half * size), cap / xp.maximum(size, _TINY))
-        if p.step_guard > 0.0:
-            lo, hi = p.desired_radius - p.delta_a, p.desired_radius + p.delta_b
-            gap = xp.maximum(xp.minimum(r - lo, hi - r), GAP_FLOOR)
-            factor = xp.minimum(factor, gap * (p.step_guard / abs(v)) / period)
+        factor = xp.minimum(self.vmax / (abs(v) + self.half * size),
+                            self.cap / xp.maximum(size, _TINY))
+        if self.guard > 0.0:
+            gap = xp.maximum(xp.minimum(r - self.lo, self.hi - r), GAP_FLOOR)
+            factor = xp.minimum(factor, gap * self.guard / period)
         factor = xp.minimum(factor, 1.0)
         lin, ang = v * factor, omega * factor
         infinite = xp.isinf(omega)
         if xp.any(infinite):
-            spin = min(vmax / half, cap)
             lin = xp.where(infinite, 0.0, lin)
-            ang = xp.where(infinite, xp.copysign(spin, omega), ang)
+            ang = xp.where(infinite, xp.copysign(self.spin, omega), ang)
             factor = xp.where(infinite, 0.0, factor)
         return lin, ang, factor
-    if p.saturation == 'clip':
-        limit = min(max(vmax - abs(v), 0.0) / half, TURN_RATE_CEILING)
-    else:
-        limit = TURN_RATE_CEILING
-    return v, xp.minimum(xp.maximum(omega, -limit), limit), 1.0
 
+    def command(self, r: Any, s: Any, period: Any, xp: Any = SCALAR
+                ) -> tuple[Any, Any, Any, Any]:
+        """
+        Return (v, omega, factor, omega_nominal) for range ``r`` and Omega's argument ``s``.
 
-def command(r: Any, s: Any, period: Any, p: ControllerParams, omega: Callable[..., Any],
-            xp: Any = SCALAR) -> tuple[Any, Any, Any, Any]:
-    """
-    Return (v, omega, factor, omega_nominal) for range ``r`` and Omega's argument ``s``.
+        ``turn_rate`` then ``saturate``; ``period`` is the sample period the step guard
+        assumes (s). A NaN nominal turn rate counts as +inf (never sent).
+        """
+        nominal = self.turn_rate(r, s, xp)
+        undefined = nominal != nominal
+        if xp.any(undefined):
+            nominal = xp.where(undefined, math.inf, nominal)
+        lin, ang, factor = self.saturate(nominal, r, period, xp)
+        return lin, ang, factor, nominal
 
-    ``turn_rate`` then ``saturate``; ``period`` is the sample period the step guard
-    assumes (s). A NaN nominal turn rate counts as +inf (never sent).
-    """
-    nominal = turn_rate(r, s, p, omega, xp)
-    undefined = nominal != nominal
-    if xp.any(undefined):
-        nominal = xp.where(undefined, math.inf, nominal)
-    lin, ang, factor = saturate(p.linear_speed, nominal, r, period, p, xp)
-    return lin, ang, factor, nominal
+    def z_rate(self, factor: Any, omega: Any, xp: Any = SCALAR) -> Any:
+        """
+        Return the z clock rho for the next hold (``z_clock``).
 
-
-def z_rate(factor: Any, omega: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
-    """
-    Return the z clock rho for the next hold (``z_clock``).
-
-    ``time``: 1 (the paper); ``arc_length``: the saturation factor (z follows the
-    time-rescaled law); ``adaptive``: max(factor, |omega| / kappa), so z keeps up with fast
-    turns (docs/design.md, section 1).
-    """
-    if p.z_clock == 'time':
-        return 1.0
-    if p.z_clock == 'arc_length':
-        return factor
-    return xp.maximum(factor, abs(omega) / p.kappa)
+        ``time``: 1 (the paper); ``arc_length``: the saturation factor (z follows the
+        time-rescaled law); ``adaptive``: max(factor, |omega| / kappa), so z keeps up with
+        fast turns (docs/design.md, section 1).
+        """
+        clock = self.p.z_clock
+        if clock == 'time':
+            return 1.0
+        if clock == 'arc_length':
+            return factor
+        return xp.maximum(factor, abs(omega) / self.kappa)
 
 
 def hold(accepted: Any, new: Any, held: Any, silent: Any, timeout: float,
