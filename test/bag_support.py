@@ -63,6 +63,23 @@ def write_bag(path: Path, topics: dict[str, Sequence[tuple[int, float]]],
     return path
 
 
+def write_raw_bag(path: Path, topic: str, msgtype: str, messages: Sequence[tuple[int, bytes]],
+                  store: Stores = Stores.ROS2_JAZZY) -> Path:
+    """Write raw CDR ``messages`` [(log ns, bytes)] on one topic into an MCAP bag, as given."""
+    ts = get_typestore(store)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection(topic, msgtype, typestore=ts)
+        for ns, raw in messages:
+            w.write(conn, ns, raw)
+    return path
+
+
+def range_raw(ns: int, r: float, store: Stores = Stores.ROS2_JAZZY) -> bytes:
+    """Return the CDR bytes of a Range at ``ns`` (header stamp = ``ns``)."""
+    ts = get_typestore(store)
+    return bytes(ts.serialize_cdr(range_msg(ts, ns, r), RANGE))
+
+
 def ramp(n: int = 50, r0: float = 0.9, step: float = -0.002, dt_ns: int = 10_000_000,
          t0_ns: int = 1_700_000_000_000_000_000) -> list[tuple[int, float]]:
     """Return n samples of a slowly changing range, 100 Hz."""

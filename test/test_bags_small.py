@@ -14,7 +14,7 @@ from circumnav_ros.cli import main
 from circumnav_ros.core.closed_loop import Scenario, simulate
 from circumnav_ros.core.controller import Command
 from circumnav_ros.replay import control, RangeSample, replay_commands
-from bag_support import ramp, range_msg, tree, write_bag
+from bag_support import ramp, range_msg, range_raw, tree, write_bag, write_raw_bag
 from conftest import CONFIG
 
 PAPER = str(CONFIG / 'paper_sim.yaml')
@@ -134,6 +134,24 @@ def test_bad_input_is_one_line_exit_2_and_no_output(capsys, tmp_path, make, mess
     assert list(work.iterdir()) == []
     if before is not None:
         assert tree(bag) == before
+
+
+@pytest.mark.parametrize('cut', [0, 3, 10, 15, 20, 39])
+def test_a_truncated_range_inside_a_sound_bag_is_one_line_exit_2(capsys, tmp_path, cut):
+    # the first message is whole (the typestore check passes); the 11th is cut to ``cut``
+    # bytes (a whole one is 48): the header unpack, and the fields after the frame_id
+    raws = [(ns, range_raw(ns, r)) for ns, r in ramp(20)]
+    raws[10] = (raws[10][0], raws[10][1][:cut])
+    bag = write_raw_bag(tmp_path / 'b', '/range', 'sensor_msgs/msg/Range', raws)
+    work = tmp_path / 'work'
+    work.mkdir()
+    status = main(['replay', str(bag), '--config', PAPER, '--out', str(work / 'out'),
+                   '--csv', str(work / 'c.csv'), '--plot', str(work / 'p.png')])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1, err
+    assert 'cannot decode sensor_msgs/msg/Range on /range' in err[0]
+    assert f'message too short ({cut} bytes)' in err[0]
+    assert list(work.iterdir()) == []
 
 
 def test_unknown_topic_and_wrong_type(capsys, tmp_path):
