@@ -9,6 +9,17 @@ import numpy as np
 from circumnav_ros.core.params import ControllerParams
 
 
+def image_format(path: str | Path) -> str:
+    """Return the image format of ``path``: its suffix (png without one); ValueError if unknown."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    fmt = Path(path).suffix[1:].lower() or 'png'
+    known = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in known:
+        raise ValueError(f'{path}: no image format {fmt!r} (known: {", ".join(sorted(known))})')
+    return fmt
+
+
 def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
                 omega: Sequence[float], params: ControllerParams,
                 xy: tuple[Sequence[float], Sequence[float]] | None = None,
@@ -20,7 +31,7 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
     Parameters
     ----------
     path : path
-        Output file (PNG).
+        Output file; its suffix gives the format (``image_format``, PNG without one).
     t, r, omega : sequences
         Time (s), range (m) and commanded turn rate (rad/s), equal lengths.
     params : ControllerParams
@@ -90,6 +101,6 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
         fig.suptitle(title)
     fig.tight_layout()
     out = Path(path)
-    fig.savefig(out, dpi=90)
+    fig.savefig(out, dpi=90, format=image_format(out))
     plt.close(fig)
     return out

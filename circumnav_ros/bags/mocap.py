@@ -17,7 +17,8 @@ import numpy as np
 
 from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.reader import Bag, POSE_STAMPED, RANGE
-from circumnav_ros.bags.writer import BagWriter, check_outside
+from circumnav_ros.bags.outputs import Kind, Output, Outputs
+from circumnav_ros.bags.writer import BagWriter
 from circumnav_ros.core.mocap import PoseSample, range_from_poses
 
 
@@ -43,19 +44,20 @@ def mocap_range_bag(bag_path: str | Path, out: str | Path, robot_topic: str,
                     target_xy: tuple[float, float] | None = None,
                     max_target_age: float = 0.5, out_topic: str = '/range',
                     compare_topic: str | None = None, window: float = 0.02,
-                    frame_id: str = 'base_link') -> dict[str, Any]:
+                    frame_id: str = 'base_link', force: bool = False) -> dict[str, Any]:
     """
     Write the MoCap range of ``bag_path`` into the MCAP bag ``out``; return the summary.
 
     With ``compare_topic`` (a recorded Range topic), each recorded sample is matched to the
     MoCap range nearest in log time (within ``window`` s) and ``bias`` / ``std`` of
-    recorded minus MoCap range are reported (population std).
+    recorded minus MoCap range are reported (population std). ``out`` follows
+    ``outputs.Outputs`` (replaced only with ``force``).
     """
     if (target_topic is None) == (target_xy is None):
         raise BagError('give exactly one of --target-topic and --target-xy')
     bag_path, out = Path(bag_path), Path(out)
-    check_outside([out], bag_path)
-    with ExitStack() as stack:
+    outputs = Outputs([Output('--out', out, Kind.BAG)], [('input bag', bag_path)], force)
+    with outputs as staged, ExitStack() as stack:
         bag = stack.enter_context(Bag(bag_path))
         bag.pick([POSE_STAMPED], robot_topic, '--robot-topic')
         topics = [robot_topic]
@@ -65,7 +67,7 @@ def mocap_range_bag(bag_path: str | Path, out: str | Path, robot_topic: str,
         if compare_topic is not None:
             bag.pick([RANGE], compare_topic, '--compare-topic')
             topics.append(compare_topic)
-        writer = stack.enter_context(BagWriter(out, [(out_topic, RANGE)]))
+        writer = stack.enter_context(BagWriter(staged['--out'], [(out_topic, RANGE)]))
         types = writer.typestore.types
         Range, Header, Time = (types[n] for n in (
             RANGE, 'std_msgs/msg/Header', 'builtin_interfaces/msg/Time'))

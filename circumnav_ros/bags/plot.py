@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from array import array
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.reader import (
     Bag, FLOAT64_ARRAY, ODOMETRY, POSE_STAMPED, RANGE, TWIST, TWIST_STAMPED)
 from circumnav_ros.bags.replay import recorded_omega
-from circumnav_ros.bags.writer import AtomicFile, check_outside
+from circumnav_ros.bags.outputs import Output, Outputs
 from circumnav_ros.core.params import ControllerParams
 
 STATE_TOPIC = '/controller_state'
@@ -30,10 +30,18 @@ def _position(msg: Any) -> tuple[float, float]:
 
 
 def plot_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
-             range_topic: str | None = None, title: str = '') -> dict[str, Any]:
-    """Write the four-panel PNG of ``bag_path`` to ``out``; return what was plotted."""
+             range_topic: str | None = None, title: str = '', force: bool = False,
+             inputs: Sequence[tuple[str, str | Path | None]] = ()) -> dict[str, Any]:
+    """
+    Write the four-panel PNG of ``bag_path`` to ``out``; return what was plotted.
+
+    ``out`` follows ``outputs.Outputs``: checked against the bag and ``inputs`` before the
+    bag is read, replaced only with ``force``.
+    """
+    from circumnav_ros.plotting import four_panels, image_format
     bag_path, out = Path(bag_path), Path(out)
-    check_outside([out], bag_path)
+    outputs = Outputs([Output('--out', out)], [('input bag', bag_path), *inputs], force)
+    image_format(out)
     with Bag(bag_path) as bag:
         if range_topic is None and not bag.of_type(RANGE) \
                 and bag.topics.get(STATE_TOPIC) == FLOAT64_ARRAY:
@@ -66,9 +74,8 @@ def plot_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
     else:
         omega = np.zeros(len(tr))
     xy = (np.frombuffer(x), np.frombuffer(y)) if len(x) else None
-    from circumnav_ros.plotting import four_panels
-    with AtomicFile(out) as tmp:
-        four_panels(tmp, tr - tr[0], np.frombuffer(r), omega, params, xy=xy,
+    with outputs as staged:
+        four_panels(staged['--out'], tr - tr[0], np.frombuffer(r), omega, params, xy=xy,
                     title=title or bag_path.name)
     return {'range_topic': source, 'cmd_topic': cmds[0],
             'pose_topic': poses[0] if poses else None, 'ranges': len(t_r),

@@ -23,7 +23,8 @@ from circumnav_ros.bags import cdr
 from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.reader import (
     Bag, FLOAT64_ARRAY, RANGE, stamp_ns, TWIST, TWIST_STAMPED)
-from circumnav_ros.bags.writer import AtomicFile, BagWriter, check_outside
+from circumnav_ros.bags.outputs import Kind, Output, Outputs
+from circumnav_ros.bags.writer import BagWriter
 from circumnav_ros.core.controller import Command, Rejection, RangeController
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.replay import RangeSample, Tally
@@ -59,7 +60,7 @@ def range_stream(bag: Bag, topic: str, time: str = 'log',
         if fast:
             try:
                 head_ns, low, high, r = cdr.range_fields(raw)
-            except (ValueError, IndexError) as exc:
+            except ValueError as exc:
                 raise BagError(f'{bag.path}: cannot decode {RANGE} on {topic} ({exc})') \
                     from None
         else:
@@ -109,34 +110,40 @@ def match_recorded(t_rec: Sequence[int], t_out: Sequence[int]) -> list[int]:
 def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
                range_topic: str | None = None, time: str = 'log',
                csv_path: str | Path | None = None, plot_path: str | Path | None = None,
-               title: str = '') -> dict[str, Any]:
+               title: str = '', force: bool = False,
+               inputs: Sequence[tuple[str, str | Path | None]] = ()) -> dict[str, Any]:
     """
     Replay ``bag_path`` into the MCAP bag ``out`` and return the JSON summary.
 
-    Raises BagError for any bag problem; then no output is left behind.
+    The outputs (``out``, ``csv_path``, ``plot_path``) follow ``outputs.Outputs``: checked
+    against the input bag and ``inputs`` first, replaced only with ``force``, put in place
+    together at the end. Raises BagError for any bag problem, OutputError for an output
+    that cannot be written; then no output is left behind.
     """
-    bag_path, out = Path(bag_path), Path(out)
-    csv_path = Path(csv_path) if csv_path else None
-    plot_path = Path(plot_path) if plot_path else None
-    check_outside([out, csv_path, plot_path], bag_path)
-    with ExitStack() as stack:
+    bag_path = Path(bag_path)
+    outputs = Outputs([Output('--out', Path(out), Kind.BAG), Output('--csv', csv_path),
+                       Output('--plot', plot_path)], [('input bag', bag_path), *inputs],
+                      force)
+    if plot_path:
+        from circumnav_ros.plotting import image_format
+        image_format(plot_path)
+    with outputs as staged, ExitStack() as stack:
         bag = stack.enter_context(Bag(bag_path))
         topic = bag.pick([RANGE], range_topic, '--range-topic')
         recorded = [t for t in bag.of_type(TWIST, TWIST_STAMPED) if t.endswith('cmd_vel')]
-        writer = stack.enter_context(BagWriter(out, OUTPUT_TOPICS))
+        writer = stack.enter_context(BagWriter(staged['--out'], OUTPUT_TOPICS))
         rows = None
-        if csv_path is not None:
-            tmp_csv = stack.enter_context(AtomicFile(csv_path))
-            fh = stack.enter_context(open(tmp_csv, 'w', newline=''))
+        if '--csv' in staged:
+            fh = stack.enter_context(open(staged['--csv'], 'w', newline=''))
             rows = csv.writer(fh)
             rows.writerow(Command._fields)
-        tmp_png = stack.enter_context(AtomicFile(plot_path)) if plot_path else None
+        tmp_png = staged.get('--plot')
         layouts = (cdr.TWIST, cdr.float64_array_layout(writer.typestore, WHEEL_LABELS),
                    cdr.float64_array_layout(writer.typestore, STATE_LABELS))
         update = RangeController(params).update
         tally = Tally()
         add = tally.add
-        keep = bool(recorded) or plot_path is not None
+        keep = bool(recorded) or tmp_png is not None
         rec_t, rec_w = array('q'), array('d')
         out_t, out_r, out_w = array('q'), array('d'), array('d')
         stamps: list[int] = []

@@ -1,24 +1,24 @@
 """
-Atomic MCAP bag writer (rosbag2 metadata v9, Jazzy typestore).
+MCAP bag writer (rosbag2 metadata v9, Jazzy typestore).
 
-The bag is written under a hidden temporary directory beside ``path`` and renamed to
-``path`` only when the ``with`` block ends without an exception; otherwise nothing is
-left behind. An existing ``path`` is never overwritten.
+The bag is created at a path that must not exist and removed again when the ``with`` block
+ends with an exception. The commands write it inside ``outputs.Outputs``, which puts it in
+place atomically.
 """
 from __future__ import annotations
 
 from collections import defaultdict
 from io import BytesIO
+import os
 from pathlib import Path
 import shutil
 import struct
-import tempfile
 from types import TracebackType
 from typing import Any, Sequence
 
 import numpy as np
 from rosbags.interfaces import Connection
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
@@ -139,7 +139,7 @@ def typestore() -> Typestore:
 
 class BagWriter:
     """
-    Write an MCAP bag atomically.
+    Write an MCAP bag; on failure it is removed again.
 
     Parameters
     ----------
@@ -155,26 +155,22 @@ class BagWriter:
         self.topics = list(topics)
         self.typestore = typestore()
         self.written = 0
-        self._tmp: Path | None = None
+        self._created = False
         self._writer: Writer | None = None
         self._conns: list[Connection] = []
         self._dtypes: dict[tuple[FixedLayout, ...], np.dtype] = {}
 
     def __enter__(self) -> 'BagWriter':
-        """Create the temporary bag; raise BagError when ``path`` exists or is unwritable."""
-        if self.path.exists():
+        """Create the bag; raise BagError when ``path`` exists or cannot be written."""
+        if os.path.lexists(self.path):
             raise BagError(f'{self.path}: exists already, not overwriting')
-        parent = self.path.parent
-        if not parent.is_dir():
-            raise BagError(f'{self.path}: directory {parent} does not exist')
         try:
-            self._tmp = Path(tempfile.mkdtemp(prefix=f'.{self.path.name}.', dir=parent))
-            self._writer = _Writer(self._tmp / self.path.name, version=9,
-                                   storage_plugin=StoragePlugin.MCAP)
+            self._writer = _Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
             self._writer.open()
+            self._created = True
             self._conns = [self._writer.add_connection(t, m, typestore=self.typestore)
                            for t, m in self.topics]
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, WriterError) as exc:
             self._discard()
             raise BagError(f'{self.path}: cannot write ({exc})') from None
         return self
@@ -235,64 +231,24 @@ class BagWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        """Close and rename on success; remove everything on failure."""
+        """Close on success; remove the bag on failure."""
         if exc_type is not None:
             self._discard()
             return
         try:
             self._writer.close()  # type: ignore[union-attr]
             self._writer = None
-            (self._tmp / self.path.name).rename(self.path)  # type: ignore[operator]
         except OSError as err:
             self._discard()
             raise BagError(f'{self.path}: cannot write ({err})') from None
-        self._discard()
 
     def _discard(self) -> None:
         if self._writer is not None:
             try:
                 self._writer.close()
-            except Exception:  # already failing: the temporary bag is removed below
+            except Exception:  # already failing: the bag is removed below
                 pass
             self._writer = None
-        if self._tmp is not None:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
-
-
-class AtomicFile:
-    """
-    A path to write a file to that appears at ``path`` only on success.
-
-    ``with AtomicFile(out) as tmp:`` gives a temporary path beside ``out``; it is renamed to
-    ``out`` when the block ends normally and removed otherwise.
-    """
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.tmp = self.path.with_name(f'.{self.path.stem}.partial{self.path.suffix}')
-
-    def __enter__(self) -> Path:
-        """Return the temporary path; raise BagError when its directory is missing."""
-        if not self.path.parent.is_dir():
-            raise BagError(f'{self.path}: directory {self.path.parent} does not exist')
-        return self.tmp
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        """Rename on success, remove on failure."""
-        if exc_type is None and self.tmp.exists():
-            self.tmp.replace(self.path)
-        else:
-            self.tmp.unlink(missing_ok=True)
-
-
-def check_outside(outputs: Sequence[Path | None], bag: Path) -> None:
-    """Raise BagError when an output would land inside the input bag."""
-    root = bag.resolve()
-    for out in outputs:
-        if out is None:
-            continue
-        target = Path(out).resolve()
-        if target == root or root in target.parents:
-            raise BagError(f'{out}: inside the input bag {bag}; nothing is written there')
+        if self._created:
+            shutil.rmtree(self.path, ignore_errors=True)
+            self._created = False

@@ -3,19 +3,30 @@ The ``circumnav`` command: one subcommand per module of this package.
 
 A module here that defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
 ``run(args) -> int`` is a subcommand. Errors a user can fix print one line on stderr and
-exit with status 2.
+exit with status 2. SIGINT and SIGTERM unwind the command (its
+outputs are cleaned up), print ``circumnav CMD: interrupted`` and exit 130 / 143.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
 from typing import Sequence
+
+from circumnav_ros.bags.outputs import Interrupted, signals_raise
 
 
 class UsageError(Exception):
     """A problem with the user's input: printed as one line, exit status 2."""
+
+
+def add_force(parser: argparse.ArgumentParser) -> None:
+    """Add ``--force``, the one way to replace existing outputs."""
+    parser.add_argument('--force', action='store_true',
+                        help='replace existing outputs (atomically; never a symbolic link, '
+                             'never an input)')
 
 
 def _subcommands() -> list:
@@ -43,12 +54,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``circumnav`` console script."""
-    args = build_parser().parse_args(argv)
+    name = 'circumnav'
     try:
-        return int(args.run(args))
+        with signals_raise():
+            args = build_parser().parse_args(argv)
+            name = f'circumnav {args.command}'
+            return int(args.run(args))
     except (UsageError, ValueError, OSError) as exc:
-        print(f'circumnav {args.command}: error: {exc}', file=sys.stderr)
+        print(f'{name}: error: {exc}', file=sys.stderr)
         return 2
+    except (Interrupted, KeyboardInterrupt) as exc:
+        print(f'{name}: interrupted', file=sys.stderr)
+        return 128 + getattr(exc, 'signum', signal.SIGINT)
 
 
 if __name__ == '__main__':

@@ -5,6 +5,7 @@ import argparse
 from pathlib import Path
 
 from circumnav_ros.bags.mocap import mocap_range_bag
+from circumnav_ros.cli import add_force
 from circumnav_ros.cli.replay import print_summary
 
 NAME = 'mocap-range'
@@ -27,7 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--compare-topic', help='recorded Range topic to compare with')
     p.add_argument('--match-window', type=float, default=0.02,
                    help='time window for --compare-topic matching, s (0.02)')
-    p.add_argument('--out', required=True, type=Path, help='output MCAP bag (must not exist)')
+    p.add_argument('--out', required=True, type=Path,
+                   help='output MCAP bag (must not exist, unless --force)')
+    add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
 
@@ -36,6 +39,6 @@ def run(args: argparse.Namespace) -> int:
     summary = mocap_range_bag(args.bag, args.out, args.robot_topic, args.target_topic,
                               tuple(args.target_xy) if args.target_xy else None,
                               args.max_target_age, args.out_topic, args.compare_topic,
-                              args.match_window, args.frame_id)
+                              args.match_window, args.frame_id, force=args.force)
     print_summary(summary, args.json)
     return 0 if summary['written'] else 1

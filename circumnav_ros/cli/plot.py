@@ -6,6 +6,7 @@ from pathlib import Path
 
 from circumnav_ros import config
 from circumnav_ros.bags.plot import plot_bag
+from circumnav_ros.cli import add_force
 from circumnav_ros.cli.replay import print_summary
 from circumnav_ros.core.params import ControllerParams
 
@@ -16,11 +17,13 @@ HELP = 'draw the four panels (trajectory, radial error, range, omega) of a bag'
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``plot`` options."""
     p.add_argument('bag', type=Path, help='input bag (a demo recording or a replay output)')
-    p.add_argument('--out', required=True, type=Path, help='output PNG')
+    p.add_argument('--out', required=True, type=Path,
+                   help='output PNG (must not exist, unless --force)')
     p.add_argument('--config', help='params file for the reference radii (default: defaults)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter (repeatable)')
     p.add_argument('--range-topic', help='Range topic (needed when the bag has several)')
+    add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
 
@@ -30,5 +33,6 @@ def run(args: argparse.Namespace) -> int:
     sections = config.read_sections(args.config) if args.config else {}
     params = config.controller_params(sections, args.config or '', overrides) \
         if sections or overrides else ControllerParams()
-    print_summary(plot_bag(args.bag, args.out, params, args.range_topic), args.json)
+    print_summary(plot_bag(args.bag, args.out, params, args.range_topic, force=args.force,
+                           inputs=[('--config', args.config)]), args.json)
     return 0

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from circumnav_ros import config
-from circumnav_ros.cli import UsageError
+from circumnav_ros.bags.outputs import Output, Outputs
+from circumnav_ros.cli import add_force, UsageError
 from circumnav_ros.core import preflight
 from circumnav_ros.core.closed_loop import Scenario
 
@@ -35,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                    help='processes for the batch simulation (default: one per CPU)')
     p.add_argument('--plot', type=Path, help='write the (range x heading) outcome maps here')
+    add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
 
@@ -49,22 +51,26 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
+    from circumnav_ros.plotting import image_format
+
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
     cmap = ListedColormap(['#d62728', '#ffbf00', '#2ca02c'])
     for ax, res in zip(axes[0], results):
         o = res.outcomes
         code = np.where(~o.barrier_held, 0, np.where(o.converged, 2, 1))
         starts = preflight.start_grid(res.params, n_ranges, n_headings)
+        low, high = starts.x[0], starts.x[-1]
+        half = (high - low) / (2 * (n_ranges - 1)) if n_ranges > 1 else 0.005  # a cell, m
         ax.imshow(code.reshape(n_ranges, n_headings), cmap=cmap, vmin=0, vmax=2,
                   aspect='auto', origin='lower', interpolation='nearest',
-                  extent=(0.0, 360.0, starts.x[0], starts.x[-1]))
+                  extent=(0.0, 360.0, low - half, high + half))
         ax.set_title(f'{res.mode}: {np.mean(o.barrier_held):.0%} safe, '
                      f'{np.mean(o.converged):.0%} conv.', fontsize=9)
         ax.set_xlabel('start heading (deg, 0 = away from target)')
         ax.set_ylabel('start range (m)')
     fig.suptitle('red: barrier crossed, amber: safe, not converged, green: converged')
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format=image_format(path))
     plt.close(fig)
 
 
@@ -86,8 +92,15 @@ def run(args: argparse.Namespace) -> int:
     sensing = Scenario(range_rate_hz=args.rate, noise_std=args.noise, dropout=args.dropout,
                        duration=duration, wheel_base=base.wheel_base,
                        max_wheel_speed=base.max_wheel_speed)
-    results = preflight.run(base, modes, args.ranges, args.headings, sensing,
-                            workers=max(1, args.workers))
+    outputs = Outputs([Output('--plot', args.plot)], [('--config', args.config)], args.force)
+    if args.plot:
+        from circumnav_ros.plotting import image_format
+        image_format(args.plot)
+    with outputs as staged:
+        results = preflight.run(base, modes, args.ranges, args.headings, sensing,
+                                workers=max(1, args.workers))
+        if '--plot' in staged:
+            plot_maps(staged['--plot'], results, args.ranges, args.headings)
     rows = [preflight.summarize(r, args.ranges, args.headings) for r in results]
     default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
     starts = preflight.start_grid(base, args.ranges, 1)
@@ -96,8 +109,6 @@ def run(args: argparse.Namespace) -> int:
               'dropout': args.dropout, 'duration': duration, 'ranges': args.ranges,
               'headings': args.headings, 'default_mode': preflight.DEFAULT_MODE,
               'rows': rows, 'certified_envelope': env}
-    if args.plot:
-        plot_maps(args.plot, results, args.ranges, args.headings)
     if args.json:
         print(json.dumps(report))
     else:

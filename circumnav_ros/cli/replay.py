@@ -7,6 +7,7 @@ from pathlib import Path
 
 from circumnav_ros import config
 from circumnav_ros.bags.replay import replay_bag, TIMES
+from circumnav_ros.cli import add_force
 
 NAME = 'replay'
 HELP = 'replay a bag\'s Range messages through the controller into an MCAP bag'
@@ -21,9 +22,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='controller clock: bag log time (default) or header stamps')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter (repeatable)')
-    p.add_argument('--out', required=True, type=Path, help='output MCAP bag (must not exist)')
+    p.add_argument('--out', required=True, type=Path,
+                   help='output MCAP bag (must not exist, unless --force)')
     p.add_argument('--csv', type=Path, help='write one row per command here')
     p.add_argument('--plot', type=Path, help='write the four-panel PNG here')
+    add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
 
@@ -44,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     params = config.controller_params(config.read_sections(args.config), args.config,
                                       overrides)
     summary = replay_bag(args.bag, args.out, params, args.range_topic, args.time,
-                         args.csv, args.plot)
+                         args.csv, args.plot, force=args.force,
+                         inputs=[('--config', args.config)])
     print_summary(summary, args.json)
     return 0 if summary['accepted'] else 1

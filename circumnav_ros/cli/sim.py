@@ -9,11 +9,12 @@ from dataclasses import replace
 from pathlib import Path
 
 from circumnav_ros import config
+from circumnav_ros.bags.outputs import Output, Outputs
+from circumnav_ros.cli import add_force
 from circumnav_ros.core.certificate import certificate, initial_v
-from circumnav_ros.core.closed_loop import simulate, summarize, Trajectory
+from circumnav_ros.core.closed_loop import Scenario, simulate, summarize, Trajectory
 from circumnav_ros.core.lyapunov import transformed_errors
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.core.closed_loop import Scenario
 
 NAME = 'sim'
 HELP = 'simulate controller + robot offline and print a summary'
@@ -29,6 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='override a controller parameter (repeatable)')
     p.add_argument('--csv', type=Path, help='write the samples to this CSV file')
     p.add_argument('--plot', type=Path, help='write the four-panel PNG here')
+    add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
 
@@ -61,20 +63,26 @@ def run(args: argparse.Namespace) -> int:
     params, scenario = config.load(args.config, overrides)
     scenario = replace(scenario, duration=args.duration,
                        range_rate_hz=args.rate or scenario.range_rate_hz)
-    traj = simulate(params, scenario)
-    summary = summarize(traj, params)
-    cert = true_certificate(params, scenario)
-    summary['certified_range'] = [cert.range_low, cert.range_high]
-    summary['rate'] = scenario.range_rate_hz
-    summary['duration'] = scenario.duration
-    if args.csv:
-        write_csv(args.csv, traj)
+    outputs = Outputs([Output('--csv', args.csv), Output('--plot', args.plot)],
+                      [('--config', args.config)], args.force)
     if args.plot:
-        from circumnav_ros.plotting import four_panels
-        four_panels(args.plot, traj.t, traj.range, traj.angular, params,
-                    xy=(traj.x, traj.y), target=(scenario.target_x, scenario.target_y),
-                    e_r_bounds=(cert.e_r_low, cert.e_r_high),
-                    title=f'{Path(args.config).name}: {scenario.range_rate_hz:g} Hz')
+        from circumnav_ros.plotting import image_format
+        image_format(args.plot)
+    with outputs as staged:
+        traj = simulate(params, scenario)
+        summary = summarize(traj, params)
+        cert = true_certificate(params, scenario)
+        summary['certified_range'] = [cert.range_low, cert.range_high]
+        summary['rate'] = scenario.range_rate_hz
+        summary['duration'] = scenario.duration
+        if '--csv' in staged:
+            write_csv(staged['--csv'], traj)
+        if '--plot' in staged:
+            from circumnav_ros.plotting import four_panels
+            four_panels(staged['--plot'], traj.t, traj.range, traj.angular, params,
+                        xy=(traj.x, traj.y), target=(scenario.target_x, scenario.target_y),
+                        e_r_bounds=(cert.e_r_low, cert.e_r_high),
+                        title=f'{Path(args.config).name}: {scenario.range_rate_hz:g} Hz')
     if args.json:
         print(json.dumps(summary))
     else:
