@@ -160,6 +160,41 @@ def test_preflight_cli_errors(capsys, args, message):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.parametrize('args, message', [
+    (['--ranges', '1000', '--headings', '1001'], '1,001,000 starts; the limit is 1,000,000'),
+    (['--duration', '1e9'], '1e+11 samples per run; the limit is 1,000,000'),
+    (['--rate', '1e9', '--duration', '60'], '6e+10 samples per run'),
+    (['--duration', '1e300', '--rate', '1e300'], 'inf samples per run'),
+    (['--ranges', '1000', '--headings', '1000', '--duration', '100'],
+     '1,000,000 starts x 1e+04 samples x 5 modes = 5e+10 run-samples; the limit is 1e+10'),
+    (['--workers', '0'], '--workers must be >= 1 (got 0)'),
+])
+def test_preflight_cli_refuses_absurd_sizes_in_one_line(capsys, monkeypatch, args, message):
+    def never(*a, **k):
+        raise AssertionError('the grid ran')
+    monkeypatch.setattr(preflight, 'run', never)
+    assert main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('circumnav preflight: error: '), err
+    assert message in err[0]
+
+
+@pytest.mark.parametrize('asked', [1, 16])
+def test_preflight_workers_are_capped_at_the_usable_cores(capsys, monkeypatch, asked):
+    import os
+    cores = len(os.sched_getaffinity(0))
+    seen = []
+
+    def record(*args, workers):
+        seen.append(workers)
+        raise RuntimeError('stop here')
+    monkeypatch.setattr(preflight, 'run', record)
+    with pytest.raises(RuntimeError, match='stop here'):
+        main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'),
+              '--workers', str(asked)])
+    assert seen == [min(asked, cores)]
+
+
 def test_parallel_workers_give_the_same_outcomes():
     params = ControllerParams(**PAPER_GAINS)
     starts = grid_starts(0.51, 1.39, 3, 4)

@@ -51,6 +51,70 @@ def test_sim_errors_are_one_line_exit_2(capsys, args, message):
     assert len(err) == 1 and message in err[0] and err[0].startswith('circumnav sim: error:')
 
 
+@pytest.mark.parametrize('args, need', [
+    (['--duration', '1e9'], '1.13e+05 GiB'),  # 1e12 samples of 121 bytes
+    (['--rate', '1e9', '--duration', '40'], '4.51e+03 GiB'),
+    (['--duration', '1e300', '--rate', '1e300'], 'inf GiB'),
+    (['--duration', '10000', '--plot', 'p.png'], '2.43 GiB'),  # 1.13 GiB without the plot
+])
+def test_an_absurd_run_is_refused_before_it_allocates(capsys, tmp_path, args, need):
+    args = [str(tmp_path / a) if a.endswith('.png') else a for a in args]
+    assert main(['sim', '--config', str(CONFIG / 'paper_sim.yaml'), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('circumnav sim: error: --duration'), err
+    assert f'would need {need} of memory; the limit is 2 GiB' in err[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_memory_limit_lets_a_long_run_through(capsys, monkeypatch):
+    # 3 h at 1 kHz (10.8 M samples, 1.2 GiB) passes the check: simulate is reached
+    from circumnav_ros.cli import sim
+
+    def reached(params, scenario):
+        raise RuntimeError(f'reached with {scenario.duration * scenario.range_rate_hz:g}')
+    monkeypatch.setattr(sim, 'simulate', reached)
+    with pytest.raises(RuntimeError, match='reached with 1.08e[+]07'):
+        main(['sim', '--config', str(CONFIG / 'paper_sim.yaml'), '--duration', '10800'])
+
+
+def test_a_csv_of_many_blocks_equals_one_written_at_once(tmp_path, paper_params):
+    import csv
+    from circumnav_ros.cli.sim import CSV_BLOCK, write_csv
+    from circumnav_ros.core.closed_loop import Scenario, simulate
+    traj = simulate(paper_params, Scenario(duration=CSV_BLOCK * 2.5 / 1000.0,
+                                           range_rate_hz=1000.0))
+    write_csv(tmp_path / 'c.csv', traj)
+    with open(tmp_path / 'whole.csv', 'w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(traj._fields)
+        w.writerows(zip(*(a.tolist() for a in traj)))
+    assert (tmp_path / 'c.csv').read_bytes() == (tmp_path / 'whole.csv').read_bytes()
+
+
+@pytest.mark.parametrize('exc, status', [
+    (ValueError('first line\nsecond line\n' + 'x' * 5000), 2),
+    (OSError('x' * 5000), 2),
+    (RuntimeError('a bug'), None),
+    (MemoryError(), None),
+])
+def test_user_errors_are_one_short_line_bugs_are_tracebacks(capsys, monkeypatch, exc, status):
+    from circumnav_ros.cli import sim
+
+    def fail(*args, **kwargs):
+        raise exc
+    monkeypatch.setattr(sim.config, 'load', fail)
+    argv = ['sim', '--config', str(CONFIG / 'paper_sim.yaml')]
+    if status is None:
+        with pytest.raises(type(exc)):
+            main(argv)
+        return
+    assert main(argv) == status
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith('circumnav sim: error: ')
+    assert err[0].endswith(' ...') and len(err[0]) <= len('circumnav sim: error: ') + 300
+    assert 'second line' not in err[0]
+
+
 def test_console_script_runs_as_a_module():
     out = subprocess.run([sys.executable, '-m', 'circumnav_ros.cli', 'sim', '--help'],
                          cwd=ROOT, capture_output=True, text=True, timeout=60)

@@ -18,7 +18,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 from rosbags.typesys import get_typestore, Stores
 
-from circumnav_ros.bags.errors import BagError
+from circumnav_ros.bags.errors import BagError, one_line
 
 RANGE = 'sensor_msgs/msg/Range'
 TWIST = 'geometry_msgs/msg/Twist'
@@ -28,11 +28,6 @@ ODOMETRY = 'nav_msgs/msg/Odometry'
 FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
 _NEW = ('jazzy', 'kilted', 'rolling')
-
-
-def _first_line(exc: BaseException) -> str:
-    text = ' '.join(str(a) for a in exc.args) or type(exc).__name__
-    return text.strip().splitlines()[0] if text.strip() else type(exc).__name__
 
 
 class Bag:
@@ -116,7 +111,7 @@ class Bag:
             distro = info.get('ros_distro')
             return (str(distro).lower() if distro else None), int(info.get('version', 9))
         except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
-            raise BagError(f'{self.path}: unreadable metadata.yaml ({_first_line(exc)})') \
+            raise BagError(f'{self.path}: unreadable metadata.yaml ({one_line(exc)})') \
                 from None
 
     def _open(self, store: Stores) -> None:
@@ -124,7 +119,7 @@ class Bag:
             reader = AnyReader([self.path], default_typestore=get_typestore(store))
             reader.open()
         except Exception as exc:  # AnyReaderError, sqlite/apsw errors, KeyError, ...
-            raise BagError(f'{self.path}: not a readable bag ({_first_line(exc)})') from None
+            raise BagError(f'{self.path}: not a readable bag ({one_line(exc)})') from None
         self._reader = reader
         self.store = 'embedded' if any(c.msgdef.data for c in reader.connections) \
             else store.value
@@ -218,7 +213,7 @@ class Bag:
             for conn, stamp, data in source:
                 yield conn.topic, stamp, data
         except Exception as exc:  # a truncated or corrupt file, from any back end
-            raise BagError(f'{self.path}: corrupt bag ({_first_line(exc)})') from None
+            raise BagError(f'{self.path}: corrupt bag ({one_line(exc)})') from None
 
     def decode(self, raw: bytes, msgtype: str) -> Any:
         """Decode one message of ``msgtype`` (CDR or ROS 1) with the bag's typestore."""
@@ -227,7 +222,7 @@ class Bag:
                 return self._reader.typestore.deserialize_ros1(raw, msgtype)
             return self._reader.typestore.deserialize_cdr(raw, msgtype)
         except Exception as exc:  # rosbags' SerdeError and the struct errors under it
-            raise BagError(f'{self.path}: cannot decode {msgtype} ({_first_line(exc)})') \
+            raise BagError(f'{self.path}: cannot decode {msgtype} ({one_line(exc)})') \
                 from None
 
     def messages(self, topics: Sequence[str]) -> Iterator[tuple[str, int, Any]]:

@@ -2,19 +2,22 @@
 The ``circumnav`` command: one subcommand per module of this package.
 
 A module here that defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
-``run(args) -> int`` is a subcommand. Errors a user can fix print one line on stderr and
-exit with status 2. SIGINT and SIGTERM unwind the command (its
+``run(args) -> int`` is a subcommand. Errors a user can fix (UsageError, ValueError, and so
+BagError and OutputError, OSError) print one line on stderr and exit with status 2; any other
+exception is a bug and shows its traceback. SIGINT and SIGTERM unwind the command (its
 outputs are cleaned up), print ``circumnav CMD: interrupted`` and exit 130 / 143.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import pkgutil
 import signal
 import sys
 from typing import Sequence
 
+from circumnav_ros.bags.errors import one_line
 from circumnav_ros.bags.outputs import Interrupted, signals_raise
 
 
@@ -27,6 +30,12 @@ def add_force(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--force', action='store_true',
                         help='replace existing outputs (atomically; never a symbolic link, '
                              'never an input)')
+
+
+def sample_count(duration: float, rate: float) -> float:
+    """Return the samples of a run of ``duration`` s at ``rate`` Hz, as the core counts them."""
+    n = duration * rate
+    return float(round(n) + 1) if math.isfinite(n) else math.inf
 
 
 def _subcommands() -> list:
@@ -61,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             name = f'circumnav {args.command}'
             return int(args.run(args))
     except (UsageError, ValueError, OSError) as exc:
-        print(f'{name}: error: {exc}', file=sys.stderr)
+        print(f'{name}: error: {one_line(exc)}', file=sys.stderr)
         return 2
     except (Interrupted, KeyboardInterrupt) as exc:
         print(f'{name}: interrupted', file=sys.stderr)

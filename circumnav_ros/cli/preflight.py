@@ -10,12 +10,27 @@ import numpy as np
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import add_force, UsageError
+from circumnav_ros.cli import add_force, sample_count, UsageError
 from circumnav_ros.core import preflight
 from circumnav_ros.core.closed_loop import Scenario
 
 NAME = 'preflight'
 HELP = 'simulate a grid of starts (range x heading) per design mode and report safety'
+
+MAX_RUNS = 1_000_000
+"""Starts per mode (--ranges x --headings): their outcomes stay within ~100 MB a mode."""
+MAX_STEPS = 1_000_000
+"""Samples per run (--duration x --rate): the length of the batch simulation's loop."""
+MAX_RUN_STEPS = 10**10
+"""Runs x samples x modes: about an hour of batch simulation on two cores."""
+
+
+def usable_cores() -> int:
+    """Return the CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,8 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter of the file (repeatable; the '
                         '`config` mode runs it as given, the other modes replace the design)')
-    p.add_argument('--workers', type=int, default=os.cpu_count() or 1,
-                   help='processes for the batch simulation (default: one per CPU)')
+    p.add_argument('--workers', type=int, default=usable_cores(),
+                   help='processes for the batch simulation (default and most: one per '
+                        'usable CPU)')
     p.add_argument('--plot', type=Path, help='write the (range x heading) outcome maps here')
     add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -74,6 +90,19 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
     plt.close(fig)
 
 
+def check_size(runs: int, steps: float, modes: int) -> None:
+    """Raise UsageError for a grid beyond ``MAX_RUNS``, ``MAX_STEPS`` or ``MAX_RUN_STEPS``."""
+    if runs > MAX_RUNS:
+        raise UsageError(f'--ranges x --headings: {runs:,} starts; the limit is {MAX_RUNS:,}')
+    if steps > MAX_STEPS:
+        raise UsageError(f'--duration x --rate: {steps:.3g} samples per run; the limit is '
+                         f'{MAX_STEPS:,}')
+    if runs * steps * modes > MAX_RUN_STEPS:
+        raise UsageError(f'{runs:,} starts x {steps:.3g} samples x {modes} modes = '
+                         f'{runs * steps * modes:.3g} run-samples; the limit is '
+                         f'{MAX_RUN_STEPS:.3g} (about an hour)')
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the grid; exit 0 when the configuration's own mode is 100 % safe, else 1."""
     base, _ = config.load(args.config, dict(config.parse_assignment(s) for s in args.set))
@@ -89,16 +118,19 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration or (60.0 if base.k1 >= 10.0 else 120.0)
     if not duration > 0.0:
         raise UsageError('--duration must be > 0')
+    if args.workers < 1:
+        raise UsageError(f'--workers must be >= 1 (got {args.workers})')
     sensing = Scenario(range_rate_hz=args.rate, noise_std=args.noise, dropout=args.dropout,
                        duration=duration, wheel_base=base.wheel_base,
                        max_wheel_speed=base.max_wheel_speed)
+    check_size(args.ranges * args.headings, sample_count(duration, args.rate), len(modes))
     outputs = Outputs([Output('--plot', args.plot)], [('--config', args.config)], args.force)
     if args.plot:
         from circumnav_ros.plotting import image_format
         image_format(args.plot)
     with outputs as staged:
         results = preflight.run(base, modes, args.ranges, args.headings, sensing,
-                                workers=max(1, args.workers))
+                                workers=min(args.workers, usable_cores()))
         if '--plot' in staged:
             plot_maps(staged['--plot'], results, args.ranges, args.headings)
     rows = [preflight.summarize(r, args.ranges, args.headings) for r in results]

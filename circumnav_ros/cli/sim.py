@@ -10,7 +10,7 @@ from pathlib import Path
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import add_force
+from circumnav_ros.cli import add_force, sample_count, UsageError
 from circumnav_ros.core.certificate import certificate, initial_v
 from circumnav_ros.core.closed_loop import Scenario, simulate, summarize, Trajectory
 from circumnav_ros.core.lyapunov import transformed_errors
@@ -18,6 +18,14 @@ from circumnav_ros.core.params import ControllerParams
 
 NAME = 'sim'
 HELP = 'simulate controller + robot offline and print a summary'
+
+MEMORY_LIMIT = 2 * 2**30
+"""Bytes a run may need (2 GiB); a longer or faster run is refused before it starts."""
+BYTES_PER_SAMPLE = 12 * 8 + 3 * 8 + 1
+"""The core's memory per sample: 12 float64 columns, noise and dropout draws (120 measured)."""
+PLOT_BYTES_PER_SAMPLE = 140
+"""What ``--plot`` adds per sample (matplotlib's copies of the lines; 134 measured)."""
+CSV_BLOCK = 65536  # rows converted to text at once
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -54,7 +62,19 @@ def write_csv(path: Path, traj: Trajectory) -> None:
     with open(path, 'w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(traj._fields)
-        w.writerows(zip(*(a.tolist() for a in traj)))
+        for lo in range(0, len(traj.t), CSV_BLOCK):
+            w.writerows(zip(*(a[lo:lo + CSV_BLOCK].tolist() for a in traj)))
+
+
+def check_memory(scenario: Scenario, plot: bool) -> None:
+    """Raise UsageError when the run would need more than ``MEMORY_LIMIT`` bytes."""
+    n = sample_count(scenario.duration, scenario.range_rate_hz)
+    need = n * (BYTES_PER_SAMPLE + (PLOT_BYTES_PER_SAMPLE if plot else 0))
+    if need > MEMORY_LIMIT:
+        raise UsageError(f'--duration {scenario.duration:g} s at --rate '
+                         f'{scenario.range_rate_hz:g} Hz: {n:.3g} samples would need '
+                         f'{need / 2**30:.3g} GiB of memory; the limit is '
+                         f'{MEMORY_LIMIT / 2**30:g} GiB')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     params, scenario = config.load(args.config, overrides)
     scenario = replace(scenario, duration=args.duration,
                        range_rate_hz=args.rate or scenario.range_rate_hz)
+    check_memory(scenario, args.plot is not None)
     outputs = Outputs([Output('--csv', args.csv), Output('--plot', args.plot)],
                       [('--config', args.config)], args.force)
     if args.plot:
