@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -80,6 +80,25 @@ def range_raw(ns: int, r: float, store: Stores = Stores.ROS2_JAZZY) -> bytes:
     return bytes(ts.serialize_cdr(range_msg(ts, ns, r), RANGE))
 
 
+def write_pose_bag(path: Path, positions: Sequence[tuple[float, float, float]],
+                   topic: str = '/pose') -> Path:
+    """Write one PoseStamped per position (x, y, z) on ``topic``, the k-th at k s."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    t = ts.types
+    with Writer(path, version=9) as w:
+        c = w.add_connection(topic, 'geometry_msgs/msg/PoseStamped', typestore=ts)
+        for k, (x, y, z) in enumerate(positions):
+            msg = t['geometry_msgs/msg/PoseStamped'](
+                header=t['std_msgs/msg/Header'](
+                    stamp=t['builtin_interfaces/msg/Time'](sec=k, nanosec=0), frame_id='w'),
+                pose=t['geometry_msgs/msg/Pose'](
+                    position=t['geometry_msgs/msg/Point'](x=x, y=y, z=z),
+                    orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
+                                                                  w=1.0)))
+            w.write(c, k * 10**9, ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
+    return path
+
+
 def ramp(n: int = 50, r0: float = 0.9, step: float = -0.002, dt_ns: int = 10_000_000,
          t0_ns: int = 1_700_000_000_000_000_000) -> list[tuple[int, float]]:
     """Return n samples of a slowly changing range, 100 Hz."""
@@ -92,3 +111,44 @@ def tree(path: Path) -> dict[str, bytes]:
         return {path.name: path.read_bytes()}
     return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob('*'))
             if p.is_file()}
+
+
+REPLAY_TOPICS = {'/cmd_vel': 'geometry_msgs/msg/Twist',
+                 '/wheel_speeds': 'std_msgs/msg/Float64MultiArray',
+                 '/controller_state': 'std_msgs/msg/Float64MultiArray'}
+
+
+def read_replay_with_mcap(out: Path, accepted: int) -> dict[str, list[tuple[int, Any]]]:
+    """Check a replay output with ``read_with_mcap``: ``accepted`` messages on each topic."""
+    return read_with_mcap(out, {t: accepted for t in REPLAY_TOPICS}, REPLAY_TOPICS)
+
+
+def read_with_mcap(path: Path, counts: Mapping[str, int],
+                   schemas: Mapping[str, str]) -> dict[str, list[tuple[int, Any]]]:
+    """
+    Read an MCAP bag with the official ``mcap`` library (not rosbags); check its summary.
+
+    ``counts`` (topic -> messages) and ``schemas`` (topic -> message type) must be exactly
+    the summary's, every message must decode with ``mcap_ros2``, and the counts must match
+    the messages read; return topic -> [(log time ns, decoded message)].
+    """
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    files = sorted(path.glob('*.mcap')) if path.is_dir() else [path]
+    assert len(files) == 1, files
+    with open(files[0], 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        stats = summary.statistics
+        channels = summary.channels.values()
+        assert {c.topic: stats.channel_message_counts.get(c.id, 0) for c in channels} \
+            == dict(counts)
+        assert {c.topic: summary.schemas[c.schema_id].name for c in channels} == dict(schemas)
+        assert stats.message_count == sum(counts.values())
+        messages: dict[str, list[tuple[int, Any]]] = {topic: [] for topic in counts}
+        for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            messages[channel.topic].append((message.log_time, decoded))
+    assert {t: len(m) for t, m in messages.items()} == dict(counts)
+    return messages

@@ -10,7 +10,7 @@ from circumnav_ros.bags import cdr
 from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.reader import Bag, RANGE
 from circumnav_ros.cli import main
-from bag_support import tree
+from bag_support import read_replay_with_mcap, read_with_mcap, tree
 from conftest import BAGS, CONFIG
 
 B02 = BAGS / '02_tiers_uwb_moving_vs_static_galactic_db3' / 'rosbag2_2022_09_07-17_25_41'
@@ -76,7 +76,11 @@ def _replay(capsys, tmp_path, path, *extra):
     out = tmp_path / 'out'
     status = main(['replay', str(path), '--config', str(CONFIG / 'paper_sim.yaml'),
                    '--out', str(out), '--json', *extra])
-    return status, json.loads(capsys.readouterr().out), out
+    summary = json.loads(capsys.readouterr().out)
+    cmds = read_replay_with_mcap(out, summary['accepted'])['/cmd_vel']
+    if cmds:
+        assert cmds[-1][1].angular.z == summary['final_omega']
+    return status, summary, out
 
 
 def test_bag02_uwb_replays_inside_the_barriers(capsys, tmp_path):
@@ -160,6 +164,9 @@ def test_bag02_mocap_range_minus_uwb(capsys, tmp_path):
     assert 1.4 < s['min_range'] < s['max_range'] < 3.0
     with Bag(out) as bag:
         assert bag.topics == {'/range': RANGE} and bag.count('/range') == 5342
+        ranges = [m.range for _, _, m in bag.messages(['/range'])]
+    independent = read_with_mcap(out, {'/range': 5342}, {'/range': RANGE})['/range']
+    assert [m.range for _, m in independent] == ranges
 
 
 def test_bag03_mocap_range_of_static_bodies_with_fixed_target(capsys, tmp_path):
@@ -168,6 +175,7 @@ def test_bag03_mocap_range_of_static_bodies_with_fixed_target(capsys, tmp_path):
                  '--out', str(tmp_path / 'm'), '--json']) == 0
     s = json.loads(capsys.readouterr().out)
     assert s['written'] == 483 and s['max_range'] - s['min_range'] < 0.01
+    read_with_mcap(tmp_path / 'm', {'/range': 483}, {'/range': RANGE})
 
 
 def test_plot_real_bag_with_range_and_commands(capsys, tmp_path):

@@ -14,7 +14,9 @@ from circumnav_ros.cli import main
 from circumnav_ros.core.closed_loop import Scenario, simulate
 from circumnav_ros.core.controller import Command
 from circumnav_ros.replay import control, RangeSample, replay_commands
-from bag_support import ramp, range_msg, range_raw, tree, write_bag, write_raw_bag
+from bag_support import (
+    ramp, range_msg, range_raw, read_replay_with_mcap, read_with_mcap, tree, write_bag,
+    write_pose_bag, write_raw_bag)
 from conftest import CONFIG
 
 PAPER = str(CONFIG / 'paper_sim.yaml')
@@ -49,6 +51,14 @@ def test_each_storage_format_replays_the_same(capsys, tmp_path, storage, store, 
     np.testing.assert_allclose(omega, [c.angular for c in expected], rtol=0, atol=1e-12)
     assert state[0].layout.dim[0].label == ','.join(STATE_LABELS)
     np.testing.assert_allclose(state[-1].data[0], expected[-1].range, atol=1e-7)
+    # the official MCAP reader agrees, message by message
+    independent = read_replay_with_mcap(out, 50)
+    assert [m.angular.z for _, m in independent['/cmd_vel']] == omega
+    assert [t for t, _ in independent['/cmd_vel']] == [ns for ns, _ in ramp()]
+    assert [list(m.data) for _, m in independent['/controller_state']] \
+        == [list(m.data) for m in state]
+    wheels = [list(m.data) for _, m in independent['/wheel_speeds']]
+    assert wheels == [[c.wheel_left, c.wheel_right] for c in expected]
 
 
 def f32(value: float) -> float:
@@ -104,6 +114,8 @@ def test_round_trip_recording_reproduces_recorded_commands(capsys, tmp_path):
     s = json.loads(capsys.readouterr().out)
     assert status == 0 and s['accepted'] == len(ns) == len(live)
     assert s['recorded_omega_rms_diff'] <= 1e-9
+    cmds = read_replay_with_mcap(out, len(live))['/cmd_vel']
+    assert [m.angular.z for _, m in cmds] == [c.angular for c in live]
 
 
 @pytest.mark.parametrize('make, message', [
@@ -185,6 +197,7 @@ def test_rejections_are_counted_not_written(capsys, tmp_path):
     s = json.loads(capsys.readouterr().out)
     assert s['rejected'] == {'nan': 1, 'no_return': 1, 'stale_stamp': 1}
     assert s['accepted'] == 7 and s['written'] == 21
+    read_replay_with_mcap(out, 7)
     assert len((tmp_path / 'c.csv').read_text().splitlines()) == 8
     assert (tmp_path / 'p.png').stat().st_size > 10_000
 
@@ -193,6 +206,7 @@ def test_plot_of_a_replay_output(capsys, tmp_path):
     bag = write_bag(tmp_path / 'b', {'/range': ramp()})
     _, out = replay(tmp_path, bag)
     capsys.readouterr()
+    read_replay_with_mcap(out, 50)
     png = tmp_path / 'p.png'
     assert main(['plot', str(out), '--out', str(png), '--json']) == 0
     s = json.loads(capsys.readouterr().out)
@@ -251,8 +265,9 @@ def test_topics_of_unknown_types_are_skipped(capsys, tmp_path):
         db.execute('DELETE FROM message_definitions')
     with Bag(path) as bag:
         assert bag.store == 'ros2_jazzy' and list(bag.topics) == ['/range']
-    status, _ = replay(tmp_path, path)
+    status, out = replay(tmp_path, path)
     assert status == 0 and json.loads(capsys.readouterr().out)['accepted'] == 5
+    read_replay_with_mcap(out, 5)
 
 
 @pytest.mark.parametrize('args, message', [
@@ -269,21 +284,7 @@ def test_mocap_range_errors(capsys, tmp_path, args, message):
 
 
 def test_mocap_range_fixed_target(capsys, tmp_path):
-    from rosbags.rosbag2 import Writer
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    t = ts.types
-    path = tmp_path / 'p'
-    with Writer(path, version=9) as w:
-        c = w.add_connection('/pose', 'geometry_msgs/msg/PoseStamped', typestore=ts)
-        for k in range(10):
-            msg = t['geometry_msgs/msg/PoseStamped'](
-                header=t['std_msgs/msg/Header'](
-                    stamp=t['builtin_interfaces/msg/Time'](sec=k, nanosec=0), frame_id='w'),
-                pose=t['geometry_msgs/msg/Pose'](
-                    position=t['geometry_msgs/msg/Point'](x=3.0, y=4.0 + k, z=1.0),
-                    orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
-                                                                  w=1.0)))
-            w.write(c, k * 10**9, ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
+    path = write_pose_bag(tmp_path / 'p', [(3.0, 4.0 + k, 1.0) for k in range(10)])
     out = tmp_path / 'out'
     assert main(['mocap-range', str(path), '--robot-topic', '/pose', '--target-xy', '0', '0',
                  '--out', str(out), '--json']) == 0
@@ -293,3 +294,7 @@ def test_mocap_range_fixed_target(capsys, tmp_path):
         msgs = [m for _, _, m in bag.messages(['/range'])]
     assert [m.range for m in msgs[:2]] == [5.0, pytest.approx(np.hypot(3, 5), rel=1e-7)]
     assert msgs[3].header.stamp.sec == 3 and msgs[0].header.frame_id == 'base_link'
+    independent = read_with_mcap(out, {'/range': 10}, {'/range': 'sensor_msgs/msg/Range'})
+    assert [m.range for _, m in independent['/range']] == [m.range for m in msgs]
+    assert [(m.header.stamp.sec, m.header.frame_id) for _, m in independent['/range']] \
+        == [(k, 'base_link') for k in range(10)]

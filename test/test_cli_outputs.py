@@ -11,7 +11,8 @@ import time
 import pytest
 
 from circumnav_ros.cli import main
-from bag_support import ramp, tree, write_bag
+from bag_support import (
+    ramp, read_replay_with_mcap, read_with_mcap, tree, write_bag, write_pose_bag)
 from conftest import CONFIG, ROOT
 
 PAPER = str(CONFIG / 'paper_sim.yaml')
@@ -19,26 +20,6 @@ KHEPERA = str(CONFIG / 'khepera_iv.yaml')
 OLD = b'old content, must survive'
 PNG = b'\x89PNG'
 BAG, FILE = 'bag', 'file'
-
-
-def pose_bag(path: Path) -> Path:
-    """Write a bag of 10 robot poses on /pose."""
-    from rosbags.rosbag2 import Writer
-    from rosbags.typesys import get_typestore, Stores
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    t = ts.types
-    with Writer(path, version=9) as w:
-        c = w.add_connection('/pose', 'geometry_msgs/msg/PoseStamped', typestore=ts)
-        for k in range(10):
-            msg = t['geometry_msgs/msg/PoseStamped'](
-                header=t['std_msgs/msg/Header'](
-                    stamp=t['builtin_interfaces/msg/Time'](sec=k, nanosec=0), frame_id='w'),
-                pose=t['geometry_msgs/msg/Pose'](
-                    position=t['geometry_msgs/msg/Point'](x=1.0, y=k, z=0.0),
-                    orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
-                                                                  w=1.0)))
-            w.write(c, k * 10**9, ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
-    return path
 
 
 @pytest.fixture
@@ -50,7 +31,9 @@ def inputs(tmp_path):
                     commands=[(ns + 1000, 0.1, 0.2) for ns, _ in ramp()])
     assert main(['replay', str(bag), '--config', PAPER, '--out', str(src / 'replayed'),
                  '--json']) == 0
-    return {'ramp': bag, 'replayed': src / 'replayed', 'poses': pose_bag(src / 'poses')}
+    read_replay_with_mcap(src / 'replayed', 50)
+    poses = write_pose_bag(src / 'poses', [(1.0, k, 0.0) for k in range(10)])
+    return {'ramp': bag, 'replayed': src / 'replayed', 'poses': poses}
 
 
 # (command, output option, kind, other args); {ramp}, {replayed}, {poses}: input bags
@@ -122,11 +105,12 @@ def test_force_replaces_an_existing_output_whole(capsys, tmp_path, inputs, case)
     assert main(command(case, inputs, work, target, '--force')) in (0, 1)
     capsys.readouterr()
     if case[2] is BAG:
-        from circumnav_ros.bags.reader import Bag
         assert (target / 'metadata.yaml').read_bytes() != OLD
         assert not (target / 'data.mcap').exists()
-        with Bag(target) as bag:
-            assert bag.count(next(iter(bag.topics))) > 0
+        if case[0] == 'replay':
+            read_replay_with_mcap(target, 50)
+        else:
+            read_with_mcap(target, {'/range': 10}, {'/range': 'sensor_msgs/msg/Range'})
     elif case[1] == '--csv':
         assert target.read_text().splitlines()[0].split(',')[0] in ('t', 'stamp')
     else:
@@ -425,7 +409,7 @@ def test_force_without_renameat2_replaces_a_bag_and_a_file(capsys, monkeypatch, 
                  '--csv', str(work / 'c.csv'), '--force']) == 0
     capsys.readouterr()
     assert (work / 'c.csv').read_text().startswith('stamp')
-    assert (work / 'o' / 'metadata.yaml').read_bytes() != OLD
+    read_replay_with_mcap(work / 'o', 50)
     assert listing(work) == ['c.csv', 'o']
 
 
