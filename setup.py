@@ -15,7 +15,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'rosbags'],
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'matplotlib', 'rosbags>=0.11.9,<0.12'],
     zip_safe=True,
     maintainer='circumnav_ros developers',
     maintainer_email='circumnav@example.com',

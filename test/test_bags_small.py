@@ -61,6 +61,81 @@ def test_each_storage_format_replays_the_same(capsys, tmp_path, storage, store, 
     assert wheels == [[c.wheel_left, c.wheel_right] for c in expected]
 
 
+def _frames(tmp_path, name, fast):
+    """Write 5000 random frames of the replay's layouts (and one plain message)."""
+    from circumnav_ros.bags.replay import OUTPUT_TOPICS, WHEEL_LABELS
+    from circumnav_ros.bags.writer import BagWriter
+    rng = np.random.default_rng(7)
+    n = 5000
+    stamps = [1_700_000_000_000_000_000 + 10_000_000 * k for k in range(n)]
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    layouts = (cdr.TWIST, cdr.float64_array_layout(ts, WHEEL_LABELS),
+               cdr.float64_array_layout(ts, STATE_LABELS))
+    values = [rng.normal(size=(n, lay.count)) for lay in layouts]
+    with BagWriter(tmp_path / name, OUTPUT_TOPICS, fast=fast) as w:
+        assert w.fast is fast
+        for lo in range(0, n, 1500):
+            w.write_frames(stamps[lo:lo + 1500], layouts, [v[lo:lo + 1500] for v in values])
+        w.write(0, stamps[-1] + 1, cdr.TWIST.encode((1.0, 0, 0, 0, 0, 2.0)))
+    return tmp_path / name, stamps, values
+
+
+@pytest.mark.skipif(not __import__('circumnav_ros.bags.writer').bags.writer.fast_available(),
+                    reason='the fast path exists for rosbags 0.11.9 only')
+def test_both_writer_paths_give_the_same_messages(tmp_path):
+    # the packed-records storage and rosbags' public Writer.write: equal bytes per message
+    # (rosbags reads both), equal decoded values (the official MCAP reader reads both)
+    fast, stamps, values = _frames(tmp_path, 'fast', True)
+    public, _, _ = _frames(tmp_path, 'public', False)
+    with Bag(fast) as a, Bag(public) as b:
+        topics = list(a.topics)
+        assert a.topics == b.topics and [a.count(t) for t in topics] == [5001, 5000, 5000]
+        assert list(a.raw(topics)) == list(b.raw(topics))
+    counts = {'/cmd_vel': 5001, '/wheel_speeds': 5000, '/controller_state': 5000}
+    types = dict(zip(counts, ('geometry_msgs/msg/Twist', *['std_msgs/msg/Float64MultiArray'] * 2)))
+    decoded = [read_with_mcap(bag, counts, types) for bag in (fast, public)]
+    for msgs in decoded:
+        cmd = msgs['/cmd_vel']
+        assert [t for t, _ in cmd] == [*stamps, stamps[-1] + 1]
+        assert [(m.linear.x, m.linear.y, m.linear.z, m.angular.x, m.angular.y, m.angular.z)
+                for _, m in cmd[:-1]] == [tuple(row) for row in values[0].tolist()]
+        assert [list(m.data) for _, m in msgs['/wheel_speeds']] == values[1].tolist()
+        assert [list(m.data) for _, m in msgs['/controller_state']] == values[2].tolist()
+        assert msgs['/controller_state'][0][1].layout.dim[0].label == ','.join(STATE_LABELS)
+
+
+def test_another_rosbags_release_takes_the_public_path(capsys, monkeypatch, tmp_path):
+    from circumnav_ros.bags import writer
+    monkeypatch.setattr(writer, 'version', lambda name: '0.11.10')
+    assert not writer.fast_available()
+    with pytest.raises(ValueError, match='needs rosbags 0.11.9, not 0.11.10'):
+        writer.BagWriter(tmp_path / 'x', [], fast=True)
+    bag = write_bag(tmp_path / 'b', {'/range': ramp()})
+    status, out = replay(tmp_path, bag)
+    assert status == 0 and json.loads(capsys.readouterr().out)['accepted'] == 50
+    omega = [m.angular.z for _, m in read_replay_with_mcap(out, 50)['/cmd_vel']]
+    expected = replay_commands([RangeSample(ns // 10**9 + ns % 10**9 * 1e-9, f32(r))
+                                for ns, r in ramp()], _paper_params())
+    assert omega == [c.angular for c in expected]
+
+
+@pytest.mark.parametrize('fast', [False, True])
+def test_a_failing_bag_writer_aborts_and_leaves_nothing(monkeypatch, tmp_path, fast):
+    from rosbags.rosbag2 import Writer
+    from circumnav_ros.bags import writer
+    if fast and not writer.fast_available():
+        pytest.skip('the fast path exists for rosbags 0.11.9 only')
+    calls = []
+    monkeypatch.setattr(Writer, 'abort', lambda self: calls.append('abort'))
+    monkeypatch.setattr(Writer, 'close', lambda self: calls.append('close'))
+    with pytest.raises(RuntimeError, match='halfway'):
+        with writer.BagWriter(tmp_path / 'o', [('/cmd_vel', 'geometry_msgs/msg/Twist')],
+                              fast=fast) as w:
+            w.write(0, 1, cdr.TWIST.encode((0.1, 0, 0, 0, 0, 0.2)))
+            raise RuntimeError('halfway')
+    assert calls == ['abort'] and list(tmp_path.iterdir()) == []
+
+
 def f32(value: float) -> float:
     """Round to float32, as a Range message carries it."""
     return float(np.float32(value))

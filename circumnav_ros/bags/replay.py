@@ -111,14 +111,16 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
                range_topic: str | None = None, time: str = 'log',
                csv_path: str | Path | None = None, plot_path: str | Path | None = None,
                title: str = '', force: bool = False,
-               inputs: Sequence[tuple[str, str | Path | None]] = ()) -> dict[str, Any]:
+               inputs: Sequence[tuple[str, str | Path | None]] = (),
+               fast_writer: bool | None = None) -> dict[str, Any]:
     """
     Replay ``bag_path`` into the MCAP bag ``out`` and return the JSON summary.
 
     The outputs (``out``, ``csv_path``, ``plot_path``) follow ``outputs.Outputs``: checked
     against the input bag and ``inputs`` first, replaced only with ``force``, put in place
-    together at the end. Raises BagError for any bag problem, OutputError for an output
-    that cannot be written; then no output is left behind.
+    together at the end. ``fast_writer`` is ``BagWriter``'s ``fast``. Raises BagError for
+    any bag problem, OutputError for an output that cannot be written; then no output is
+    left behind.
     """
     bag_path = Path(bag_path)
     outputs = Outputs([Output('--out', Path(out), Kind.BAG), Output('--csv', csv_path),
@@ -131,7 +133,7 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
         bag = stack.enter_context(Bag(bag_path))
         topic = bag.pick([RANGE], range_topic, '--range-topic')
         recorded = [t for t in bag.of_type(TWIST, TWIST_STAMPED) if t.endswith('cmd_vel')]
-        writer = stack.enter_context(BagWriter(staged['--out'], OUTPUT_TOPICS))
+        writer = stack.enter_context(BagWriter(staged['--out'], OUTPUT_TOPICS, fast_writer))
         rows = None
         if '--csv' in staged:
             fh = stack.enter_context(open(staged['--csv'], 'w', newline=''))
