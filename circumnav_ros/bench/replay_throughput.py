@@ -2,9 +2,11 @@
 ``circumnav replay`` end to end (read, decode, control, encode, write) against rosbags.
 
 Rows: replay throughput in Range messages per second beside rosbags' own read +
-deserialize rate of the same bag in the same run (goal: ratio >= 0.5), and the peak
-resident memory of a process replaying 1,000,000 Range messages beside one replaying
-100,000 (goal: <= 300 MB, i.e. streaming).
+deserialize rate of the same bag in the same run (goal: ratio >= 0.5), once with the
+default writer (the packed-records MCAP storage on rosbags 0.11.9) and once through rosbags'
+public ``Writer.write`` (what any other rosbags release gets); and the peak resident memory
+of a process replaying 1,000,000 Range messages beside one replaying 100,000 (goal:
+<= 300 MB, i.e. streaming).
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from circumnav_ros.bags.reader import RANGE
 from circumnav_ros.bags.replay import replay_bag
-from circumnav_ros.bags.writer import typestore
+from circumnav_ros.bags.writer import fast_available, typestore
 from circumnav_ros.bench import Row
 from circumnav_ros.core.params import ControllerParams
 
@@ -67,10 +69,10 @@ def rosbags_rate(path: Path) -> float:
     return count / (time.perf_counter() - start)
 
 
-def replay_rate(path: Path, out: Path, n: int) -> float:
+def replay_rate(path: Path, out: Path, n: int, fast_writer: bool | None = None) -> float:
     """Return ``replay_bag``'s end-to-end rate over ``path`` (Range msg/s)."""
     start = time.perf_counter()
-    summary = replay_bag(path, out, ControllerParams())
+    summary = replay_bag(path, out, ControllerParams(), fast_writer=fast_writer)
     elapsed = time.perf_counter() - start
     assert summary['read'] == n
     return n / elapsed
@@ -84,23 +86,29 @@ def peak_rss_mb(path: Path, out: Path, n: int) -> float:
 
 
 def rows(quick: bool) -> list[Row]:
-    """Median of 3 alternating runs of replay and rosbags; the memory of two replays."""
+    """Median of 3 alternating runs of rosbags and each replay path; two replays' memory."""
     n = 50_000 if quick else 200_000
     big = 200_000 if quick else 1_000_000
+    paths = [(None, 'replay end to end (Range msg/s)')]
+    if fast_available():
+        paths.append((False, 'replay, rosbags public Writer.write (Range msg/s)'))
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         bag = write_range_bag(root / 'in', n)
-        base, ours = [], []
+        base: list[float] = []
+        rates: list[list[float]] = [[] for _ in paths]
         for k in range(3):
             base.append(rosbags_rate(bag))
-            ours.append(replay_rate(bag, root / f'out{k}', n))
-        b, c = sorted(base)[1], sorted(ours)[1]
+            for (fast, _), rate in zip(paths, rates):
+                rate.append(replay_rate(bag, root / f'out{k}{fast}', n, fast))
+        b = sorted(base)[1]
+        medians = [sorted(r)[1] for r in rates]
         small = peak_rss_mb(bag if quick else write_range_bag(root / 'small', 100_000),
                             root / 'mem_small', n if quick else 100_000)
         large = peak_rss_mb(write_range_bag(root / 'big', big), root / 'mem_big', big)
     return [
-        Row('replay end to end (Range msg/s)', c, 'msg/s', b,
-            'rosbags AnyReader read + deserialize, same bag', 'ratio >= 0.5', c >= 0.5 * b),
+        *(Row(name, c, 'msg/s', b, 'rosbags AnyReader read + deserialize, same bag',
+              'ratio >= 0.5', c >= 0.5 * b) for (_, name), c in zip(paths, medians)),
         Row(f'replay peak RSS, {big:,} Range msgs', large, 'MB', small,
             f'peak RSS replaying {n if quick else 100_000:,} msgs', '<= 300 MB',
             large <= 300.0),
