@@ -10,6 +10,7 @@ from rosbags.typesys import get_typestore, Stores
 from circumnav_ros.bags import cdr
 from circumnav_ros.bags.reader import Bag
 from circumnav_ros.bags.replay import STATE_LABELS
+from circumnav_ros.bags.writer import fast_available
 from circumnav_ros.cli import main
 from circumnav_ros.core.closed_loop import Scenario, simulate
 from circumnav_ros.core.controller import Command
@@ -80,8 +81,7 @@ def _frames(tmp_path, name, fast):
     return tmp_path / name, stamps, values
 
 
-@pytest.mark.skipif(not __import__('circumnav_ros.bags.writer').bags.writer.fast_available(),
-                    reason='the fast path exists for rosbags 0.11.9 only')
+@pytest.mark.skipif(not fast_available(), reason='the fast path is for rosbags 0.11.9 only')
 def test_both_writer_paths_give_the_same_messages(tmp_path):
     # the packed-records storage and rosbags' public Writer.write: equal bytes per message
     # (rosbags reads both), equal decoded values (the official MCAP reader reads both)
@@ -123,8 +123,8 @@ def test_another_rosbags_release_takes_the_public_path(capsys, monkeypatch, tmp_
 def test_a_failing_bag_writer_aborts_and_leaves_nothing(monkeypatch, tmp_path, fast):
     from rosbags.rosbag2 import Writer
     from circumnav_ros.bags import writer
-    if fast and not writer.fast_available():
-        pytest.skip('the fast path exists for rosbags 0.11.9 only')
+    if fast and not fast_available():
+        pytest.skip('the fast path is for rosbags 0.11.9 only')
     calls = []
     monkeypatch.setattr(Writer, 'abort', lambda self: calls.append('abort'))
     monkeypatch.setattr(Writer, 'close', lambda self: calls.append('close'))
