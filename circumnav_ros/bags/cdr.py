@@ -39,15 +39,15 @@ def range_fields(raw: bytes | memoryview) -> tuple[int, float, float, float]:
     Works for every distro: the Jazzy ``variance`` field comes last and is not read.
     Raises ValueError on big-endian or short data.
     """
-    if len(raw) < 4 + _TIME.size:
-        raise ValueError(f'sensor_msgs/msg/Range: message too short ({len(raw)} bytes)')
-    if raw[1] != 1:
-        raise ValueError('only little-endian CDR is supported')
-    sec, nsec, strlen = _TIME.unpack_from(raw, 4)
-    offset = (12 + strlen + 1 + 3) & ~3
-    if len(raw) < 4 + offset + _FLOATS.size:
-        raise ValueError(f'sensor_msgs/msg/Range: message too short ({len(raw)} bytes)')
-    _fov, low, high, value = _FLOATS.unpack_from(raw, 4 + offset)
+    try:
+        if raw[1] != 1:
+            raise ValueError('only little-endian CDR is supported')
+        sec, nsec, strlen = _TIME.unpack_from(raw, 4)
+        offset = (12 + strlen + 1 + 3) & ~3
+        _fov, low, high, value = _FLOATS.unpack_from(raw, 4 + offset)
+    except (IndexError, struct.error):
+        raise ValueError(f'sensor_msgs/msg/Range: message too short ({len(raw)} bytes)') \
+            from None
     return sec * 1_000_000_000 + nsec, low, high, value
 
 
