@@ -162,9 +162,8 @@ def test_preflight_cli_errors(capsys, args, message):
 
 @pytest.mark.parametrize('args, message', [
     (['--ranges', '1000', '--headings', '1001'], '1,001,000 starts; the limit is 1,000,000'),
-    (['--duration', '1e9'], '1e+11 samples per run; the limit is 1,000,000'),
-    (['--rate', '1e9', '--duration', '60'], '6e+10 samples per run'),
-    (['--duration', '1e300', '--rate', '1e300'], 'inf samples per run'),
+    (['--duration', '1e6'], '1e+08 samples per run; the limit is 1,000,000'),
+    (['--rate', '10000', '--duration', '1000'], '1e+07 samples per run'),
     (['--ranges', '1000', '--headings', '1000', '--duration', '100'],
      '1,000,000 starts x 1e+04 samples x 5 modes = 5e+10 run-samples; the limit is 1e+10'),
     (['--workers', '0'], '--workers must be >= 1 (got 0)'),

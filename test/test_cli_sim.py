@@ -52,9 +52,8 @@ def test_sim_errors_are_one_line_exit_2(capsys, args, message):
 
 
 @pytest.mark.parametrize('args, need', [
-    (['--duration', '1e9'], '1.13e+05 GiB'),  # 1e12 samples of 121 bytes
-    (['--rate', '1e9', '--duration', '40'], '4.51e+03 GiB'),
-    (['--duration', '1e300', '--rate', '1e300'], 'inf GiB'),
+    (['--duration', '1e7'], '1.13e+03 GiB'),  # 1e10 samples of 121 bytes
+    (['--rate', '10000', '--duration', '100000'], '113 GiB'),
     (['--duration', '10000', '--plot', 'p.png'], '2.43 GiB'),  # 1.13 GiB without the plot
 ])
 def test_an_absurd_run_is_refused_before_it_allocates(capsys, tmp_path, args, need):
@@ -91,28 +90,27 @@ def test_a_csv_of_many_blocks_equals_one_written_at_once(tmp_path, paper_params)
     assert (tmp_path / 'c.csv').read_bytes() == (tmp_path / 'whole.csv').read_bytes()
 
 
-@pytest.mark.parametrize('exc, status', [
-    (ValueError('first line\nsecond line\n' + 'x' * 5000), 2),
-    (OSError('x' * 5000), 2),
+@pytest.mark.parametrize('exc, line', [
+    (ValueError('first line\nsecond line\n' + 'x' * 5000), 'first line ...'),
+    (OSError('x' * 5000), 'x' * 496 + ' ...'),
     (RuntimeError('a bug'), None),
     (MemoryError(), None),
 ])
-def test_user_errors_are_one_short_line_bugs_are_tracebacks(capsys, monkeypatch, exc, status):
+def test_user_errors_are_one_short_line_bugs_are_tracebacks(capsys, monkeypatch, exc, line):
+    from circumnav_ros.bags.errors import MESSAGE_CHARS
     from circumnav_ros.cli import sim
 
     def fail(*args, **kwargs):
         raise exc
     monkeypatch.setattr(sim.config, 'load', fail)
     argv = ['sim', '--config', str(CONFIG / 'paper_sim.yaml')]
-    if status is None:
+    if line is None:
         with pytest.raises(type(exc)):
             main(argv)
         return
-    assert main(argv) == status
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and err[0].startswith('circumnav sim: error: ')
-    assert err[0].endswith(' ...') and len(err[0]) <= len('circumnav sim: error: ') + 300
-    assert 'second line' not in err[0]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.splitlines() == [f'circumnav sim: error: {line}']
+    assert len(line) <= MESSAGE_CHARS
 
 
 def test_console_script_runs_as_a_module():

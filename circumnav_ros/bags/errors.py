@@ -10,7 +10,7 @@ class OutputError(ValueError):
     """An output that cannot be written safely: it exists, is a link, or is an input."""
 
 
-MESSAGE_CHARS = 300  # an error message is cut to its first line and to this many characters
+MESSAGE_CHARS = 500  # an error message is cut to its first line and to this many characters
 
 
 def one_line(exc: BaseException, limit: int = MESSAGE_CHARS) -> str:
