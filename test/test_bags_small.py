@@ -10,11 +10,14 @@ from rosbags.typesys import get_typestore, Stores
 from circumnav_ros.bags import cdr
 from circumnav_ros.bags.reader import Bag
 from circumnav_ros.bags.replay import STATE_LABELS
+from circumnav_ros.bags.writer import fast_available
 from circumnav_ros.cli import main
 from circumnav_ros.core.closed_loop import Scenario, simulate
 from circumnav_ros.core.controller import Command
 from circumnav_ros.replay import control, RangeSample, replay_commands
-from bag_support import ramp, range_msg, tree, write_bag
+from bag_support import (
+    ramp, range_msg, range_raw, read_replay_with_mcap, read_with_mcap, tree, write_bag,
+    write_pose_bag, write_raw_bag)
 from conftest import CONFIG
 
 PAPER = str(CONFIG / 'paper_sim.yaml')
@@ -49,6 +52,88 @@ def test_each_storage_format_replays_the_same(capsys, tmp_path, storage, store, 
     np.testing.assert_allclose(omega, [c.angular for c in expected], rtol=0, atol=1e-12)
     assert state[0].layout.dim[0].label == ','.join(STATE_LABELS)
     np.testing.assert_allclose(state[-1].data[0], expected[-1].range, atol=1e-7)
+    # the official MCAP reader agrees, message by message
+    independent = read_replay_with_mcap(out, 50)
+    assert [m.angular.z for _, m in independent['/cmd_vel']] == omega
+    assert [t for t, _ in independent['/cmd_vel']] == [ns for ns, _ in ramp()]
+    assert [list(m.data) for _, m in independent['/controller_state']] \
+        == [list(m.data) for m in state]
+    wheels = [list(m.data) for _, m in independent['/wheel_speeds']]
+    assert wheels == [[c.wheel_left, c.wheel_right] for c in expected]
+
+
+def _frames(tmp_path, name, fast):
+    """Write 5000 random frames of the replay's layouts (and one plain message)."""
+    from circumnav_ros.bags.replay import OUTPUT_TOPICS, WHEEL_LABELS
+    from circumnav_ros.bags.writer import BagWriter
+    rng = np.random.default_rng(7)
+    n = 5000
+    stamps = [1_700_000_000_000_000_000 + 10_000_000 * k for k in range(n)]
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    layouts = (cdr.TWIST, cdr.float64_array_layout(ts, WHEEL_LABELS),
+               cdr.float64_array_layout(ts, STATE_LABELS))
+    values = [rng.normal(size=(n, lay.count)) for lay in layouts]
+    with BagWriter(tmp_path / name, OUTPUT_TOPICS, fast=fast) as w:
+        assert w.fast is fast
+        for lo in range(0, n, 1500):
+            w.write_frames(stamps[lo:lo + 1500], layouts, [v[lo:lo + 1500] for v in values])
+        w.write(0, stamps[-1] + 1, cdr.TWIST.encode((1.0, 0, 0, 0, 0, 2.0)))
+    return tmp_path / name, stamps, values
+
+
+@pytest.mark.skipif(not fast_available(), reason='the fast path is for rosbags 0.11.9 only')
+def test_both_writer_paths_give_the_same_messages(tmp_path):
+    # the packed-records storage and rosbags' public Writer.write: equal bytes per message
+    # (rosbags reads both), equal decoded values (the official MCAP reader reads both)
+    fast, stamps, values = _frames(tmp_path, 'fast', True)
+    public, _, _ = _frames(tmp_path, 'public', False)
+    with Bag(fast) as a, Bag(public) as b:
+        topics = list(a.topics)
+        assert a.topics == b.topics and [a.count(t) for t in topics] == [5001, 5000, 5000]
+        assert list(a.raw(topics)) == list(b.raw(topics))
+    counts = {'/cmd_vel': 5001, '/wheel_speeds': 5000, '/controller_state': 5000}
+    types = dict(zip(counts, ('geometry_msgs/msg/Twist', *['std_msgs/msg/Float64MultiArray'] * 2)))
+    decoded = [read_with_mcap(bag, counts, types) for bag in (fast, public)]
+    for msgs in decoded:
+        cmd = msgs['/cmd_vel']
+        assert [t for t, _ in cmd] == [*stamps, stamps[-1] + 1]
+        assert [(m.linear.x, m.linear.y, m.linear.z, m.angular.x, m.angular.y, m.angular.z)
+                for _, m in cmd[:-1]] == [tuple(row) for row in values[0].tolist()]
+        assert [list(m.data) for _, m in msgs['/wheel_speeds']] == values[1].tolist()
+        assert [list(m.data) for _, m in msgs['/controller_state']] == values[2].tolist()
+        assert msgs['/controller_state'][0][1].layout.dim[0].label == ','.join(STATE_LABELS)
+
+
+def test_another_rosbags_release_takes_the_public_path(capsys, monkeypatch, tmp_path):
+    from circumnav_ros.bags import writer
+    monkeypatch.setattr(writer, 'version', lambda name: '0.11.10')
+    assert not writer.fast_available()
+    with pytest.raises(ValueError, match='needs rosbags 0.11.9, not 0.11.10'):
+        writer.BagWriter(tmp_path / 'x', [], fast=True)
+    bag = write_bag(tmp_path / 'b', {'/range': ramp()})
+    status, out = replay(tmp_path, bag)
+    assert status == 0 and json.loads(capsys.readouterr().out)['accepted'] == 50
+    omega = [m.angular.z for _, m in read_replay_with_mcap(out, 50)['/cmd_vel']]
+    expected = replay_commands([RangeSample(ns // 10**9 + ns % 10**9 * 1e-9, f32(r))
+                                for ns, r in ramp()], _paper_params())
+    assert omega == [c.angular for c in expected]
+
+
+@pytest.mark.parametrize('fast', [False, True])
+def test_a_failing_bag_writer_aborts_and_leaves_nothing(monkeypatch, tmp_path, fast):
+    from rosbags.rosbag2 import Writer
+    from circumnav_ros.bags import writer
+    if fast and not fast_available():
+        pytest.skip('the fast path is for rosbags 0.11.9 only')
+    calls = []
+    monkeypatch.setattr(Writer, 'abort', lambda self: calls.append('abort'))
+    monkeypatch.setattr(Writer, 'close', lambda self: calls.append('close'))
+    with pytest.raises(RuntimeError, match='halfway'):
+        with writer.BagWriter(tmp_path / 'o', [('/cmd_vel', 'geometry_msgs/msg/Twist')],
+                              fast=fast) as w:
+            w.write(0, 1, cdr.TWIST.encode((0.1, 0, 0, 0, 0, 0.2)))
+            raise RuntimeError('halfway')
+    assert calls == ['abort'] and list(tmp_path.iterdir()) == []
 
 
 def f32(value: float) -> float:
@@ -104,6 +189,8 @@ def test_round_trip_recording_reproduces_recorded_commands(capsys, tmp_path):
     s = json.loads(capsys.readouterr().out)
     assert status == 0 and s['accepted'] == len(ns) == len(live)
     assert s['recorded_omega_rms_diff'] <= 1e-9
+    cmds = read_replay_with_mcap(out, len(live))['/cmd_vel']
+    assert [m.angular.z for _, m in cmds] == [c.angular for c in live]
 
 
 @pytest.mark.parametrize('make, message', [
@@ -134,6 +221,24 @@ def test_bad_input_is_one_line_exit_2_and_no_output(capsys, tmp_path, make, mess
     assert list(work.iterdir()) == []
     if before is not None:
         assert tree(bag) == before
+
+
+@pytest.mark.parametrize('cut', [0, 3, 10, 15, 20, 39])
+def test_a_truncated_range_inside_a_sound_bag_is_one_line_exit_2(capsys, tmp_path, cut):
+    # the first message is whole (the typestore check passes); the 11th is cut to ``cut``
+    # bytes (a whole one is 48): the header unpack, and the fields after the frame_id
+    raws = [(ns, range_raw(ns, r)) for ns, r in ramp(20)]
+    raws[10] = (raws[10][0], raws[10][1][:cut])
+    bag = write_raw_bag(tmp_path / 'b', '/range', 'sensor_msgs/msg/Range', raws)
+    work = tmp_path / 'work'
+    work.mkdir()
+    status = main(['replay', str(bag), '--config', PAPER, '--out', str(work / 'out'),
+                   '--csv', str(work / 'c.csv'), '--plot', str(work / 'p.png')])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1, err
+    assert 'cannot decode sensor_msgs/msg/Range on /range' in err[0]
+    assert f'message too short ({cut} bytes)' in err[0]
+    assert list(work.iterdir()) == []
 
 
 def test_unknown_topic_and_wrong_type(capsys, tmp_path):
@@ -167,6 +272,7 @@ def test_rejections_are_counted_not_written(capsys, tmp_path):
     s = json.loads(capsys.readouterr().out)
     assert s['rejected'] == {'nan': 1, 'no_return': 1, 'stale_stamp': 1}
     assert s['accepted'] == 7 and s['written'] == 21
+    read_replay_with_mcap(out, 7)
     assert len((tmp_path / 'c.csv').read_text().splitlines()) == 8
     assert (tmp_path / 'p.png').stat().st_size > 10_000
 
@@ -175,6 +281,7 @@ def test_plot_of_a_replay_output(capsys, tmp_path):
     bag = write_bag(tmp_path / 'b', {'/range': ramp()})
     _, out = replay(tmp_path, bag)
     capsys.readouterr()
+    read_replay_with_mcap(out, 50)
     png = tmp_path / 'p.png'
     assert main(['plot', str(out), '--out', str(png), '--json']) == 0
     s = json.loads(capsys.readouterr().out)
@@ -233,8 +340,9 @@ def test_topics_of_unknown_types_are_skipped(capsys, tmp_path):
         db.execute('DELETE FROM message_definitions')
     with Bag(path) as bag:
         assert bag.store == 'ros2_jazzy' and list(bag.topics) == ['/range']
-    status, _ = replay(tmp_path, path)
+    status, out = replay(tmp_path, path)
     assert status == 0 and json.loads(capsys.readouterr().out)['accepted'] == 5
+    read_replay_with_mcap(out, 5)
 
 
 @pytest.mark.parametrize('args, message', [
@@ -251,21 +359,7 @@ def test_mocap_range_errors(capsys, tmp_path, args, message):
 
 
 def test_mocap_range_fixed_target(capsys, tmp_path):
-    from rosbags.rosbag2 import Writer
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    t = ts.types
-    path = tmp_path / 'p'
-    with Writer(path, version=9) as w:
-        c = w.add_connection('/pose', 'geometry_msgs/msg/PoseStamped', typestore=ts)
-        for k in range(10):
-            msg = t['geometry_msgs/msg/PoseStamped'](
-                header=t['std_msgs/msg/Header'](
-                    stamp=t['builtin_interfaces/msg/Time'](sec=k, nanosec=0), frame_id='w'),
-                pose=t['geometry_msgs/msg/Pose'](
-                    position=t['geometry_msgs/msg/Point'](x=3.0, y=4.0 + k, z=1.0),
-                    orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
-                                                                  w=1.0)))
-            w.write(c, k * 10**9, ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
+    path = write_pose_bag(tmp_path / 'p', [(3.0, 4.0 + k, 1.0) for k in range(10)])
     out = tmp_path / 'out'
     assert main(['mocap-range', str(path), '--robot-topic', '/pose', '--target-xy', '0', '0',
                  '--out', str(out), '--json']) == 0
@@ -275,3 +369,7 @@ def test_mocap_range_fixed_target(capsys, tmp_path):
         msgs = [m for _, _, m in bag.messages(['/range'])]
     assert [m.range for m in msgs[:2]] == [5.0, pytest.approx(np.hypot(3, 5), rel=1e-7)]
     assert msgs[3].header.stamp.sec == 3 and msgs[0].header.frame_id == 'base_link'
+    independent = read_with_mcap(out, {'/range': 10}, {'/range': 'sensor_msgs/msg/Range'})
+    assert [m.range for _, m in independent['/range']] == [m.range for m in msgs]
+    assert [(m.header.stamp.sec, m.header.frame_id) for _, m in independent['/range']] \
+        == [(k, 'base_link') for k in range(10)]

@@ -9,12 +9,28 @@ from pathlib import Path
 import numpy as np
 
 from circumnav_ros import config
-from circumnav_ros.cli import UsageError
+from circumnav_ros.bags.outputs import Output, Outputs
+from circumnav_ros.cli import add_force, sample_count, UsageError
 from circumnav_ros.core import preflight
 from circumnav_ros.core.closed_loop import Scenario
 
 NAME = 'preflight'
 HELP = 'simulate a grid of starts (range x heading) per design mode and report safety'
+
+MAX_RUNS = 1_000_000
+"""Starts per mode (--ranges x --headings): their outcomes stay within ~100 MB a mode."""
+MAX_STEPS = 1_000_000
+"""Samples per run (--duration x --rate): the length of the batch simulation's loop."""
+MAX_RUN_STEPS = 10**10
+"""Runs x samples x modes: about an hour of batch simulation on two cores."""
+
+
+def usable_cores() -> int:
+    """Return the CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,9 +48,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter of the file (repeatable; the '
                         '`config` mode runs it as given, the other modes replace the design)')
-    p.add_argument('--workers', type=int, default=os.cpu_count() or 1,
-                   help='processes for the batch simulation (default: one per CPU)')
+    p.add_argument('--workers', type=int, default=usable_cores(),
+                   help='processes for the batch simulation (default and most: one per '
+                        'usable CPU)')
     p.add_argument('--plot', type=Path, help='write the (range x heading) outcome maps here')
+    add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
 
@@ -49,23 +67,40 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
+    from circumnav_ros.plotting import image_format
+
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
     cmap = ListedColormap(['#d62728', '#ffbf00', '#2ca02c'])
     for ax, res in zip(axes[0], results):
         o = res.outcomes
         code = np.where(~o.barrier_held, 0, np.where(o.converged, 2, 1))
         starts = preflight.start_grid(res.params, n_ranges, n_headings)
+        low, high = starts.x[0], starts.x[-1]
+        half = (high - low) / (2 * (n_ranges - 1)) if n_ranges > 1 else 0.005  # a cell, m
         ax.imshow(code.reshape(n_ranges, n_headings), cmap=cmap, vmin=0, vmax=2,
                   aspect='auto', origin='lower', interpolation='nearest',
-                  extent=(0.0, 360.0, starts.x[0], starts.x[-1]))
+                  extent=(0.0, 360.0, low - half, high + half))
         ax.set_title(f'{res.mode}: {np.mean(o.barrier_held):.0%} safe, '
                      f'{np.mean(o.converged):.0%} conv.', fontsize=9)
         ax.set_xlabel('start heading (deg, 0 = away from target)')
         ax.set_ylabel('start range (m)')
     fig.suptitle('red: barrier crossed, amber: safe, not converged, green: converged')
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format=image_format(path))
     plt.close(fig)
+
+
+def check_size(runs: int, steps: float, modes: int) -> None:
+    """Raise UsageError for a grid beyond ``MAX_RUNS``, ``MAX_STEPS`` or ``MAX_RUN_STEPS``."""
+    if runs > MAX_RUNS:
+        raise UsageError(f'--ranges x --headings: {runs:,} starts; the limit is {MAX_RUNS:,}')
+    if steps > MAX_STEPS:
+        raise UsageError(f'--duration x --rate: {steps:.3g} samples per run; the limit is '
+                         f'{MAX_STEPS:,}')
+    if runs * steps * modes > MAX_RUN_STEPS:
+        raise UsageError(f'{runs:,} starts x {steps:.3g} samples x {modes} modes = '
+                         f'{runs * steps * modes:.3g} run-samples; the limit is '
+                         f'{MAX_RUN_STEPS:.3g} (about an hour)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -83,11 +118,21 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration or (60.0 if base.k1 >= 10.0 else 120.0)
     if not duration > 0.0:
         raise UsageError('--duration must be > 0')
+    if args.workers < 1:
+        raise UsageError(f'--workers must be >= 1 (got {args.workers})')
     sensing = Scenario(range_rate_hz=args.rate, noise_std=args.noise, dropout=args.dropout,
                        duration=duration, wheel_base=base.wheel_base,
                        max_wheel_speed=base.max_wheel_speed)
-    results = preflight.run(base, modes, args.ranges, args.headings, sensing,
-                            workers=max(1, args.workers))
+    check_size(args.ranges * args.headings, sample_count(duration, args.rate), len(modes))
+    outputs = Outputs([Output('--plot', args.plot)], [('--config', args.config)], args.force)
+    if args.plot:
+        from circumnav_ros.plotting import image_format
+        image_format(args.plot)
+    with outputs as staged:
+        results = preflight.run(base, modes, args.ranges, args.headings, sensing,
+                                workers=min(args.workers, usable_cores()))
+        if '--plot' in staged:
+            plot_maps(staged['--plot'], results, args.ranges, args.headings)
     rows = [preflight.summarize(r, args.ranges, args.headings) for r in results]
     default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
     starts = preflight.start_grid(base, args.ranges, 1)
@@ -96,8 +141,6 @@ def run(args: argparse.Namespace) -> int:
               'dropout': args.dropout, 'duration': duration, 'ranges': args.ranges,
               'headings': args.headings, 'default_mode': preflight.DEFAULT_MODE,
               'rows': rows, 'certified_envelope': env}
-    if args.plot:
-        plot_maps(args.plot, results, args.ranges, args.headings)
     if args.json:
         print(json.dumps(report))
     else:
