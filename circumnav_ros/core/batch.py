@@ -85,9 +85,17 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
     pieces = [Starts(*(a[lo:lo + chunk] for a in starts)) for lo in range(0, n, chunk)]
     if workers > 1 and len(pieces) > 1:
         ctx = multiprocessing.get_context('spawn')
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        try:
             parts = list(pool.map(_simulate_chunk, [params] * len(pieces), pieces,
                                   [sensing] * len(pieces)))
+        except BaseException:
+            # interrupted (SIGINT, SIGTERM) or failed: do not wait for the running chunks
+            pool.shutdown(wait=False, cancel_futures=True)
+            for child in multiprocessing.active_children():
+                child.terminate()
+            raise
+        pool.shutdown()
     else:
         parts = [_simulate_chunk(params, piece, sensing) for piece in pieces]
     steps = parts[0].steps if parts else 0
