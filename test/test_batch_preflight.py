@@ -246,3 +246,39 @@ def test_batch_with_an_offset_target_equals_the_centred_one():
     offset = simulate_batch(params, moved, replace(sensing, target_x=1.0, target_y=2.0))
     np.testing.assert_allclose(offset.inner_margin, centred.inner_margin, atol=1e-12)
     np.testing.assert_allclose(offset.final_range, centred.final_range, atol=1e-12)
+
+
+def test_sigterm_stops_a_parallel_preflight_and_its_workers(tmp_path):
+    """Before, the parent waited for every running chunk to finish (a whole mode each)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'circumnav_ros.cli', 'preflight', '--config',
+         str(CONFIG / 'khepera_iv.yaml'), '--ranges', '40', '--headings', '100',
+         '--duration', '120', '--workers', '2', '--modes', 'config'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        def workers() -> list[int]:
+            out = subprocess.run(['pgrep', '-P', str(proc.pid)], capture_output=True,
+                                 text=True).stdout
+            return [int(pid) for pid in out.split()]
+        deadline = time.monotonic() + 120.0
+        while len(workers()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)  # polling for the workers to exist (an event, with a deadline)
+        children = workers()
+        assert len(children) >= 2
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143 and err.strip() == 'circumnav preflight: interrupted'
+    for pid in children:  # no worker left running
+        deadline = time.monotonic() + 30.0
+        while os.path.exists(f'/proc/{pid}') and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not os.path.exists(f'/proc/{pid}') or \
+            open(f'/proc/{pid}/stat').read().split()[2] == 'Z'
