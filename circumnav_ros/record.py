@@ -8,6 +8,7 @@ message definitions of ``rosbags.typesys.Stores.ROS2_JAZZY``, so the bag opens i
 from __future__ import annotations
 
 from pathlib import Path
+import shutil
 from typing import Any, Mapping
 
 from rclpy.node import Node
@@ -28,12 +29,14 @@ class Recorder(Node):
     """
     Record ``topics`` (name -> message class) to a new MCAP bag at ``path``.
 
-    Use as a context manager or call ``close``; ``counts`` holds messages per topic.
+    Use as a context manager, or call ``close`` (a finished bag) or ``abort`` (a failed run:
+    nothing is left at ``path``); ``counts`` holds messages per topic.
     """
 
     def __init__(self, path: str | Path, topics: Mapping[str, Any], **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
         typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.path = Path(path)
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.counts: dict[str, int] = {}
@@ -59,10 +62,22 @@ class Recorder(Node):
             self.writer.close()
             self.writer = None
 
+    def abort(self) -> None:
+        """Give the bag up (a failed run): rosbags' abort, then remove what was written."""
+        writer, self.writer = self.writer, None
+        if writer is not None:
+            try:
+                writer.abort()
+            finally:
+                shutil.rmtree(self.path, ignore_errors=True)
+
     def __enter__(self) -> 'Recorder':
         """Return the recorder."""
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        """Close the bag."""
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        """Close the bag, or abort it when the block failed."""
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -373,3 +374,25 @@ def test_mocap_range_fixed_target(capsys, tmp_path):
     assert [m.range for _, m in independent['/range']] == [m.range for m in msgs]
     assert [(m.header.stamp.sec, m.header.frame_id) for _, m in independent['/range']] \
         == [(k, 'base_link') for k in range(10)]
+
+
+def test_the_recorder_leaves_nothing_when_a_run_is_given_up(tmp_path):
+    """The demo's recorder: ``abort`` (or an exception in its with block) removes the bag."""
+    import rclpy
+    from rclpy.context import Context
+    from sensor_msgs.msg import Range
+
+    from circumnav_ros.record import Recorder
+    context = Context()
+    rclpy.init(context=context, domain_id=os.getpid() % 100 + 100)
+    try:
+        with pytest.raises(RuntimeError):
+            with Recorder(tmp_path / 'failed', {'range': Range}, context=context) as rec:
+                rec.writer.write(rec.writer.connections[0], 1, b'\0\1\0\0' + bytes(40))
+                raise RuntimeError('the run failed')
+        assert not (tmp_path / 'failed').exists()
+        with Recorder(tmp_path / 'done', {'range': Range}, context=context):
+            pass
+        assert (tmp_path / 'done' / 'metadata.yaml').exists()
+    finally:
+        context.try_shutdown()
