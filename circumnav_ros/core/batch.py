@@ -232,8 +232,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                         b, z_new = np.where(fresh, b, b_r), np.where(fresh, z_new, z_r)
                     arg = lam * b
             period = dtk if fresh is None else np.where(fresh, timeout, dtk)
-            lin, ang, factor, _ = lw.command(meas, arg, period, np)
-            clock = lw.z_rate(factor, ang, np)
+            lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
             prev_all_live = all_live
             if all_live:
                 z, last_y, last_clock = z_new, y_out, clock

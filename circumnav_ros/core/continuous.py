@@ -59,7 +59,7 @@ def model(params: ControllerParams, scenario: Scenario) -> Model:
                     r_f = r  # the raw range: lambda follows r itself
                 lam = lw.boost(r_f)
             arg = lam * b
-        lin, ang, factor, _ = lw_rate.command(r, arg, 1.0)
+        lin, ang, factor, _, _ = lw_rate.command(r, arg, 1.0)
         lin, ang = plant.executed(lin, ang, scenario.limit_wheels, scenario.wheel_base,
                                   scenario.max_wheel_speed)
         rho = lw.z_rate(factor, ang)

@@ -167,11 +167,10 @@ class RangeController:
                 self._lam = lam
             s = lam * b
         period = p.range_timeout if fresh else dt
-        lin, ang, factor, nominal = lw.command(r, s, period)
+        lin, ang, factor, nominal, self._last_clock = lw.command(r, s, period)
         left, right = wheel_speeds(lin, ang, p.wheel_base)
         self.z = z
         self.last_stamp = stamp
         self._last_y = y
-        self._last_clock = lw.z_rate(factor, ang)
         return Command(stamp, r, lin, ang, left, right, factor, nominal, z, b,
                        r - p.desired_radius, False, lam)

@@ -25,7 +25,7 @@ from circumnav_ros.core.xp import SCALAR
 E_R_CLAMP = 1.0 - 1e-6
 # step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
 GAP_FLOOR = 1e-4
-_TINY = 1e-300  # |omega| below this is 0 for the turn cap (no division by zero)
+_TINY = 1e-300  # added to |omega| in the turn cap: no division by zero
 
 
 def output(r: Any) -> Any:
@@ -90,7 +90,8 @@ class Law:
 
     __slots__ = ('p', 'omega', 'v', 'v_over_d', 'vk1', 'vk2', 'd', 'clamp_low', 'clamp_high',
                  'delta_a_sq', 'delta_step', 'boost_scale', 'boost_limit', 'half', 'vmax',
-                 'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa')
+                 'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa', 'scale', 'linear',
+                 'clock')
 
     def __init__(self, p: ControllerParams) -> None:
         self.p = p
@@ -111,6 +112,9 @@ class Law:
         limit = max(self.vmax - abs(v), 0.0) / self.half if p.saturation == 'clip' \
             else TURN_RATE_CEILING
         self.clip_limit = min(limit, TURN_RATE_CEILING)
+        self.scale = p.saturation == 'scale'
+        self.linear = p.design_function == 'linear'  # Omega(s) = s: no call
+        self.clock = p.z_clock
 
     def clamped(self, e_r: Any, xp: Any = SCALAR) -> tuple[Any, Any]:
         """
@@ -123,20 +127,17 @@ class Law:
         e = xp.minimum(xp.maximum(e_r, self.clamp_low), self.clamp_high)
         return e, self.delta_a_sq + self.delta_step * (e_r > 0.0)
 
-    def barrier_curvature(self, r: Any, xp: Any = SCALAR) -> Any:
-        """Return ((r - d) / r) eta(r), the barrier term of eq. (control_2a) per k2 v (1/m)."""
-        e, delta_sq = self.clamped(r - self.d, xp)
-        return (e / r) / (delta_sq - e * e)
-
     def turn_rate(self, r: Any, s: Any, xp: Any = SCALAR) -> Any:
         """
         Turn rate of eq. (control_1) / (control_2a), rad/s.
 
         omega = v/d + v k1 Omega(s) + v k2 ((r - d)/r) eta(r), with s = r rdot for
-        eq. (control_1) and s = lambda beta (the boosted beta) for eq. (control_2a).
+        eq. (control_1) and s = lambda beta (the boosted beta) for eq. (control_2a); the
+        barrier term with e_r clamped (``clamped``).
         """
-        return (self.v_over_d + self.vk1 * self.omega(s, xp)
-                + self.vk2 * self.barrier_curvature(r, xp))
+        e, delta_sq = self.clamped(r - self.d, xp)
+        return (self.v_over_d + self.vk1 * (s if self.linear else self.omega(s, xp))
+                + self.vk2 * ((e / r) / (delta_sq - e * e)))
 
     def boost(self, r_f: Any, xp: Any = SCALAR) -> Any:
         """
@@ -178,18 +179,17 @@ class Law:
         speed v; ``none`` passes the law as written. No omega exceeds TURN_RATE_CEILING.
         """
         v = self.v
-        if self.p.saturation != 'scale':
+        if not self.scale:
             limit = self.clip_limit
             return v, xp.minimum(xp.maximum(omega, -limit), limit), 1.0
         size = abs(omega)
-        factor = xp.minimum(self.vmax / (abs(v) + self.half * size),
-                            self.cap / xp.maximum(size, _TINY))
+        factor = xp.minimum(self.vmax / (abs(v) + self.half * size), self.cap / (size + _TINY))
         if self.guard > 0.0:
             gap = xp.maximum(xp.minimum(r - self.lo, self.hi - r), GAP_FLOOR)
             factor = xp.minimum(factor, gap * self.guard / period)
         factor = xp.minimum(factor, 1.0)
         lin, ang = v * factor, omega * factor
-        infinite = xp.isinf(omega)
+        infinite = size == math.inf
         if xp.any(infinite):
             lin = xp.where(infinite, 0.0, lin)
             ang = xp.where(infinite, xp.copysign(self.spin, omega), ang)
@@ -197,19 +197,20 @@ class Law:
         return lin, ang, factor
 
     def command(self, r: Any, s: Any, period: Any, xp: Any = SCALAR
-                ) -> tuple[Any, Any, Any, Any]:
+                ) -> tuple[Any, Any, Any, Any, Any]:
         """
-        Return (v, omega, factor, omega_nominal) for range ``r`` and Omega's argument ``s``.
+        Return (v, omega, factor, omega_nominal, rho) for range ``r`` and Omega's argument ``s``.
 
-        ``turn_rate`` then ``saturate``; ``period`` is the sample period the step guard
-        assumes (s). A NaN nominal turn rate counts as +inf (never sent).
+        ``turn_rate`` then ``saturate``, and the z clock ``z_rate`` this command sets;
+        ``period`` is the sample period the step guard assumes (s). A NaN nominal turn
+        rate counts as +inf (never sent).
         """
         nominal = self.turn_rate(r, s, xp)
         undefined = nominal != nominal
         if xp.any(undefined):
             nominal = xp.where(undefined, math.inf, nominal)
         lin, ang, factor = self.saturate(nominal, r, period, xp)
-        return lin, ang, factor, nominal
+        return lin, ang, factor, nominal, self.z_rate(factor, ang, xp)
 
     def z_rate(self, factor: Any, omega: Any, xp: Any = SCALAR) -> Any:
         """
@@ -219,7 +220,7 @@ class Law:
         time-rescaled law); ``adaptive``: max(factor, |omega| / kappa), so z keeps up with
         fast turns (docs/design.md, section 1).
         """
-        clock = self.p.z_clock
+        clock = self.clock
         if clock == 'time':
             return 1.0
         if clock == 'arc_length':
