@@ -25,9 +25,9 @@ setup(
     entry_points={
         'console_scripts': [
             'circumnav = circumnav_ros.cli:main',
-            'controller = circumnav_ros.controller:main',
-            'sim_robot = circumnav_ros.sim_robot:main',
-            'mocap_range = circumnav_ros.mocap_range:main',
+            'controller = circumnav_ros.nodes.controller:main',
+            'sim_robot = circumnav_ros.nodes.sim_robot:main',
+            'mocap_range = circumnav_ros.nodes.mocap_range:main',
         ],
     },
 )

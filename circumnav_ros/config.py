@@ -21,10 +21,10 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-from circumnav_ros.core.closed_loop import Scenario
+from circumnav_ros.sim.closed_loop import Scenario
 from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, specs, suggestion,
                                        value_error)
-from circumnav_ros.node_options import ControllerOptions, MocapRangeOptions, SimRobotOptions
+from circumnav_ros.ros.options import ControllerOptions, MocapRangeOptions, SimRobotOptions
 
 # Parameters every node has under ROS; accepted in any section and ignored offline.
 ROS_COMMON = ('use_sim_time', 'start_type_description_service')

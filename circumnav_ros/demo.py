@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from circumnav_ros import config
-from circumnav_ros.core.closed_loop import summarize, Trajectory
+from circumnav_ros.sim.closed_loop import summarize, Trajectory
 
 TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', '/diagnostics')
 
@@ -39,7 +39,7 @@ def ros_environment() -> dict[str, str]:
 
 def node_command(module: str, params_file: Path, **params: Any) -> list[str]:
     """Return the command line running ``circumnav_ros.<module>`` with a params file."""
-    cmd = [sys.executable, '-m', f'circumnav_ros.{module}', '--ros-args',
+    cmd = [sys.executable, '-m', f'circumnav_ros.nodes.{module}', '--ros-args',
            '--params-file', str(params_file)]
     for name, value in params.items():
         text = str(value).lower() if isinstance(value, bool) else repr(value)
@@ -62,7 +62,7 @@ def stop(procs: Sequence[subprocess.Popen]) -> None:
 
 def drain(recorder: Any, quiet: float = 0.25, limit: float = 3.0) -> None:
     """Spin until ``quiet`` s pass without a new message and every range has its command."""
-    from circumnav_ros.spin import spin_nodes
+    from circumnav_ros.ros.executor import spin_nodes
 
     end = time.monotonic() + limit
     seen, since = -1, time.monotonic()
@@ -120,8 +120,8 @@ def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, 
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-    from circumnav_ros.record import Recorder
-    from circumnav_ros.spin import spin_nodes
+    from circumnav_ros.ros.recorder import Recorder
+    from circumnav_ros.ros.executor import spin_nodes
 
     env = ros_environment()
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
@@ -222,7 +222,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     high = float(last.get('certified_range_high', 'nan'))
     summary.update({'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
                     'wall_s': round(wall, 2), 'messages': counts, 'bag': str(bag)})
-    from circumnav_ros.plotting import four_panels
+    from circumnav_ros.figures import four_panels
     png = four_panels(args.out / (args.config.stem + '.png'), traj.t, traj.range, traj.angular,
                       params, xy=(traj.x, traj.y), target=(scenario.target_x, scenario.target_y),
                       e_r_bounds=(low - params.desired_radius, high - params.desired_radius)

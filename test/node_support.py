@@ -31,7 +31,7 @@ class Ros:
         params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
         if getattr(node_class, 'NAME', '') == 'controller':
             # the background preflight check runs synchronously in tests (deterministic)
-            from circumnav_ros.preflight_monitor import InlineRunner
+            from circumnav_ros.ros.preflight_monitor import InlineRunner
             kwargs.setdefault('preflight_runner', InlineRunner())
         node = node_class(context=self.context, parameter_overrides=params, **kwargs)
         self.nodes.append(node)

@@ -13,9 +13,9 @@ from circumnav_ros.bags.reader import Bag
 from circumnav_ros.bags.replay import STATE_LABELS
 from circumnav_ros.bags.writer import fast_available
 from circumnav_ros.cli import main
-from circumnav_ros.core.closed_loop import Scenario, simulate
-from circumnav_ros.core.controller import Command
-from circumnav_ros.replay import control, RangeSample, replay_commands
+from circumnav_ros.sim.closed_loop import Scenario, simulate
+from circumnav_ros.core.range_controller import Command
+from circumnav_ros.core.samples import control, RangeSample, replay_commands
 from bag_support import (
     ramp, range_msg, range_raw, read_replay_with_mcap, read_with_mcap, tree, write_bag,
     write_pose_bag, write_raw_bag)
@@ -382,7 +382,7 @@ def test_the_recorder_leaves_nothing_when_a_run_is_given_up(tmp_path):
     from rclpy.context import Context
     from sensor_msgs.msg import Range
 
-    from circumnav_ros.record import Recorder
+    from circumnav_ros.ros.recorder import Recorder
     context = Context()
     rclpy.init(context=context, domain_id=os.getpid() % 100 + 100)
     try:

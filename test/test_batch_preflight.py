@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from circumnav_ros.cli import main
-from circumnav_ros.core import preflight
-from circumnav_ros.core.batch import grid_starts, simulate_batch
-from circumnav_ros.core.closed_loop import Scenario, simulate, summarize
+from circumnav_ros.sim import preflight
+from circumnav_ros.sim.batch import grid_starts, simulate_batch
+from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize
 from circumnav_ros.core.params import ControllerParams
 from conftest import CONFIG
 

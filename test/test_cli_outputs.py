@@ -264,12 +264,12 @@ def _kill_self(signum):
 
 
 INTERRUPT_CASES = [
-    ('replay', 'circumnav_ros.replay.Tally.add',
+    ('replay', 'circumnav_ros.core.samples.Tally.add',
      ['{ramp}', '--config', PAPER, '--out', '{work}/o', '--csv', '{work}/c.csv',
       '--plot', '{work}/p.png']),
     ('mocap-range', 'circumnav_ros.bags.mocap.range_from_poses',
      ['{poses}', '--robot-topic', '/pose', '--target-xy', '0', '0', '--out', '{work}/o']),
-    ('plot', 'circumnav_ros.plotting.four_panels', ['{replayed}', '--out', '{work}/p.png']),
+    ('plot', 'circumnav_ros.figures.four_panels', ['{replayed}', '--out', '{work}/p.png']),
     ('sim', 'circumnav_ros.cli.sim.write_csv',
      ['--config', PAPER, '--duration', '1', '--csv', '{work}/c.csv', '--plot',
       '{work}/p.png']),
@@ -301,7 +301,7 @@ def test_an_interrupt_leaves_nothing_and_says_one_line(capsys, monkeypatch, tmp_
 CHILD = '''
 import os, signal, sys
 from pathlib import Path
-from circumnav_ros import replay
+from circumnav_ros.core import samples as replay
 from circumnav_ros.cli import main
 marker, after = Path(sys.argv[1]), int(sys.argv[2])
 add = replay.Tally.add

@@ -80,7 +80,7 @@ def test_the_memory_limit_lets_a_long_run_through(capsys, monkeypatch):
 def test_a_csv_of_many_blocks_equals_one_written_at_once(tmp_path, paper_params):
     import csv
     from circumnav_ros.cli.sim import CSV_BLOCK, write_csv
-    from circumnav_ros.core.closed_loop import Scenario, simulate
+    from circumnav_ros.sim.closed_loop import Scenario, simulate
     traj = simulate(paper_params, Scenario(duration=CSV_BLOCK * 2.5 / 1000.0,
                                            range_rate_hz=1000.0))
     write_csv(tmp_path / 'c.csv', traj)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from circumnav_ros.core.certificate import certificate, initial_v, upsilon, worst_case
-from circumnav_ros.core.closed_loop import converged_time, Scenario, simulate, summarize
+from circumnav_ros.sim.closed_loop import converged_time, Scenario, simulate, summarize
 from circumnav_ros.core.lyapunov import transformed_errors, v2
 from circumnav_ros.core.params import ControllerParams
 

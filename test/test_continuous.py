@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from circumnav_ros.core.closed_loop import Scenario, simulate
-from circumnav_ros.core.continuous import integrate, model
+from circumnav_ros.sim.closed_loop import Scenario, simulate
+from circumnav_ros.sim.continuous import integrate, model
 from circumnav_ros.core.params import ControllerParams
 
 PAPER_GAINS = dict(k1=14.0, k2=0.5, kappa=7.0)

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from circumnav_ros.core.controller import (classify_range, Command, RangeController,
-                                           Rejection)
+from circumnav_ros.core.range_controller import (classify_range, Command, RangeController,
+                                                 Rejection)
 from circumnav_ros.core.params import ControllerParams
 
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from circumnav_ros.core import law
-from circumnav_ros.core.batch import grid_starts, simulate_batch
-from circumnav_ros.core.closed_loop import Scenario, simulate
-from circumnav_ros.core.controller import RangeController
+from circumnav_ros.sim.batch import grid_starts, simulate_batch
+from circumnav_ros.sim.closed_loop import Scenario, simulate
+from circumnav_ros.core.range_controller import RangeController
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.lyapunov import storage, transformed_errors, v2
 from circumnav_ros.core.params import ControllerParams, DESIGN_FUNCTIONS

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from circumnav_ros.core import plant
+from circumnav_ros.sim import plant
 from circumnav_ros.core.kinematics import body_speeds, TURN_RATE_CEILING, wheel_limit, wheel_speeds
 from circumnav_ros.core.law import Law
 from circumnav_ros.core.params import ControllerParams

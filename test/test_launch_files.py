@@ -27,4 +27,4 @@ def test_launch_file_names_installed_executables_and_existing_sections(name, par
     assert {'controller'} <= set(sections)
     entry_points = (ROOT / 'setup.py').read_text()
     for exe in used:
-        assert f"'{exe} = circumnav_ros.{exe}:main'" in entry_points
+        assert f"'{exe} = circumnav_ros.nodes.{exe}:main'" in entry_points

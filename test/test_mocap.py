@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from circumnav_ros.core.mocap import PoseSample, range_from_poses
+from circumnav_ros.core.pose_range import PoseSample, range_from_poses
 
 
 @pytest.mark.parametrize('robot, target, age, expected', [

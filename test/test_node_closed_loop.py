@@ -9,9 +9,9 @@ from node_support import ros_context, sections  # noqa: F401 (fixture ros)
 import pytest
 
 from circumnav_ros import config
-from circumnav_ros.controller import Controller
-from circumnav_ros.core.closed_loop import simulate, summarize, Trajectory
-from circumnav_ros.sim_robot import SimRobot
+from circumnav_ros.nodes.controller import Controller
+from circumnav_ros.sim.closed_loop import simulate, summarize, Trajectory
+from circumnav_ros.nodes.sim_robot import SimRobot
 from conftest import CONFIG
 
 

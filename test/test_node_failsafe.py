@@ -21,7 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64, Float64MultiArray
 
-from circumnav_ros.controller import Controller
+from circumnav_ros.nodes.controller import Controller
 from conftest import ROOT
 from test_node_safety import connect
 
@@ -81,7 +81,7 @@ def _drive_until_moving(ros, w: Watcher, proc: subprocess.Popen) -> None:
 
 PLAIN = '''
     import sys
-    from circumnav_ros.controller import main
+    from circumnav_ros.nodes.controller import main
     sys.exit(main(['controller', '--ros-args', '-p', 'range_timeout:=30.0']))
 '''
 
@@ -118,8 +118,8 @@ def test_an_exception_in_a_callback_ends_in_a_zero_twist_and_exit_1(ros, tmp_pat
     w = Watcher(ros)
     proc = _process('''
         import sys
-        from circumnav_ros.controller import Controller
-        from circumnav_ros.spin import run
+        from circumnav_ros.nodes.controller import Controller
+        from circumnav_ros.ros.executor import run
 
         class Faulty(Controller):
             def on_range(self, msg):

@@ -10,7 +10,7 @@ import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 
-from circumnav_ros.mocap_range import MocapRange
+from circumnav_ros.nodes.mocap_range import MocapRange
 
 
 def pose(sec: float, x: float, y: float, z: float = 0.0) -> PoseStamped:

@@ -8,7 +8,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64MultiArray
 
-from circumnav_ros.controller import Controller
+from circumnav_ros.nodes.controller import Controller
 
 
 def test_stamped_twist_wheel_speeds_and_joint_velocities(ros):

@@ -8,11 +8,11 @@ import pytest
 from rclpy.parameter import Parameter
 
 from circumnav_ros import config
-from circumnav_ros.controller import Controller
+from circumnav_ros.nodes.controller import Controller
 from circumnav_ros.core.params import ControllerParams, describe, names, specs
-from circumnav_ros.mocap_range import MocapRange
-from circumnav_ros.node_options import ControllerOptions, SimRobotOptions
-from circumnav_ros.sim_robot import SimRobot
+from circumnav_ros.nodes.mocap_range import MocapRange
+from circumnav_ros.ros.options import ControllerOptions, SimRobotOptions
+from circumnav_ros.nodes.sim_robot import SimRobot
 from conftest import CONFIG
 
 # (changes, message): each rule of core.params that a well-typed, in-range value can break

@@ -9,8 +9,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from node_support import ros_context  # noqa: F401 (fixture ros)
 
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.preflight_monitor import (InlineRunner, PreflightMonitor, ProcessRunner,
-                                             SAMPLES)
+from circumnav_ros.ros.preflight_monitor import (InlineRunner, PreflightMonitor,
+                                                 ProcessRunner, SAMPLES)
 from test_node_safety import connect
 
 PAPER_LAW = dict(k1=14.0, k2=0.5, kappa=7.0, saturation='clip', z_clock='time',

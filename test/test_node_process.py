@@ -39,7 +39,7 @@ def test_invalid_params_file_exits_non_zero_with_the_reason(tmp_path):
     bad.write_text('controller:\n  ros__parameters:\n    safe_radius: 0.9\n')
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(os.getpid() % 100 + 100))
-    done = subprocess.run([sys.executable, '-m', 'circumnav_ros.controller', '--ros-args',
+    done = subprocess.run([sys.executable, '-m', 'circumnav_ros.nodes.controller', '--ros-args',
                            '--params-file', str(bad)], env=env, capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 1

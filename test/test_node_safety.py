@@ -11,7 +11,7 @@ import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 
-from circumnav_ros.controller import Controller
+from circumnav_ros.nodes.controller import Controller
 
 
 class Peer:

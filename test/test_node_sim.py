@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 
-from circumnav_ros.controller import Controller
+from circumnav_ros.nodes.controller import Controller
 from circumnav_ros.core.kinematics import wheel_limit
-from circumnav_ros.sim_robot import SimRobot
+from circumnav_ros.nodes.sim_robot import SimRobot
 from conftest import CONFIG
 
 

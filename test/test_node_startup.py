@@ -8,9 +8,9 @@ import sys
 import pytest
 
 from circumnav_ros import config
-from circumnav_ros.controller import main as controller_main
-from circumnav_ros.mocap_range import main as mocap_main
-from circumnav_ros.sim_robot import main as sim_main
+from circumnav_ros.nodes.controller import main as controller_main
+from circumnav_ros.nodes.mocap_range import main as mocap_main
+from circumnav_ros.nodes.sim_robot import main as sim_main
 from conftest import CONFIG
 
 GOOD = str(CONFIG / 'khepera_iv.yaml')
@@ -83,7 +83,7 @@ def test_sections_for_other_nodes_and_wildcards_apply_as_rcl_does(tmp_path):
 
 def test_the_executable_refuses_a_missing_params_file_without_a_traceback():
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    done = subprocess.run([sys.executable, '-m', 'circumnav_ros.controller', '--ros-args',
+    done = subprocess.run([sys.executable, '-m', 'circumnav_ros.nodes.controller', '--ros-args',
                            '--params-file', '/no/such/params.yaml'], env=env,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 1

@@ -10,8 +10,8 @@ from node_support import ros_context, sections  # noqa: F401 (fixture ros)
 from circumnav_ros import config
 from circumnav_ros.bags.reader import Bag
 from circumnav_ros.cli import main
-from circumnav_ros.controller import Controller
-from circumnav_ros.core.closed_loop import Scenario, simulate
+from circumnav_ros.nodes.controller import Controller
+from circumnav_ros.sim.closed_loop import Scenario, simulate
 from bag_support import write_bag
 from conftest import CONFIG
 

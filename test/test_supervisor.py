@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from circumnav_ros.core.controller import Command, Rejection
+from circumnav_ros.core.range_controller import Command, Rejection
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.status import ERROR, summary, WARN
 from circumnav_ros.core.supervisor import SIM_TIME_BACKSTOP, Supervisor

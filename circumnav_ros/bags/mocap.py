@@ -19,7 +19,7 @@ from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.reader import Bag, POSE_STAMPED, RANGE
 from circumnav_ros.bags.outputs import Kind, Output, Outputs
 from circumnav_ros.bags.writer import BagWriter
-from circumnav_ros.core.mocap import PoseSample, range_from_poses
+from circumnav_ros.core.pose_range import PoseSample, range_from_poses
 
 
 def pose_sample(msg: Any) -> PoseSample:

@@ -38,7 +38,7 @@ def plot_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
     ``out`` follows ``outputs.Outputs``: checked against the bag and ``inputs`` before the
     bag is read, replaced only with ``force``.
     """
-    from circumnav_ros.plotting import four_panels, image_format
+    from circumnav_ros.figures import four_panels, image_format
     bag_path, out = Path(bag_path), Path(out)
     outputs = Outputs([Output('--out', out)], [('input bag', bag_path), *inputs], force)
     image_format(out)

@@ -25,9 +25,9 @@ from circumnav_ros.bags.reader import (
     Bag, FLOAT64_ARRAY, RANGE, stamp_ns, TWIST, TWIST_STAMPED)
 from circumnav_ros.bags.outputs import Kind, Output, Outputs
 from circumnav_ros.bags.writer import BagWriter
-from circumnav_ros.core.controller import Command, Rejection, RangeController
+from circumnav_ros.core.range_controller import Command, Rejection, RangeController
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.replay import RangeSample, Tally
+from circumnav_ros.core.samples import RangeSample, Tally
 
 WHEEL_LABELS = ('left', 'right')
 STATE_LABELS = ('range', 'z', 'beta', 'e_r', 'factor', 'angular_nominal', 'stopped', 'boost')
@@ -127,7 +127,7 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
                        Output('--plot', plot_path)], [('input bag', bag_path), *inputs],
                       force)
     if plot_path:
-        from circumnav_ros.plotting import image_format
+        from circumnav_ros.figures import image_format
         image_format(plot_path)
     with outputs as staged, ExitStack() as stack:
         bag = stack.enter_context(Bag(bag_path))
@@ -196,7 +196,7 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
             summary['recorded_omega_rms_diff'] = float(np.sqrt(np.mean(diff ** 2))) \
                 if len(diff) else None
         if tmp_png is not None:
-            from circumnav_ros.plotting import four_panels
+            from circumnav_ros.figures import four_panels
             t = np.frombuffer(out_t, dtype=np.int64)
             four_panels(tmp_png, (t - (t[0] if len(t) else 0)) * 1e-9,
                         np.frombuffer(out_r), np.frombuffer(out_w), params,

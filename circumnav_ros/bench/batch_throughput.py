@@ -7,9 +7,9 @@ import time
 import numpy as np
 
 from circumnav_ros.bench import Row
-from circumnav_ros.core.batch import grid_starts, simulate_batch
-from circumnav_ros.core.continuous import model
-from circumnav_ros.core.scenario import Scenario
+from circumnav_ros.sim.batch import grid_starts, simulate_batch
+from circumnav_ros.sim.continuous import model
+from circumnav_ros.sim.scenario import Scenario
 from circumnav_ros.core.params import ControllerParams
 
 

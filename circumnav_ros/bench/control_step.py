@@ -5,7 +5,7 @@ import math
 import time
 
 from circumnav_ros.bench import Row
-from circumnav_ros.core.controller import RangeController
+from circumnav_ros.core.range_controller import RangeController
 from circumnav_ros.core.params import ControllerParams
 
 

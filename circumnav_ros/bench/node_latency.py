@@ -148,7 +148,7 @@ def rows(quick: bool) -> list[Row]:
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     seconds = 2.0 if quick else 10.0
     echo_cmd = [sys.executable, '-m', 'circumnav_ros.bench.node_latency', 'echo']
-    ctrl_cmd = [sys.executable, '-m', 'circumnav_ros.controller', '--ros-args',
+    ctrl_cmd = [sys.executable, '-m', 'circumnav_ros.nodes.controller', '--ros-args',
                 '-p', 'cmd_vel_stamped:=true', '-p', 'range_timeout:=5.0']
     echo = _measure(echo_cmd, 'echo', Range, seconds, env, domain)
     ctrl = _measure(ctrl_cmd, 'cmd_vel', TwistStamped, seconds, env, domain)

@@ -11,8 +11,8 @@ import numpy as np
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
 from circumnav_ros.cli import add_force, sample_count, UsageError
-from circumnav_ros.core import preflight
-from circumnav_ros.core.closed_loop import Scenario
+from circumnav_ros.sim import preflight
+from circumnav_ros.sim.closed_loop import Scenario
 
 NAME = 'preflight'
 HELP = 'simulate a grid of starts (range x heading) per design mode and report safety'
@@ -67,7 +67,7 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
-    from circumnav_ros.plotting import image_format
+    from circumnav_ros.figures import image_format
 
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
     cmap = ListedColormap(['#d62728', '#ffbf00', '#2ca02c'])
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     check_size(args.ranges * args.headings, sample_count(duration, args.rate), len(modes))
     outputs = Outputs([Output('--plot', args.plot)], [('--config', args.config)], args.force)
     if args.plot:
-        from circumnav_ros.plotting import image_format
+        from circumnav_ros.figures import image_format
         image_format(args.plot)
     with outputs as staged:
         results = preflight.run(base, modes, args.ranges, args.headings, sensing,

@@ -12,7 +12,7 @@ from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
 from circumnav_ros.cli import add_force, sample_count, UsageError
 from circumnav_ros.core.certificate import certificate, initial_v
-from circumnav_ros.core.closed_loop import Scenario, simulate, summarize, Trajectory
+from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize, Trajectory
 from circumnav_ros.core.lyapunov import transformed_errors
 from circumnav_ros.core.params import ControllerParams
 
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     outputs = Outputs([Output('--csv', args.csv), Output('--plot', args.plot)],
                       [('--config', args.config)], args.force)
     if args.plot:
-        from circumnav_ros.plotting import image_format
+        from circumnav_ros.figures import image_format
         image_format(args.plot)
     with outputs as staged:
         traj = simulate(params, scenario)
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         if '--csv' in staged:
             write_csv(staged['--csv'], traj)
         if '--plot' in staged:
-            from circumnav_ros.plotting import four_panels
+            from circumnav_ros.figures import four_panels
             four_panels(staged['--plot'], traj.t, traj.range, traj.angular, params,
                         xy=(traj.x, traj.y), target=(scenario.target_x, scenario.target_y),
                         e_r_bounds=(cert.e_r_low, cert.e_r_high),

@@ -1,0 +1,10 @@
+"""
+The pure core: the law, its parameters, the controller's state machine, the certificates.
+
+Standard library and numpy only (no clock, no I/O, no ROS). ``RangeController`` and
+``ControllerParams`` are the API that scripts use.
+"""
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.range_controller import RangeController
+
+__all__ = ['ControllerParams', 'RangeController']

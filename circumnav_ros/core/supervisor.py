@@ -15,7 +15,7 @@ import math
 from typing import Any, Protocol
 
 from circumnav_ros.core.certificate import Certificate, worst_case
-from circumnav_ros.core.controller import Command, RangeController, REASONS, Rejection
+from circumnav_ros.core.range_controller import Command, RangeController, REASONS, Rejection
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.status import ControllerState
 

@@ -16,11 +16,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 
-from circumnav_ros import ros_params
-from circumnav_ros.core.mocap import PoseSample, range_from_poses
-from circumnav_ros.diagnostics import status_array
-from circumnav_ros.node_options import MocapRangeOptions
-from circumnav_ros.spin import run
+from circumnav_ros.ros import parameters as ros_params
+from circumnav_ros.core.pose_range import PoseSample, range_from_poses
+from circumnav_ros.ros.diagnostics import status_array
+from circumnav_ros.ros.options import MocapRangeOptions
+from circumnav_ros.ros.executor import run
 
 REASONS = ('no_target', 'stale_target', 'bad_pose')
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any, Iterable, Iterator, NamedTuple
 
-from circumnav_ros.core.controller import Command, RangeController, Rejection
+from circumnav_ros.core.range_controller import Command, RangeController, Rejection
 from circumnav_ros.core.params import ControllerParams
 
 

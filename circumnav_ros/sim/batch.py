@@ -14,10 +14,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core import law, plant
-from circumnav_ros.core.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE, steps
+from circumnav_ros.core import law
+from circumnav_ros.sim import plant
+from circumnav_ros.sim.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE, steps
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.core.scenario import Scenario
+from circumnav_ros.sim.scenario import Scenario
 
 
 class Starts(NamedTuple):

@@ -11,10 +11,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core import law, plant
-from circumnav_ros.core.controller import Command, RangeController
+from circumnav_ros.core import law
+from circumnav_ros.sim import plant
+from circumnav_ros.core.range_controller import Command, RangeController
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.core.scenario import Scenario
+from circumnav_ros.sim.scenario import Scenario
 
 CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
 CONVERGED_HOLD = 5.0        # s: ... for the last this long counts as converged

@@ -21,11 +21,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Range
 from std_msgs.msg import Float64
 
-from circumnav_ros import ros_params
-from circumnav_ros.core import plant
-from circumnav_ros.core.scenario import Scenario
-from circumnav_ros.node_options import SimRobotOptions
-from circumnav_ros.spin import run
+from circumnav_ros.ros import parameters as ros_params
+from circumnav_ros.sim import plant
+from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.ros.options import SimRobotOptions
+from circumnav_ros.ros.executor import run
 
 try:  # not a wheel here; present on a real Jazzy install
     from geometry_msgs.msg import TransformStamped

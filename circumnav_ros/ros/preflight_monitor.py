@@ -69,7 +69,7 @@ class InlineRunner:
 
 
 def _check(params: ControllerParams, rate: float) -> tuple[list[str], str]:
-    from circumnav_ros.core.preflight import quick_check
+    from circumnav_ros.sim.preflight import quick_check
     try:
         return quick_check(params, rate), ''
     except Exception as exc:  # noqa: BLE001 - reported as a diagnostics warning
@@ -78,7 +78,7 @@ def _check(params: ControllerParams, rate: float) -> tuple[list[str], str]:
 
 class ProcessRunner:
     """
-    Run checks in a worker process (``python -m circumnav_ros.preflight_monitor``).
+    Run checks in a worker process (``python -m circumnav_ros.ros.preflight_monitor``).
 
     The worker is started at once, so its start-up (interpreter, numpy) is paid before
     ranges flow, and it lowers itself to ``SCHED_IDLE``: it only gets a CPU no one else
@@ -88,7 +88,7 @@ class ProcessRunner:
 
     def __init__(self) -> None:
         self._proc: subprocess.Popen | None = subprocess.Popen(
-            [sys.executable, '-m', 'circumnav_ros.preflight_monitor'],
+            [sys.executable, '-m', 'circumnav_ros.ros.preflight_monitor'],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         os.set_blocking(self._proc.stdout.fileno(), False)  # type: ignore[union-attr]
         self._buffer = b''

@@ -29,15 +29,15 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from circumnav_ros import ros_params
-from circumnav_ros.core.controller import Command
+from circumnav_ros.ros import parameters as ros_params
+from circumnav_ros.core.range_controller import Command
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.status import summary
 from circumnav_ros.core.supervisor import Supervisor
-from circumnav_ros.diagnostics import status_array
-from circumnav_ros.node_options import ControllerOptions
-from circumnav_ros.preflight_monitor import PreflightMonitor, ProcessRunner, Runner
-from circumnav_ros.spin import run
+from circumnav_ros.ros.diagnostics import status_array
+from circumnav_ros.ros.options import ControllerOptions
+from circumnav_ros.ros.preflight_monitor import PreflightMonitor, ProcessRunner, Runner
+from circumnav_ros.ros.executor import run
 
 # Best effort hears both reliable and best-effort publishers; deep enough for 1 kHz bursts.
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,

@@ -18,10 +18,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core.batch import grid_starts, Outcomes, simulate_batch
+from circumnav_ros.sim.batch import grid_starts, Outcomes, simulate_batch
 from circumnav_ros.core.certificate import worst_case
-from circumnav_ros.core.closed_loop import Scenario
-from circumnav_ros.core.controller import RangeController
+from circumnav_ros.sim.closed_loop import Scenario
+from circumnav_ros.core.range_controller import RangeController
 from circumnav_ros.core.params import ControllerParams
 
 DESIGN_FIELDS = ('saturation', 'z_clock', 'z_init', 'initial_z', 'barrier_margin',

@@ -19,9 +19,10 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core import law, plant
+from circumnav_ros.core import law
+from circumnav_ros.sim import plant
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.core.scenario import Scenario
+from circumnav_ros.sim.scenario import Scenario
 
 
 class Model(NamedTuple):

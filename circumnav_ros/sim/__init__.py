@@ -1,0 +1,1 @@
+"""Simulation: the scenario, the plant, the closed loops (scalar, batch, continuous), preflight."""
