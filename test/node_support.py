@@ -1,11 +1,14 @@
-"""Helpers for the node tests: a private rclpy Context, an executor, ``spin_until``."""
+"""Helpers for the node tests: a private rclpy Context (``Ros``), a range peer, ``connect``."""
 from __future__ import annotations
 
 import os
 import time
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Callable, Mapping
 
-import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from rclpy.node import Node
+from sensor_msgs.msg import Range
 
 DOMAIN_ID = os.getpid() % 100 + 100
 
@@ -60,20 +63,44 @@ class Ros:
         self.context.try_shutdown()
 
 
-@pytest.fixture(name='ros')
-def ros_context() -> Iterator[Ros]:
-    """Yield a private rclpy Context with an executor; shut down afterwards."""
-    env = Ros()
-    try:
-        yield env
-    finally:
-        env.close()
-
-
 def sections(path: Any) -> dict[str, dict[str, Any]]:
     """Return the ``ros__parameters`` of each node of a params file."""
     from circumnav_ros import config
     return config.read_sections(path)
 
 
-ros = ros_context  # the same fixture under its own name, for ``from node_support import ros``
+class Peer:
+    """A node that publishes Range and records cmd_vel and the controller's diagnostics."""
+
+    def __init__(self, ros) -> None:
+        self.node = ros.add(Node, node_name='peer')
+        self.pub = self.node.create_publisher(Range, 'range', 100)
+        self.twists: list[tuple[float, float]] = []
+        self.levels: list[tuple[bytes, str]] = []
+        self.values: dict[str, str] = {}  # the last diagnostics' key/values
+        self.node.create_subscription(Twist, 'cmd_vel', self.on_twist, 1000)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 100)
+
+    def on_twist(self, msg: Twist) -> None:
+        self.twists.append((msg.linear.x, msg.angular.z))
+
+    def on_diag(self, msg: DiagnosticArray) -> None:
+        self.levels.extend((s.level, s.message) for s in msg.status)
+        for status in msg.status:
+            self.values.update({kv.key: kv.value for kv in status.values})
+
+    def send(self, r: float, sec: int = 0, nanosec: int = 0, **fields) -> None:
+        msg = Range(range=r, **fields)
+        msg.header.stamp.sec = sec
+        msg.header.stamp.nanosec = nanosec
+        self.pub.publish(msg)
+
+
+def connect(ros: Ros, **overrides: Any):
+    """Start a controller with ``overrides`` and a ``Peer``; return both, connected."""
+    from circumnav_ros.nodes.controller import Controller
+    ctrl = ros.add(Controller, overrides)
+    peer = Peer(ros)
+    assert ros.spin_until(lambda: peer.pub.get_subscription_count() > 0
+                          and ctrl.cmd_pub.get_subscription_count() > 0)
+    return ctrl, peer

@@ -5,7 +5,7 @@ import json
 import math
 
 import numpy as np
-from node_support import ros_context, sections  # noqa: F401 (fixture ros)
+from node_support import sections
 
 from circumnav_ros import config
 from circumnav_ros.bags.reader import Bag

@@ -15,7 +15,7 @@ import textwrap
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
-from node_support import DOMAIN_ID, ros_context  # noqa: F401 (fixture ros)
+from node_support import DOMAIN_ID
 import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
@@ -23,7 +23,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from circumnav_ros.nodes.controller import Controller
 from conftest import ROOT
-from test_node_safety import connect
+from node_support import connect
 
 
 class Watcher:

@@ -3,50 +3,10 @@ from __future__ import annotations
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist
-from node_support import ros_context  # noqa: F401 (fixture ros)
+from diagnostic_msgs.msg import DiagnosticStatus
+from node_support import connect
 import numpy as np
 import pytest
-from rclpy.node import Node
-from sensor_msgs.msg import Range
-
-from circumnav_ros.nodes.controller import Controller
-
-
-class Peer:
-    """A node that publishes Range and records cmd_vel and the controller's diagnostics."""
-
-    def __init__(self, ros) -> None:
-        self.node = ros.add(Node, node_name='peer')
-        self.pub = self.node.create_publisher(Range, 'range', 100)
-        self.twists: list[tuple[float, float]] = []
-        self.levels: list[tuple[bytes, str]] = []
-        self.values: dict[str, str] = {}  # the last diagnostics' key/values
-        self.node.create_subscription(Twist, 'cmd_vel', self.on_twist, 1000)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 100)
-
-    def on_twist(self, msg: Twist) -> None:
-        self.twists.append((msg.linear.x, msg.angular.z))
-
-    def on_diag(self, msg: DiagnosticArray) -> None:
-        self.levels.extend((s.level, s.message) for s in msg.status)
-        for status in msg.status:
-            self.values.update({kv.key: kv.value for kv in status.values})
-
-    def send(self, r: float, sec: int = 0, nanosec: int = 0, **fields) -> None:
-        msg = Range(range=r, **fields)
-        msg.header.stamp.sec = sec
-        msg.header.stamp.nanosec = nanosec
-        self.pub.publish(msg)
-
-
-def connect(ros, **overrides):
-    ctrl = ros.add(Controller, overrides)
-    peer = Peer(ros)
-    assert ros.spin_until(lambda: peer.pub.get_subscription_count() > 0
-                          and ctrl.cmd_pub.get_subscription_count() > 0)
-    return ctrl, peer
 
 
 def test_watchdog_stops_and_z_restarts_on_resume(ros):

@@ -6,12 +6,11 @@ import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from node_support import ros_context  # noqa: F401 (fixture ros)
 
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.ros.preflight_monitor import (InlineRunner, PreflightMonitor,
                                                  ProcessRunner, SAMPLES)
-from test_node_safety import connect
+from node_support import connect
 
 PAPER_LAW = dict(k1=14.0, k2=0.5, kappa=7.0, saturation='clip', z_clock='time',
                  z_init='value', barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0,

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 
-from node_support import ros_context  # noqa: F401 (fixture ros)
 import pytest
 from rclpy.parameter import Parameter
 

@@ -5,7 +5,7 @@ from dataclasses import replace
 import math
 
 import numpy as np
-from node_support import ros_context, sections  # noqa: F401 (fixture ros)
+from node_support import sections
 import pytest
 
 from circumnav_ros import config

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from geometry_msgs.msg import TwistStamped
-from node_support import ros_context  # noqa: F401 (fixture ros)
 import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from geometry_msgs.msg import Twist
-from node_support import ros_context, sections  # noqa: F401 (fixture ros)
+from node_support import sections
 import numpy as np
 import pytest
 from rclpy.node import Node

@@ -5,7 +5,6 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from node_support import ros_context  # noqa: F401 (fixture ros)
 import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import Range
