@@ -1,15 +1,23 @@
 """
 ``make demo``: sim_robot and controller as separate processes over DDS, recorded to MCAP.
 
-The simulated robot owns time (/clock) and steps in lockstep with the controller, so a
-60 s run takes seconds and does not depend on CPU load. The demo process records range,
-cmd_vel, wheel_speeds, odom and /diagnostics to ``OUT/<config>.mcap``, reads the bag back
-for a summary and the four-panel PNG, and exits 1 when the barrier was crossed, the range
-did not converge or the run did not finish.
+The simulated robot owns time (/clock) and steps in lockstep with the controller, one DDS
+round trip per range sample: the machine's speed changes the wall time, not the run. It
+records range, cmd_vel, wheel_speeds, odom and /diagnostics to the bag ``OUT/<config>``, reads it
+back for a summary and the four-panel PNG ``OUT/<config>.png``, and prints the simulated
+time reached about once a second.
+
+It fails (one line on stderr, exit 1) when a node process exits early, or when nothing new
+is recorded for ``--stall-timeout`` wall seconds: a deadline on progress, never on the
+length of the run. Existing outputs are refused unless ``--force``. Outputs are written
+beside their final paths and moved there only when the run finished; SIGINT or SIGTERM
+stops the nodes (the simulator first), removes the partial recording and exits 130 or 143.
+Exit status 0: the barrier held, the range converged and the run reached its duration.
 """
 from __future__ import annotations
 
 import argparse
+from contextlib import contextmanager
 import math
 import os
 from pathlib import Path
@@ -17,8 +25,9 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, IO, Iterator, Sequence
 
 import numpy as np
 
@@ -26,15 +35,103 @@ from circumnav_ros import config
 from circumnav_ros.core.closed_loop import summarize, Trajectory
 
 TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', '/diagnostics')
+PROGRESS_PERIOD = 1.0  # wall s between progress lines
+QUIET = 0.25  # wall s without a message once every range is answered: the run is recorded
+STOP_WAIT = 10.0  # wall s for a node process to exit after SIGINT before it is killed
+LOG_LINES = 8  # lines of a failed node's output shown under the error
+START_TIMEOUT = 120.0  # wall s: the least time allowed for the nodes to start (the first range)
 
 
-def ros_environment() -> dict[str, str]:
-    """Return the environment for the node processes: loopback DDS, one domain id."""
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 100))
-    env.setdefault('PYTHONUNBUFFERED', '1')
-    return env
+class DemoError(Exception):
+    """A run that cannot finish, with the reason in one line and the processes to show."""
+
+    def __init__(self, reason: str, children: Sequence['Child'] = ()) -> None:
+        super().__init__(reason)
+        self.children = tuple(children)
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived (``signum``)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class Interrupts:
+    """
+    Within ``with INTERRUPTS``: the first SIGINT or SIGTERM raises ``Interrupted``.
+
+    The next ones are ignored, so that the clean-up runs once. Within ``held()`` the first
+    one waits for the end of the block: a process started is a process known, and the
+    outputs move in together or not at all.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.holding = 0
+        self.pending: int | None = None
+        self.previous: dict[int, Any] = {}
+
+    def __enter__(self) -> 'Interrupts':
+        """Install the handlers."""
+        self.pending = None
+        self.previous = {sig: signal.signal(sig, self.interrupt) for sig in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Restore the previous handlers."""
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+
+    def interrupt(self, signum: int, frame: Any) -> None:
+        """Handle SIGINT or SIGTERM: raise now, or when the held block ends."""
+        for sig in self.SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+        self.pending = signum
+        if not self.holding:
+            raise Interrupted(signum)
+
+    def check(self) -> None:
+        """Raise ``Interrupted`` if a signal arrived (a point in a held block where it may)."""
+        if self.pending is not None:
+            raise Interrupted(self.pending)
+
+    @contextmanager
+    def held(self) -> Iterator[None]:
+        """Hold an interrupt back until the end of the block."""
+        self.holding += 1
+        try:
+            yield
+        finally:
+            self.holding -= 1
+        if not self.holding and self.pending is not None:
+            raise Interrupted(self.pending)
+
+
+INTERRUPTS = Interrupts()
+
+
+@contextmanager
+def ros_environment() -> Iterator[dict[str, str]]:
+    """
+    Set up DDS for this process and return the node processes' environment.
+
+    Loopback only and one domain id, for as long as the context lasts.
+    """
+    names = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')
+    before = {name: os.environ.get(name) for name in names}
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 100))
+    try:
+        yield dict(os.environ, PYTHONUNBUFFERED='1')
+    finally:
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def node_command(module: str, params_file: Path, **params: Any) -> list[str]:
@@ -47,34 +144,108 @@ def node_command(module: str, params_file: Path, **params: Any) -> list[str]:
     return cmd
 
 
-def stop(procs: Sequence[subprocess.Popen]) -> None:
-    """Interrupt the node processes (SIGINT, as Ctrl-C), kill those that do not exit."""
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    for proc in procs:
+class Child:
+    """A node process in its own process group, its stdout and stderr in an unnamed file."""
+
+    def __init__(self, name: str, cmd: Sequence[str], env: dict[str, str]) -> None:
+        self.name = name
+        self.log: IO[bytes] = tempfile.TemporaryFile()
+        # its own group: a Ctrl-C reaches the demo only, which stops the nodes in order
+        self.proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=self.log,
+                                     stderr=subprocess.STDOUT, process_group=0)
+        self.stopped = False
+
+    def tail(self, lines: int = LOG_LINES) -> list[str]:
+        """Return the last ``lines`` non-blank lines of the process's output."""
+        self.log.flush()
+        size = self.log.seek(0, os.SEEK_END)
+        self.log.seek(max(0, size - 16_384))
+        text = self.log.read().decode(errors='replace')
+        return [line.rstrip() for line in text.splitlines() if line.strip()][-lines:]
+
+    def exited(self) -> str | None:
+        """Say how the process ended when it exited by itself (None while it runs)."""
+        if self.stopped or self.proc.poll() is None:
+            return None
+        said = f'{self.name} exited with {self.proc.returncode}'
+        return ': '.join([said, *self.tail(1)])
+
+    def stop(self) -> None:
+        """Interrupt the process (SIGINT, as Ctrl-C); kill its group if it does not exit."""
+        self.stopped = True
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            self.proc.send_signal(signal.SIGCONT)  # a stopped process handles it too
         try:
-            proc.wait(timeout=10.0)
+            self.proc.wait(timeout=STOP_WAIT)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+            os.killpg(self.proc.pid, signal.SIGKILL)  # with any worker process it started
+            self.proc.wait()
 
 
-def drain(recorder: Any, quiet: float = 0.25, limit: float = 3.0) -> None:
-    """Spin until ``quiet`` s pass without a new message and every range has its command."""
-    from circumnav_ros.spin import spin_nodes
+class Watch:
+    """
+    A run's failure criteria: a node process exited, or nothing new for ``stall`` s.
 
-    end = time.monotonic() + limit
-    seen, since = -1, time.monotonic()
+    Until the first range, the start-up (processes, DDS discovery) has at least
+    ``START_TIMEOUT`` s.
+    """
 
-    def settled() -> bool:
-        nonlocal seen, since
-        now, total = time.monotonic(), sum(recorder.counts.values())
-        if total != seen:
-            seen, since = total, now
-        answered = recorder.counts['cmd_vel'] >= recorder.counts['range']
-        return now > end or (answered and now - since > quiet)
-    spin_nodes([recorder], until=settled, timeout_sec=0.05, events=False)
+    def __init__(self, recorder: Any, children: Sequence[Child], stall: float,
+                 progress: Callable[[], None]) -> None:
+        self.recorder, self.children, self.stall = recorder, children, stall
+        self.progress = progress
+        self.seen, self.since = -1, time.monotonic()
+        self.next_check = self.since
+
+    def quiet(self) -> float:
+        """Return the wall time since the last new message (s); raise on failure or interrupt."""
+        INTERRUPTS.check()
+        now, total = time.monotonic(), sum(self.recorder.counts.values())
+        if total != self.seen:
+            self.seen, self.since = total, now
+        if now >= self.next_check:  # called once per message: the rest 20 times a second
+            self.next_check = now + 0.05
+            for child in self.children:
+                reason = child.exited()
+                if reason:
+                    raise DemoError(reason, [child])
+            started = self.recorder.counts['range'] > 0
+            if now - self.since > (self.stall if started else max(self.stall, START_TIMEOUT)):
+                raise DemoError(self.stalled(), self.children)
+            self.progress()
+        return now - self.since
+
+    def stalled(self) -> str:
+        """Say where the run stopped making progress."""
+        ranges = self.recorder.counts['range']
+        if ranges:
+            t = self.recorder.get_clock().now().nanoseconds * 1e-9
+            return (f'the run stalled at t = {t:.2f} s after {ranges} ranges: nothing new for '
+                    f'{self.stall:g} s (--stall-timeout)')
+        if self.recorder.count_publishers('cmd_vel') == 0:
+            what = 'the controller did not appear on cmd_vel'
+        elif self.recorder.count_publishers('range') == 0:
+            what = 'sim_robot did not appear on range'
+        else:
+            what = 'sim_robot published no range (its lockstep start waits for the subscribers)'
+        return f'{what} within {max(self.stall, START_TIMEOUT):g} s'
+
+
+class Progress:
+    """Print the simulated time reached, at most once per ``PROGRESS_PERIOD`` of wall time."""
+
+    def __init__(self, clock: Any, duration: float) -> None:
+        self.clock, self.duration = clock, duration
+        self.next = time.monotonic() + PROGRESS_PERIOD
+
+    def __call__(self, now_due: bool = False) -> None:
+        """Print the line when it is due (or ``now_due``)."""
+        now = time.monotonic()
+        if now_due or now >= self.next:
+            self.next = now + PROGRESS_PERIOD
+            t = self.clock.now().nanoseconds * 1e-9
+            print(f't = {t:.1f} / {self.duration:g} s', flush=True)
 
 
 def read_run(bag: Path) -> dict[str, Any]:
@@ -114,18 +285,15 @@ def trajectory(run: dict[str, Any], target: tuple[float, float]) -> Trajectory:
     return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan)
 
 
-def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, int]:
+def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
     """Run both node processes and record until ``args.duration`` simulated seconds."""
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
     from circumnav_ros.record import Recorder
-    from circumnav_ros.spin import spin_nodes
 
-    env = ros_environment()
-    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
-    sections = config.read_sections(params_file)
+    sections = config.read_sections(args.config)
     stamped = bool(sections.get('controller', {}).get('cmd_vel_stamped', False))
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Twist, TwistStamped
@@ -134,105 +302,199 @@ def record(args: argparse.Namespace, params_file: Path, bag: Path) -> dict[str, 
     from std_msgs.msg import Float64MultiArray
     types = dict(zip(TOPICS, (Range, TwistStamped if stamped else Twist, Float64MultiArray,
                               Odometry, DiagnosticArray)))
-    # lockstep starts once the controller and this recorder are subscribed
-    # the sim stops by itself at the duration and stays up until every message is recorded
-    sim_params: dict[str, Any] = {'publish_clock': True, 'lockstep': True,
-                                  'lockstep_subscribers': 2,
-                                  'stop_after': float(args.duration)}
-    if args.rate:
-        sim_params['range_rate_hz'] = float(args.rate)
-    context = Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
-    procs: list[subprocess.Popen] = []
-    recorder = Recorder(bag, types, context=context,
-                        parameter_overrides=[Parameter('use_sim_time', value=True)])
-    deadline = time.monotonic() + args.timeout
+    # lockstep starts once the controller and this recorder are subscribed; the sim stops by
+    # itself at the duration and stays up until every message is recorded
+    sim_params = {'publish_clock': True, 'lockstep': True, 'lockstep_subscribers': 2,
+                  'stop_after': float(args.duration), 'range_rate_hz': float(args.rate)}
+    expected = int(round(args.duration * args.rate)) + 1  # lockstep: one range per step
+    # held: an interrupt is raised where the run checks for it, not inside a callback, and
+    # never between starting a process and knowing it, nor while stopping the processes
+    with ros_environment() as env, INTERRUPTS.held():
+        # a private context: no rclpy signal handlers; INTERRUPTS owns SIGINT and SIGTERM
+        context = Context()
+        rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+        recorder = None
+        try:
+            recorder = Recorder(bag, types, context=context,
+                                parameter_overrides=[Parameter('use_sim_time', value=True)])
+            return run_nodes(args, recorder, env, sim_params, expected)
+        finally:
+            if recorder is not None:
+                recorder.destroy_node()
+            context.try_shutdown()
+
+
+def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
+              sim_params: dict[str, Any], expected: int) -> dict[str, int]:
+    """Start the node processes, record ``expected`` ranges, stop the processes."""
+    from circumnav_ros.spin import spin_nodes
+
+    children: list[Child] = []
+    progress = Progress(recorder.get_clock(), args.duration)
+    watch = Watch(recorder, children, args.stall_timeout, progress)
+    recorded = False
     try:
-        controller = node_command('controller', params_file, use_sim_time=True)
-        procs.append(subprocess.Popen(controller, env=env))
+        children.append(Child('controller', node_command('controller', args.config,
+                                                         use_sim_time=True), env))
+
+        def discovered() -> bool:
+            watch.quiet()
+            return recorder.count_publishers('cmd_vel') > 0
         # start the sim only once the controller is discovered (staggered DDS start-up)
-        spin_nodes([recorder], until=lambda: recorder.count_publishers('cmd_vel') > 0
-                   or time.monotonic() > deadline or procs[0].poll() is not None)
-        procs.append(subprocess.Popen(node_command('sim_robot', params_file, **sim_params),
-                                      env=env))
+        spin_nodes([recorder], until=discovered, timeout_sec=0.05)
+        children.append(Child('sim_robot', node_command('sim_robot', args.config,
+                                                        **sim_params), env))
 
-        rate = args.rate or config.load(params_file)[1].range_rate_hz
-        expected = int(round(args.duration * rate)) + 1  # lockstep: one range per step
+        def ended() -> bool:
+            # every range of the run, or (dropouts) the sim's end and a quiet moment
+            quiet = watch.quiet()
+            return recorder.counts['range'] >= expected or (
+                quiet > 4 * QUIET
+                and recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration)
+        spin_nodes([recorder], until=ended, timeout_sec=0.05)
+        progress(now_due=True)
 
-        grace_end = math.inf
-
-        def done() -> bool:
-            # /clock can arrive ahead of the last ranges: wait for those too (at most 2 s)
-            nonlocal grace_end
-            now = time.monotonic()
-            if math.isinf(grace_end) and \
-                    recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration:
-                grace_end = now + 2.0
-            ended = recorder.counts['range'] >= expected and math.isfinite(grace_end)
-            return (ended or now > grace_end or now > deadline
-                    or any(p.poll() is not None for p in procs))
-        spin_nodes([recorder], until=done, timeout_sec=0.05)
-        early = [f'{p.args[2]} exited with {p.returncode}' for p in procs if p.poll() is not None]
-        if early:
-            raise RuntimeError('; '.join(early))
-        drain(recorder)  # the sim has stopped itself: let the last messages arrive
-        stop(procs[1:])
+        def settled() -> bool:
+            quiet = watch.quiet()
+            answered = min(recorder.counts['cmd_vel'], recorder.counts['wheel_speeds'])
+            return (answered >= recorder.counts['range'] and quiet > QUIET) or quiet > 8 * QUIET
+        # the sim has stopped itself: let the last messages arrive (the wait-set executor)
+        spin_nodes([recorder], until=settled, timeout_sec=0.05, events=False)
+        recorded = True
     finally:
-        stop(procs)
+        for child in reversed(children):  # the sim first: the controller still answers it
+            child.stop()
         counts = dict(recorder.counts)
-        recorder.close()
-        recorder.destroy_node()
-        context.try_shutdown()
-    if time.monotonic() > deadline:
-        raise TimeoutError(f'the run did not reach {args.duration} s within {args.timeout} s')
+        (recorder.close if recorded else getattr(recorder, 'abort', recorder.close))()
     return counts
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the demo; return the exit status."""
-    parser = argparse.ArgumentParser(prog='circumnav-demo', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--config', type=Path, default=Path('config/paper_sim.yaml'))
-    parser.add_argument('--out', type=Path, default=Path('demo_out'))
-    parser.add_argument('--duration', type=float, default=60.0, help='simulated s (60)')
-    parser.add_argument('--rate', type=float, default=None,
-                        help='range rate, Hz (default: the file\'s range_rate_hz)')
-    parser.add_argument('--timeout', type=float, default=120.0, help='wall-clock limit, s')
-    args = parser.parse_args(argv)
-    params, scenario = config.load(args.config)
-    args.out.mkdir(parents=True, exist_ok=True)
-    bag = args.out / args.config.stem
-    if bag.exists():
-        shutil.rmtree(bag)
+class Outputs:
+    """The bag and the PNG, written in a staging directory beside them, moved in at the end."""
+
+    def __init__(self, out: Path, stem: str, force: bool) -> None:
+        self.bag, self.png = out / stem, out / f'{stem}.png'
+        for path in (self.bag, self.png):
+            if (path.exists() or path.is_symlink()) and not force:
+                raise DemoError(f'{path} exists (--force replaces it)')
+        self.created = [p for p in (out, *out.parents) if not p.exists()]
+        out.mkdir(parents=True, exist_ok=True)
+        self.staging = Path(tempfile.mkdtemp(prefix=f'.{stem}.', suffix='.partial', dir=out))
+        self.committed = False
+
+    def staged(self, path: Path) -> Path:
+        """Return where ``path`` is written until the run finished."""
+        return self.staging / path.name
+
+    def commit(self) -> None:
+        """Move the staged outputs in place, replacing earlier ones (interrupts held)."""
+        previous = self.staging / 'previous'
+        previous.mkdir()
+        with INTERRUPTS.held():
+            for path in (self.bag, self.png):
+                if path.is_dir() and not path.is_symlink():
+                    os.rename(path, previous / path.name)  # no rename over a directory
+                os.replace(self.staged(path), path)
+            self.committed = True
+            shutil.rmtree(self.staging)
+
+    def abort(self) -> None:
+        """Remove the staged outputs and the directories this run created (unless committed)."""
+        if self.committed:
+            return
+        shutil.rmtree(self.staging, ignore_errors=True)
+        for path in self.created:
+            try:
+                path.rmdir()
+            except OSError:
+                break
+
+
+def positive(text: str) -> float:
+    """Parse a finite number > 0 (argparse type)."""
+    value = float(text)
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'expected a number > 0, got {text}')
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    """Return the command line parser."""
+    p = argparse.ArgumentParser(prog='circumnav-demo', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--config', type=Path, default=Path('config/paper_sim.yaml'))
+    p.add_argument('--out', type=Path, default=Path('demo_out'))
+    p.add_argument('--duration', type=positive, default=60.0, help='simulated s (60)')
+    p.add_argument('--rate', type=positive, default=None,
+                   help='range rate = simulation steps per simulated s, Hz (default: the '
+                        'file\'s range_rate_hz)')
+    p.add_argument('--stall-timeout', type=positive, default=30.0,
+                   help='fail when nothing new is recorded for this long, wall s (30; '
+                        f'the start-up until the first range has at least {START_TIMEOUT:g} s)')
+    p.add_argument('--force', action='store_true',
+                   help='replace the outputs of an earlier run (else they are refused)')
+    return p
+
+
+def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bool]:
+    """Record a run, write its summary's PNG, commit the outputs; return (summary, success)."""
+    params, scenario = config.load(args.config)  # checked already: this cannot fail
     start = time.monotonic()
-    try:
-        counts = record(args, args.config, bag)
-    except (TimeoutError, RuntimeError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        return 1
+    counts = record(args, outputs.staged(outputs.bag))
     wall = time.monotonic() - start
-    run = read_run(bag)
-    traj = trajectory(run, (scenario.target_x, scenario.target_y))
+    run = read_run(outputs.staged(outputs.bag))
+    target = (scenario.target_x, scenario.target_y)
+    traj = trajectory(run, target)
     if len(traj.t) < 2:
-        print(f'error: nothing recorded (did the nodes start?) {counts}', file=sys.stderr)
-        return 1
+        raise DemoError(f'nothing recorded (did the nodes start?) {counts}')
     summary = summarize(traj, params)
     last = run['diagnostics'][-1] if run['diagnostics'] else {}
     low = float(last.get('certified_range_low', 'nan'))
     high = float(last.get('certified_range_high', 'nan'))
-    summary.update({'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
-                    'wall_s': round(wall, 2), 'messages': counts, 'bag': str(bag)})
     from circumnav_ros.plotting import four_panels
-    png = four_panels(args.out / (args.config.stem + '.png'), traj.t, traj.range, traj.angular,
-                      params, xy=(traj.x, traj.y), target=(scenario.target_x, scenario.target_y),
-                      e_r_bounds=(low - params.desired_radius, high - params.desired_radius)
-                      if math.isfinite(low) else None,
-                      title=f'{args.config.name}: DDS, lockstep')
+    four_panels(outputs.staged(outputs.png), traj.t, traj.range, traj.angular, params,
+                xy=(traj.x, traj.y), target=target,
+                e_r_bounds=(low - params.desired_radius, high - params.desired_radius)
+                if math.isfinite(low) else None,
+                title=f'{args.config.name}: DDS, lockstep, {args.rate:g} Hz')
+    outputs.commit()
+    summary.update({'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
+                    'wall_s': round(wall, 2), 'messages': counts, 'bag': str(outputs.bag),
+                    'plot': str(outputs.png)})
+    complete = traj.t[-1] >= args.duration - 1.5 / args.rate
+    return summary, bool(summary['barrier_held'] and summary['converged'] and complete)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the demo; return the exit status."""
+    with INTERRUPTS:
+        args = parser().parse_args(argv)
+        outputs = None
+        try:
+            try:
+                args.rate = args.rate or config.load(args.config)[1].range_rate_hz
+                with INTERRUPTS.held():
+                    outputs = Outputs(args.out, args.config.stem, args.force)
+                print(f'demo: {args.config} at {args.rate:g} Hz for {args.duration:g} simulated '
+                      's, sim_robot and controller in lockstep over DDS', flush=True)
+                summary, success = demo(args, outputs)
+            except (config.ConfigError, DemoError, OSError) as exc:
+                if outputs is not None:
+                    outputs.abort()
+                print(f'error: {exc}', file=sys.stderr, flush=True)
+                for child in getattr(exc, 'children', ()):
+                    for line in child.tail():
+                        print(f'  {child.name}| {line}', file=sys.stderr)
+                return 1
+        except Interrupted as exc:
+            if outputs is not None:
+                outputs.abort()
+            kept = f'{outputs.bag} written' if outputs and outputs.committed else 'no outputs'
+            print(f'interrupted ({exc}): nodes stopped, {kept}', file=sys.stderr)
+            return 128 + exc.signum
     for key, value in summary.items():
         print(f'{key:>16}: {value:.6g}' if isinstance(value, float) else f'{key:>16}: {value}')
-    print(f'{"plot":>16}: {png}')
-    complete = traj.t[-1] >= args.duration - 1.5 / (args.rate or scenario.range_rate_hz)
-    return 0 if summary['barrier_held'] and summary['converged'] and complete else 1
+    return 0 if success else 1
 
 
 if __name__ == '__main__':

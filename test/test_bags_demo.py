@@ -4,35 +4,25 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-import subprocess
-import sys
 
 from circumnav_ros.bags.reader import Bag
 from circumnav_ros.cli import main
-from conftest import CONFIG, ROOT
+from conftest import CONFIG
+from demo_support import run_demo
 
 
 def record_demo(out: Path) -> Path:
-    """Run ``circumnav_ros.demo`` for 2 simulated s; return its bag (2 attempts)."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(200 + os.getpid() % 30))  # apart from the node tests' 100-199
-    logs = []
-    for attempt in range(2):
-        bag = out / f'try{attempt}' / 'paper_sim'
-        done = subprocess.run(
-            [sys.executable, '-m', 'circumnav_ros.demo', '--duration', '2', '--config',
-             str(CONFIG / 'paper_sim.yaml'), '--out', str(bag.parent), '--timeout', '120'],
-            cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-        logs.append(done.stdout[-300:] + done.stderr[-300:])
-        if (bag / 'metadata.yaml').exists():
-            with Bag(bag) as b:
-                if b.count('/range') >= 1900:
-                    return bag
-    raise AssertionError(f'the demo recorded no run: {logs}')
+    """Run ``circumnav_ros.demo`` for 2 simulated s at the file's 1 kHz; return its bag."""
+    # a domain apart from the node tests' 100-199
+    done = run_demo(out, '--duration', '2', '--rate', '1000', domain_id=200 + os.getpid() % 30)
+    assert (out / 'paper_sim' / 'metadata.yaml').exists(), done.stdout[-300:] + done.stderr
+    with Bag(out / 'paper_sim') as b:
+        assert b.count('/range') >= 1900
+    return out / 'paper_sim'
 
 
 def test_demo_recording_replays_to_the_recorded_commands(capsys, tmp_path):
-    bag = record_demo(tmp_path)
+    bag = record_demo(tmp_path / 'demo')
     # the node's clock is the header stamp; the recorder's log times are the sim clock
     assert main(['replay', str(bag), '--config', str(CONFIG / 'paper_sim.yaml'),
                  '--time', 'header', '--out', str(tmp_path / 'replay'), '--json']) == 0

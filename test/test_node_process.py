@@ -5,24 +5,27 @@ import os
 import subprocess
 import sys
 
-from conftest import CONFIG, ROOT
+from demo_support import run_demo
 
 
 def test_demo_runs_both_nodes_as_processes_and_records_a_bag(tmp_path):
     """A short lockstep run: an MCAP bag of every topic, a PNG, a summary, exit 1 (too short)."""
     from rosbags.rosbag2 import Reader
 
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(os.getpid() % 100 + 100))
-    done = subprocess.run(
-        [sys.executable, '-m', 'circumnav_ros.demo', '--config', str(CONFIG / 'paper_sim.yaml'),
-         '--out', str(tmp_path), '--duration', '3', '--rate', '100', '--timeout', '120'],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    out = done.stdout + done.stderr
-    assert done.returncode == 1, out  # 3 s: inside the barriers but not converged yet
-    assert 'barrier_held: True' in out and 'converged: False' in out
-    assert (tmp_path / 'paper_sim.png').stat().st_size > 10_000
-    with Reader(tmp_path / 'paper_sim') as reader:
+    out = tmp_path / 'out'
+    (out / 'paper_sim').mkdir(parents=True)  # an earlier run's outputs: --force replaces them
+    (out / 'paper_sim' / 'metadata.yaml').write_text('an earlier run\n')
+    (out / 'paper_sim.png').write_bytes(b'an earlier plot')
+    done = run_demo(out, '--duration', '3', '--rate', '100', '--force',
+                    domain_id=os.getpid() % 100 + 100)
+    out_text = done.stdout + done.stderr
+    assert done.returncode == 1, out_text  # 3 s: inside the barriers but not converged yet
+    assert 'barrier_held: True' in out_text and 'converged: False' in out_text
+    assert 't = 3.0 / 3 s' in done.stdout.splitlines()  # the progress line at the end
+    assert done.stderr == '' and 'Traceback' not in out_text
+    assert (out / 'paper_sim.png').stat().st_size > 10_000
+    assert sorted(os.listdir(out)) == ['paper_sim', 'paper_sim.png']  # no staging left
+    with Reader(out / 'paper_sim') as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         types = {c.topic: c.msgtype for c in reader.connections}
     # the sim stops itself at 3 s (stop_after) and the recorder drains: steps 0..300, each

@@ -1,0 +1,126 @@
+"""``circumnav_ros.demo`` when things go wrong: outputs in the way, a failing node, Ctrl-C."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import shutil
+import signal
+
+import pytest
+
+from conftest import CONFIG
+from demo_support import (kill_all, node_processes, private_config, run_demo, start_demo,
+                          wait_for_line)
+
+DOMAIN_ID = 10 + os.getpid() % 40  # apart from the node tests (100-199) and 200-229
+
+
+def old_outputs(out: Path) -> dict[str, bytes]:
+    """Write stand-ins for an earlier run's bag and plot; return every file under ``out``."""
+    (out / 'paper_sim').mkdir(parents=True)
+    (out / 'paper_sim' / 'metadata.yaml').write_text('an earlier run\n')
+    (out / 'paper_sim.png').write_bytes(b'an earlier plot')
+    return tree(out)
+
+
+def tree(out: Path) -> dict[str, bytes]:
+    """Return relative path -> content of every file under ``out`` (hidden ones too)."""
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob('*'))
+            if p.is_file()}
+
+
+def moving(line: str) -> bool:
+    """Return True for a progress line past the start (``t = 1.2 / 600 s``, t > 0)."""
+    return line.startswith('t = ') and float(line.split()[2]) > 0.0
+
+
+@pytest.mark.parametrize('existing', ['paper_sim', 'paper_sim.png'])
+def test_existing_outputs_are_refused_without_force(tmp_path, existing):
+    out = tmp_path / 'out'
+    old_outputs(out)
+    for path in out.iterdir():
+        if path.name != existing:
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
+    before = tree(out)
+    done = run_demo(out, domain_id=DOMAIN_ID)
+    assert done.returncode == 1
+    assert done.stderr == f'error: {out / existing} exists (--force replaces it)\n'
+    assert done.stdout == ''  # refused before anything started
+    assert tree(out) == before and sorted(os.listdir(out)) == [existing]
+
+
+FAILURES = {
+    # (where the bad line goes, the line, the start of the one-line reason)
+    'controller': ('    range_timeout: 0.5\n', '    wheel_radius: big\n',
+                   'error: controller exited with 1: rclpy.exceptions.'
+                   "InvalidParameterTypeException: Trying to set parameter 'wheel_radius'"),
+    'sim_robot': ('    seed: 0\n', '    odom_frame: 3\n',
+                  'error: sim_robot exited with 1: rclpy.exceptions.'
+                  "InvalidParameterTypeException: Trying to set parameter 'odom_frame'"),
+    'demo': ('    safe_radius: 0.5\n', '    safe_radius: 0.9\n',
+             'error: {config}: controller: safe_radius: must be < desired_radius'),
+}
+
+
+@pytest.mark.parametrize('who', sorted(FAILURES))
+def test_a_failing_node_or_file_ends_the_demo_with_one_line(tmp_path, who):
+    """The reason in one line; a failed node's own output below it, labelled and bounded."""
+    after, bad, reason = FAILURES[who]
+    text = (CONFIG / 'paper_sim.yaml').read_text()
+    assert after in text
+    config = private_config(tmp_path, text=text.replace(after, after + bad, 1)
+                            if who != 'demo' else text.replace(after, bad, 1))
+    out = tmp_path / 'out'
+    done = run_demo(out, '--stall-timeout', '300', domain_id=DOMAIN_ID, config=config)
+    first, *rest = done.stderr.splitlines()
+    assert done.returncode == 1, done.stderr
+    assert first.startswith(reason.format(config=config)), first
+    assert len(rest) <= 8 and all(line.startswith(f'  {who}| ') for line in rest), rest
+    assert not any(line.startswith('Traceback') for line in done.stdout.splitlines())
+    assert not out.exists() and not node_processes(str(tmp_path))
+
+
+@pytest.mark.parametrize('signum, status', [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_demo_stops_its_nodes_and_keeps_the_earlier_outputs(
+        tmp_path, signum, status):
+    config = private_config(tmp_path)
+    out = tmp_path / 'out'
+    before = old_outputs(out)
+    proc = start_demo(out, config, '--force', '--duration', '600', domain_id=DOMAIN_ID)
+    try:
+        wait_for_line(proc, moving)
+        partial = list(out.glob('.paper_sim.*.partial/*'))
+        assert partial, sorted(os.listdir(out))  # the recording under way
+        proc.send_signal(signum)
+        stdout, stderr = proc.communicate(timeout=120)
+        assert proc.returncode == status, stderr
+        name = signal.Signals(signum).name
+        assert stderr == f'interrupted ({name}): nodes stopped, no outputs\n'
+        assert 'Traceback' not in stdout
+        assert tree(out) == before and sorted(os.listdir(out)) == ['paper_sim', 'paper_sim.png']
+        assert not node_processes(str(tmp_path))
+    finally:
+        kill_all(proc, str(tmp_path))
+
+
+def test_a_stalled_run_fails_in_one_line_on_its_progress_deadline(tmp_path):
+    """A hung simulator (SIGSTOP): no new message for --stall-timeout s, whatever the pace."""
+    config = private_config(tmp_path)
+    out = tmp_path / 'out'
+    proc = start_demo(out, config, '--duration', '600', '--stall-timeout', '3',
+                      domain_id=DOMAIN_ID)
+    try:
+        wait_for_line(proc, moving)
+        sims = [pid for pid in node_processes(str(tmp_path))
+                if b'circumnav_ros.sim_robot' in Path(f'/proc/{pid}/cmdline').read_bytes()]
+        assert len(sims) == 1
+        os.kill(sims[0], signal.SIGSTOP)
+        stdout, stderr = proc.communicate(timeout=120)
+        first, *rest = stderr.splitlines()
+        assert proc.returncode == 1, stderr
+        assert first.startswith('error: the run stalled at t = ') and first.endswith(
+            'nothing new for 3 s (--stall-timeout)'), first
+        assert all(line.startswith(('  controller| ', '  sim_robot| ')) for line in rest)
+        assert not out.exists() and not node_processes(str(tmp_path))
+    finally:
+        kill_all(proc, str(tmp_path))
