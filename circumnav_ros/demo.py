@@ -2,8 +2,10 @@
 ``make demo``: sim_robot and controller as separate processes over DDS, recorded to MCAP.
 
 The simulated robot owns time (/clock) and steps in lockstep with the controller, one DDS
-round trip per range sample: the machine's speed changes the wall time, not the run. It
-records range, cmd_vel, wheel_speeds, odom and /diagnostics to the bag ``OUT/<config>``, reads it
+round trip per range sample: the machine's speed changes the wall time, not the run. The
+demo runs the params file at 100 Hz by default (6,001 round trips for the paper's 60 s);
+``--rate 1000`` is ``config/paper_sim.yaml``'s own rate, the paper-exact run. It records
+range, cmd_vel, wheel_speeds, odom and /diagnostics to the bag ``OUT/<config>``, reads it
 back for a summary and the four-panel PNG ``OUT/<config>.png``, and prints the simulated
 time reached about once a second.
 
@@ -35,11 +37,24 @@ from circumnav_ros import config
 from circumnav_ros.core.closed_loop import summarize, Trajectory
 
 TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', '/diagnostics')
+DEFAULT_RATE_HZ = 100.0
 PROGRESS_PERIOD = 1.0  # wall s between progress lines
 QUIET = 0.25  # wall s without a message once every range is answered: the run is recorded
 STOP_WAIT = 10.0  # wall s for a node process to exit after SIGINT before it is killed
 LOG_LINES = 8  # lines of a failed node's output shown under the error
 START_TIMEOUT = 120.0  # wall s: the least time allowed for the nodes to start (the first range)
+LOCKSTEP_TIMEOUT = 1.0  # wall s: sim_robot's wait for a late command (see record)
+# Fast DDS announces a new participant a few times, then every 3 s: here one node process in
+# two missed the first announcements and was discovered 3 s late. Every 0.25 s instead.
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="circumnav_demo" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
 
 
 class DemoError(Exception):
@@ -118,20 +133,25 @@ def ros_environment() -> Iterator[dict[str, str]]:
     """
     Set up DDS for this process and return the node processes' environment.
 
-    Loopback only and one domain id, for as long as the context lasts.
+    Loopback only, one domain id, and (unless the caller has a profile) the quicker
+    announcements of ``FASTDDS_PROFILE``, from a file that lasts as long as the context.
     """
-    names = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')
+    names = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'FASTRTPS_DEFAULT_PROFILES_FILE')
     before = {name: os.environ.get(name) for name in names}
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 100))
-    try:
-        yield dict(os.environ, PYTHONUNBUFFERED='1')
-    finally:
-        for name, value in before.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
+    with tempfile.NamedTemporaryFile('w', prefix='circumnav_demo_', suffix='.xml') as profile:
+        profile.write(FASTDDS_PROFILE)
+        profile.flush()
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 100))
+        os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', profile.name)
+        try:
+            yield dict(os.environ, PYTHONUNBUFFERED='1')
+        finally:
+            for name, value in before.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
 
 
 def node_command(module: str, params_file: Path, **params: Any) -> list[str]:
@@ -303,9 +323,12 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
     types = dict(zip(TOPICS, (Range, TwistStamped if stamped else Twist, Float64MultiArray,
                               Odometry, DiagnosticArray)))
     # lockstep starts once the controller and this recorder are subscribed; the sim stops by
-    # itself at the duration and stays up until every message is recorded
+    # itself at the duration and stays up until every message is recorded. Its lockstep
+    # timeout (wall s) steps with the held command when an answer is late: 0.2 s was reached
+    # beside two CPU hogs, and the run changed (converged at 21.19 s, not 21.18 s).
     sim_params = {'publish_clock': True, 'lockstep': True, 'lockstep_subscribers': 2,
-                  'stop_after': float(args.duration), 'range_rate_hz': float(args.rate)}
+                  'lockstep_timeout': LOCKSTEP_TIMEOUT, 'stop_after': float(args.duration),
+                  'range_rate_hz': float(args.rate)}
     expected = int(round(args.duration * args.rate)) + 1  # lockstep: one range per step
     # held: an interrupt is raised where the run checks for it, not inside a callback, and
     # never between starting a process and knowing it, nor while stopping the processes
@@ -334,14 +357,9 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
     watch = Watch(recorder, children, args.stall_timeout, progress)
     recorded = False
     try:
+        # the sim's lockstep starts once the controller and this recorder are connected
         children.append(Child('controller', node_command('controller', args.config,
                                                          use_sim_time=True), env))
-
-        def discovered() -> bool:
-            watch.quiet()
-            return recorder.count_publishers('cmd_vel') > 0
-        # start the sim only once the controller is discovered (staggered DDS start-up)
-        spin_nodes([recorder], until=discovered, timeout_sec=0.05)
         children.append(Child('sim_robot', node_command('sim_robot', args.config,
                                                         **sim_params), env))
 
@@ -425,9 +443,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--config', type=Path, default=Path('config/paper_sim.yaml'))
     p.add_argument('--out', type=Path, default=Path('demo_out'))
     p.add_argument('--duration', type=positive, default=60.0, help='simulated s (60)')
-    p.add_argument('--rate', type=positive, default=None,
-                   help='range rate = simulation steps per simulated s, Hz (default: the '
-                        'file\'s range_rate_hz)')
+    p.add_argument('--rate', type=positive, default=DEFAULT_RATE_HZ,
+                   help='range rate = simulation steps per simulated s, Hz (default '
+                        f'{DEFAULT_RATE_HZ:g}; 1000: paper_sim.yaml\'s own rate, paper-exact)')
     p.add_argument('--stall-timeout', type=positive, default=30.0,
                    help='fail when nothing new is recorded for this long, wall s (30; '
                         f'the start-up until the first range has at least {START_TIMEOUT:g} s)')
@@ -472,7 +490,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         outputs = None
         try:
             try:
-                args.rate = args.rate or config.load(args.config)[1].range_rate_hz
+                config.load(args.config)
                 with INTERRUPTS.held():
                     outputs = Outputs(args.out, args.config.stem, args.force)
                 print(f'demo: {args.config} at {args.rate:g} Hz for {args.duration:g} simulated '
