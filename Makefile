@@ -25,8 +25,9 @@ $(STAMP): requirements.txt setup.py package.xml
 		ln -sf ../lib/circumnav_ros/$$exe $(VENV)/bin/$$exe; done
 	touch $(STAMP)
 
+# --force: a second `make demo` replaces the first one's bag and plot (once it has finished)
 demo: setup
-	$(PY) -m circumnav_ros.demo $(DEMO_ARGS)
+	$(PY) -m circumnav_ros.demo --force $(DEMO_ARGS)
 
 test: setup
 	$(PY) -m pytest -q $(PYTEST_ARGS)
