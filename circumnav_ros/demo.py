@@ -507,7 +507,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except Interrupted as exc:
             if outputs is not None:
                 outputs.abort()
-            kept = f'{outputs.bag} written' if outputs and outputs.committed else 'no outputs'
+            kept = f'{outputs.bag} written' if outputs and outputs.committed else 'nothing written'
             print(f'interrupted ({exc}): nodes stopped, {kept}', file=sys.stderr)
             return 128 + exc.signum
     for key, value in summary.items():

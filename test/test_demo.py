@@ -95,7 +95,7 @@ def test_an_interrupted_demo_stops_its_nodes_and_keeps_the_earlier_outputs(
         stdout, stderr = proc.communicate(timeout=120)
         assert proc.returncode == status, stderr
         name = signal.Signals(signum).name
-        assert stderr == f'interrupted ({name}): nodes stopped, no outputs\n'
+        assert stderr == f'interrupted ({name}): nodes stopped, nothing written\n'
         assert 'Traceback' not in stdout
         assert tree(out) == before and sorted(os.listdir(out)) == ['paper_sim', 'paper_sim.png']
         assert not node_processes(str(tmp_path))
