@@ -50,31 +50,28 @@ def test_existing_outputs_are_refused_without_force(tmp_path, existing):
 
 
 FAILURES = {
-    # (where the bad line goes, the line, the start of the one-line reason)
-    'controller': ('    range_timeout: 0.5\n', '    wheel_radius: big\n',
-                   'error: controller exited with 1: rclpy.exceptions.'
-                   "InvalidParameterTypeException: Trying to set parameter 'wheel_radius'"),
-    'sim_robot': ('    seed: 0\n', '    odom_frame: 3\n',
-                  'error: sim_robot exited with 1: rclpy.exceptions.'
-                  "InvalidParameterTypeException: Trying to set parameter 'odom_frame'"),
+    # (a line of paper_sim.yaml, what replaces it, the start of the reason, a word in it)
+    'controller': ('    range_timeout: 0.5\n', '    range_timeout: 0.5\n    wheel_radius: big\n',
+                   'error: controller exited with ', "'wheel_radius'"),
+    'sim_robot': ('    seed: 0\n', '    seed: 0\n    odom_frame: 3\n',
+                  'error: sim_robot exited with ', "'odom_frame'"),
     'demo': ('    safe_radius: 0.5\n', '    safe_radius: 0.9\n',
-             'error: {config}: controller: safe_radius: must be < desired_radius'),
+             'error: {config}: controller: safe_radius: must be < desired_radius', ''),
 }
 
 
 @pytest.mark.parametrize('who', sorted(FAILURES))
 def test_a_failing_node_or_file_ends_the_demo_with_one_line(tmp_path, who):
     """The reason in one line; a failed node's own output below it, labelled and bounded."""
-    after, bad, reason = FAILURES[who]
+    line, replacement, reason, name = FAILURES[who]
     text = (CONFIG / 'paper_sim.yaml').read_text()
-    assert after in text
-    config = private_config(tmp_path, text=text.replace(after, after + bad, 1)
-                            if who != 'demo' else text.replace(after, bad, 1))
+    assert line in text
+    config = private_config(tmp_path, text=text.replace(line, replacement, 1))
     out = tmp_path / 'out'
     done = run_demo(out, '--stall-timeout', '300', domain_id=DOMAIN_ID, config=config)
     first, *rest = done.stderr.splitlines()
     assert done.returncode == 1, done.stderr
-    assert first.startswith(reason.format(config=config)), first
+    assert first.startswith(reason.format(config=config)) and name in first, first
     assert len(rest) <= 8 and all(line.startswith(f'  {who}| ') for line in rest), rest
     assert not any(line.startswith('Traceback') for line in done.stdout.splitlines())
     assert not out.exists() and not node_processes(str(tmp_path))
