@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-import selectors
 import shutil
 import signal
 import subprocess
@@ -33,30 +32,41 @@ def run_demo(out: Path, *args: str, domain_id: int, config: Path = CONFIG / 'pap
                           capture_output=True, text=True, timeout=600)
 
 
-def start_demo(out: Path, config: Path, *args: str, domain_id: int) -> subprocess.Popen:
-    """Start the demo; its stdout and stderr are pipes (text)."""
-    return subprocess.Popen(demo_command(out, config, *args), cwd=ROOT,
-                            env=demo_env(domain_id), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+class DemoProcess:
+    """The demo started in the background, its stdout and stderr in files under ``logs``."""
 
+    def __init__(self, out: Path, config: Path, *args: str, domain_id: int, logs: Path
+                 ) -> None:
+        logs.mkdir(parents=True, exist_ok=True)
+        self.stdout_path, self.stderr_path = logs / 'stdout.txt', logs / 'stderr.txt'
+        with open(self.stdout_path, 'w') as stdout, open(self.stderr_path, 'w') as stderr:
+            self.proc = subprocess.Popen(demo_command(out, config, *args), cwd=ROOT,
+                                         env=demo_env(domain_id), stdout=stdout, stderr=stderr)
 
-def wait_for_line(proc: subprocess.Popen, wanted: Callable[[str], bool],
-                  timeout: float = 120.0) -> str:
-    """Return the first stdout line of ``proc`` that is ``wanted`` (AssertionError at timeout)."""
-    deadline = time.monotonic() + timeout
-    seen: list[str] = []
-    with selectors.DefaultSelector() as selector:
-        selector.register(proc.stdout, selectors.EVENT_READ)
-        while time.monotonic() < deadline:
-            if not selector.select(timeout=deadline - time.monotonic()):
-                continue
-            line = proc.stdout.readline()
-            if not line:
-                break  # the process closed its stdout: it exited
-            if wanted(line):
-                return line
-            seen.append(line)
-    raise AssertionError(f'no such line within {timeout} s: {seen[-5:]}')
+    def lines(self) -> list[str]:
+        """Return the complete lines the demo has printed to stdout so far."""
+        text = self.stdout_path.read_text()
+        return [line for line in text.splitlines(keepends=True) if line.endswith('\n')]
+
+    def wait_for_line(self, wanted: Callable[[str], bool], timeout: float = 120.0) -> str:
+        """Return the first stdout line that is ``wanted`` (AssertionError at the deadline)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            found = [line for line in self.lines() if wanted(line)]
+            if found:
+                return found[0]
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f'no such line: {self.lines()[-5:]} '
+                                     f'{self.stderr_path.read_text()[-500:]}')
+            try:
+                self.proc.wait(timeout=0.05)  # returns early when the demo exits
+            except subprocess.TimeoutExpired:
+                pass
+
+    def finish(self, timeout: float = 120.0) -> tuple[int, str, str]:
+        """Wait for the demo to exit; return (exit status, stdout, stderr)."""
+        status = self.proc.wait(timeout=timeout)
+        return status, self.stdout_path.read_text(), self.stderr_path.read_text()
 
 
 def node_processes(marker: str) -> list[int]:
@@ -85,11 +95,11 @@ def private_config(tmp_path: Path, name: str = 'paper_sim.yaml', text: str | Non
     return path
 
 
-def kill_all(proc: subprocess.Popen, marker: str) -> None:
+def kill_all(demo: DemoProcess, marker: str) -> None:
     """Kill the demo and its node processes, if a failed test left them running."""
-    if proc.poll() is None:
-        proc.kill()
-    proc.wait()
+    if demo.proc.poll() is None:
+        demo.proc.kill()
+    demo.proc.wait()
     for pid in node_processes(marker):
         try:
             os.kill(pid, signal.SIGKILL)

@@ -9,8 +9,7 @@ import signal
 import pytest
 
 from conftest import CONFIG
-from demo_support import (kill_all, node_processes, private_config, run_demo, start_demo,
-                          wait_for_line)
+from demo_support import DemoProcess, kill_all, node_processes, private_config, run_demo
 
 DOMAIN_ID = 10 + os.getpid() % 40  # apart from the node tests (100-199) and 200-229
 
@@ -83,41 +82,43 @@ def test_an_interrupted_demo_stops_its_nodes_and_keeps_the_earlier_outputs(
     config = private_config(tmp_path)
     out = tmp_path / 'out'
     before = old_outputs(out)
-    proc = start_demo(out, config, '--force', '--duration', '600', domain_id=DOMAIN_ID)
+    demo = DemoProcess(out, config, '--force', '--duration', '600', domain_id=DOMAIN_ID,
+                       logs=tmp_path / 'logs')
     try:
-        wait_for_line(proc, moving)
+        demo.wait_for_line(moving)
         partial = list(out.glob('.paper_sim.*.partial/*'))
         assert partial, sorted(os.listdir(out))  # the recording under way
-        proc.send_signal(signum)
-        stdout, stderr = proc.communicate(timeout=120)
-        assert proc.returncode == status, stderr
+        demo.proc.send_signal(signum)
+        returncode, stdout, stderr = demo.finish()
+        assert returncode == status, stderr
         name = signal.Signals(signum).name
         assert stderr == f'interrupted ({name}): nodes stopped, nothing written\n'
         assert 'Traceback' not in stdout
         assert tree(out) == before and sorted(os.listdir(out)) == ['paper_sim', 'paper_sim.png']
         assert not node_processes(str(tmp_path))
     finally:
-        kill_all(proc, str(tmp_path))
+        kill_all(demo, str(tmp_path))
 
 
 def test_a_stalled_run_fails_in_one_line_on_its_progress_deadline(tmp_path):
     """A hung simulator (SIGSTOP): no new message for --stall-timeout s, whatever the pace."""
     config = private_config(tmp_path)
     out = tmp_path / 'out'
-    proc = start_demo(out, config, '--duration', '600', '--stall-timeout', '3',
-                      domain_id=DOMAIN_ID)
+    demo = DemoProcess(out, config, '--duration', '600', '--stall-timeout', '3',
+                       domain_id=DOMAIN_ID, logs=tmp_path / 'logs')
     try:
-        wait_for_line(proc, moving)
+        demo.wait_for_line(moving)
         sims = [pid for pid in node_processes(str(tmp_path))
                 if b'circumnav_ros.sim_robot' in Path(f'/proc/{pid}/cmdline').read_bytes()]
         assert len(sims) == 1
         os.kill(sims[0], signal.SIGSTOP)
-        stdout, stderr = proc.communicate(timeout=120)
+        returncode, stdout, stderr = demo.finish()
         first, *rest = stderr.splitlines()
-        assert proc.returncode == 1, stderr
+        assert returncode == 1, stderr
         assert first.startswith('error: the run stalled at t = ') and first.endswith(
             'nothing new for 3 s (--stall-timeout)'), first
         assert all(line.startswith(('  controller| ', '  sim_robot| ')) for line in rest)
         assert not out.exists() and not node_processes(str(tmp_path))
+        assert 'Traceback' not in stdout
     finally:
-        kill_all(proc, str(tmp_path))
+        kill_all(demo, str(tmp_path))
