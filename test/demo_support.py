@@ -12,6 +12,10 @@ from typing import Callable
 
 from conftest import CONFIG, ROOT
 
+# the demos' own DDS domain: apart from the in-process node tests (100-199), whose nodes a
+# failed test may leave behind, and from test_bags_demo (200-229)
+DEMO_DOMAIN_ID = 10 + os.getpid() % 40
+
 
 def demo_env(domain_id: int) -> dict[str, str]:
     """Return the demo's environment: loopback DDS on ``domain_id``."""

@@ -9,9 +9,8 @@ import signal
 import pytest
 
 from conftest import CONFIG
-from demo_support import DemoProcess, kill_all, node_processes, private_config, run_demo
-
-DOMAIN_ID = 10 + os.getpid() % 40  # apart from the node tests (100-199) and 200-229
+from demo_support import (DEMO_DOMAIN_ID as DOMAIN_ID, DemoProcess, kill_all, node_processes,
+                          private_config, run_demo)
 
 
 def old_outputs(out: Path) -> dict[str, bytes]:

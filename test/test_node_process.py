@@ -5,7 +5,7 @@ import os
 import subprocess
 import sys
 
-from demo_support import run_demo
+from demo_support import DEMO_DOMAIN_ID, run_demo
 
 
 def test_demo_runs_both_nodes_as_processes_and_records_a_bag(tmp_path):
@@ -16,8 +16,7 @@ def test_demo_runs_both_nodes_as_processes_and_records_a_bag(tmp_path):
     (out / 'paper_sim').mkdir(parents=True)  # an earlier run's outputs: --force replaces them
     (out / 'paper_sim' / 'metadata.yaml').write_text('an earlier run\n')
     (out / 'paper_sim.png').write_bytes(b'an earlier plot')
-    done = run_demo(out, '--duration', '3', '--rate', '100', '--force',
-                    domain_id=os.getpid() % 100 + 100)
+    done = run_demo(out, '--duration', '3', '--rate', '100', '--force', domain_id=DEMO_DOMAIN_ID)
     out_text = done.stdout + done.stderr
     assert done.returncode == 1, out_text  # 3 s: inside the barriers but not converged yet
     assert 'barrier_held: True' in out_text and 'converged: False' in out_text
@@ -30,8 +29,8 @@ def test_demo_runs_both_nodes_as_processes_and_records_a_bag(tmp_path):
         types = {c.topic: c.msgtype for c in reader.connections}
     # the sim stops itself at 3 s (stop_after) and the recorder drains: steps 0..300, each
     # with its answer
-    assert counts['/range'] == 301 and counts['/odom'] >= 301
-    assert counts['/cmd_vel'] == counts['/wheel_speeds'] == 301
+    assert counts['/range'] == 301 and counts['/odom'] >= 301, counts
+    assert counts['/cmd_vel'] == counts['/wheel_speeds'] == 301, counts
     assert counts['/diagnostics'] >= 2  # >= 1 Hz of simulated time (t = 1, 2 s)
     assert types['/range'] == 'sensor_msgs/msg/Range'
     assert types['/cmd_vel'] == 'geometry_msgs/msg/Twist'
