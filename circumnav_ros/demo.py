@@ -9,7 +9,7 @@ range, cmd_vel, wheel_speeds, odom and /diagnostics to the bag ``OUT/<config>``,
 back for a summary and the four-panel PNG ``OUT/<config>.png``, and prints the simulated
 time reached about once a second.
 
-It fails (one line on stderr, exit 1) when a node process exits early, or when nothing new
+It fails (one line on stderr, exit 1) when a node process exits early, or when no new range
 is recorded for ``--stall-timeout`` wall seconds: a deadline on progress, never on the
 length of the run. Existing outputs are refused unless ``--force``. Outputs are written
 beside their final paths and moved there only when the run finished; SIGINT or SIGTERM
@@ -39,7 +39,7 @@ from circumnav_ros.core.closed_loop import summarize, Trajectory
 TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', '/diagnostics')
 DEFAULT_RATE_HZ = 100.0
 PROGRESS_PERIOD = 1.0  # wall s between progress lines
-QUIET = 0.25  # wall s without a message once every range is answered: the run is recorded
+QUIET = 0.25  # wall s without a new range or odom once every range is answered: recorded
 STOP_WAIT = 10.0  # wall s for a node process to exit after SIGINT before it is killed
 LOG_LINES = 8  # lines of a failed node's output shown under the error
 START_TIMEOUT = 120.0  # wall s: the least time allowed for the nodes to start (the first range)
@@ -187,11 +187,13 @@ class Child:
         """Say how the process ended when it exited by itself (None while it runs)."""
         if self.stopped or self.proc.poll() is None:
             return None
-        said = f'{self.name} exited with {self.proc.returncode}'
+        code = self.proc.returncode
+        said = (f'{self.name} was killed by {signal.Signals(-code).name}' if code < 0
+                else f'{self.name} exited with {code}')
         return ': '.join([said, *self.tail(1)])
 
     def stop(self) -> None:
-        """Interrupt the process (SIGINT, as Ctrl-C); kill its group if it does not exit."""
+        """Interrupt the process (SIGINT, as Ctrl-C), kill it if it does not exit in time."""
         self.stopped = True
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
@@ -199,31 +201,39 @@ class Child:
         try:
             self.proc.wait(timeout=STOP_WAIT)
         except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)  # with any worker process it started
+            self.proc.kill()
             self.proc.wait()
+        try:  # the worker processes it leaves behind (the controller's preflight pool)
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 class Watch:
     """
-    A run's failure criteria: a node process exited, or nothing new for ``stall`` s.
+    A run's failure criteria: a node process exited, or no new range for ``stall`` s.
 
-    Until the first range, the start-up (processes, DDS discovery) has at least
-    ``START_TIMEOUT`` s.
+    Only ranges are progress: the controller's watchdog and diagnostics go on while the
+    simulator hangs. Until the first range, the start-up (processes, DDS discovery) has at
+    least ``START_TIMEOUT`` s.
     """
 
     def __init__(self, recorder: Any, children: Sequence[Child], stall: float,
                  progress: Callable[[], None]) -> None:
         self.recorder, self.children, self.stall = recorder, children, stall
         self.progress = progress
-        self.seen, self.since = -1, time.monotonic()
-        self.next_check = self.since
+        start = time.monotonic()
+        self.seen = dict.fromkeys(recorder.counts, 0)
+        self.changed = dict.fromkeys(recorder.counts, start)  # wall time of the last new one
+        self.next_check = start
 
-    def quiet(self) -> float:
-        """Return the wall time since the last new message (s); raise on failure or interrupt."""
+    def poll(self) -> None:
+        """Note the new messages; raise on a failure or an interrupt."""
         INTERRUPTS.check()
-        now, total = time.monotonic(), sum(self.recorder.counts.values())
-        if total != self.seen:
-            self.seen, self.since = total, now
+        now = time.monotonic()
+        for topic, count in self.recorder.counts.items():
+            if count != self.seen[topic]:
+                self.seen[topic], self.changed[topic] = count, now
         if now >= self.next_check:  # called once per message: the rest 20 times a second
             self.next_check = now + 0.05
             for child in self.children:
@@ -231,17 +241,21 @@ class Watch:
                 if reason:
                     raise DemoError(reason, [child])
             started = self.recorder.counts['range'] > 0
-            if now - self.since > (self.stall if started else max(self.stall, START_TIMEOUT)):
+            limit = self.stall if started else max(self.stall, START_TIMEOUT)
+            if now - self.changed['range'] > limit:
                 raise DemoError(self.stalled(), self.children)
             self.progress()
-        return now - self.since
+
+    def since(self, *topics: str) -> float:
+        """Return the wall time since the last new message on any of ``topics`` (s)."""
+        return time.monotonic() - max(self.changed[topic] for topic in topics)
 
     def stalled(self) -> str:
         """Say where the run stopped making progress."""
         ranges = self.recorder.counts['range']
         if ranges:
             t = self.recorder.get_clock().now().nanoseconds * 1e-9
-            return (f'the run stalled at t = {t:.2f} s after {ranges} ranges: nothing new for '
+            return (f'the run stalled at t = {t:.2f} s after {ranges} ranges: no new range for '
                     f'{self.stall:g} s (--stall-timeout)')
         if self.recorder.count_publishers('cmd_vel') == 0:
             what = 'the controller did not appear on cmd_vel'
@@ -365,16 +379,18 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
 
         def ended() -> bool:
             # every range of the run, or (dropouts) the sim's end and a quiet moment
-            quiet = watch.quiet()
+            watch.poll()
             return recorder.counts['range'] >= expected or (
-                quiet > 4 * QUIET
+                watch.since('range') > 4 * QUIET
                 and recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration)
         spin_nodes([recorder], until=ended, timeout_sec=0.05)
         progress(now_due=True)
 
         def settled() -> bool:
-            quiet = watch.quiet()
+            # the answers to the last ranges, then a quiet moment on the sim's topics
+            watch.poll()
             answered = min(recorder.counts['cmd_vel'], recorder.counts['wheel_speeds'])
+            quiet = watch.since('range', 'odom')
             return (answered >= recorder.counts['range'] and quiet > QUIET) or quiet > 8 * QUIET
         # the sim has stopped itself: let the last messages arrive (the wait-set executor)
         spin_nodes([recorder], until=settled, timeout_sec=0.05, events=False)
@@ -447,7 +463,7 @@ def parser() -> argparse.ArgumentParser:
                    help='range rate = simulation steps per simulated s, Hz (default '
                         f'{DEFAULT_RATE_HZ:g}; 1000: paper_sim.yaml\'s own rate, paper-exact)')
     p.add_argument('--stall-timeout', type=positive, default=30.0,
-                   help='fail when nothing new is recorded for this long, wall s (30; '
+                   help='fail when no new range is recorded for this long, wall s (30; '
                         f'the start-up until the first range has at least {START_TIMEOUT:g} s)')
     p.add_argument('--force', action='store_true',
                    help='replace the outputs of an earlier run (else they are refused)')

@@ -47,32 +47,45 @@ def test_existing_outputs_are_refused_without_force(tmp_path, existing):
     assert tree(out) == before and sorted(os.listdir(out)) == [existing]
 
 
-FAILURES = {
-    # (a line of paper_sim.yaml, what replaces it, the start of the reason, a word in it)
-    'controller': ('    range_timeout: 0.5\n', '    range_timeout: 0.5\n    wheel_radius: big\n',
-                   'error: controller exited with ', "'wheel_radius'"),
-    'sim_robot': ('    seed: 0\n', '    seed: 0\n    odom_frame: 3\n',
-                  'error: sim_robot exited with ', "'odom_frame'"),
-    'demo': ('    safe_radius: 0.5\n', '    safe_radius: 0.9\n',
-             'error: {config}: controller: safe_radius: must be < desired_radius', ''),
-}
+def node_pid(marker: Path, module: str) -> int:
+    """Return the pid of the run's ``circumnav_ros.<module>`` process."""
+    pids = [pid for pid in node_processes(str(marker)) if f'circumnav_ros.{module}'.encode()
+            in Path(f'/proc/{pid}/cmdline').read_bytes()]
+    assert len(pids) == 1, pids
+    return pids[0]
 
 
-@pytest.mark.parametrize('who', sorted(FAILURES))
-def test_a_failing_node_or_file_ends_the_demo_with_one_line(tmp_path, who):
-    """The reason in one line; a failed node's own output below it, labelled and bounded."""
-    line, replacement, reason, name = FAILURES[who]
-    text = (CONFIG / 'paper_sim.yaml').read_text()
-    assert line in text
-    config = private_config(tmp_path, text=text.replace(line, replacement, 1))
+@pytest.mark.parametrize('who', ['controller', 'sim_robot'])
+def test_a_node_that_dies_ends_the_demo_with_one_line(tmp_path, who):
+    """The reason in one line; the node's own last output below it, labelled and bounded."""
+    config = private_config(tmp_path)
     out = tmp_path / 'out'
-    done = run_demo(out, '--stall-timeout', '300', domain_id=DOMAIN_ID, config=config)
-    first, *rest = done.stderr.splitlines()
-    assert done.returncode == 1, done.stderr
-    assert first.startswith(reason.format(config=config)) and name in first, first
-    assert len(rest) <= 8 and all(line.startswith(f'  {who}| ') for line in rest), rest
-    assert not any(line.startswith('Traceback') for line in done.stdout.splitlines())
-    assert not out.exists() and not node_processes(str(tmp_path))
+    demo = DemoProcess(out, config, '--duration', '600', domain_id=DOMAIN_ID,
+                       logs=tmp_path / 'logs')
+    try:
+        demo.wait_for_line(moving)
+        os.kill(node_pid(tmp_path, who), signal.SIGKILL)
+        returncode, stdout, stderr = demo.finish()
+        first, *rest = stderr.splitlines()
+        assert returncode == 1, stderr
+        assert first.startswith(f'error: {who} was killed by SIGKILL'), first
+        assert len(rest) <= 8 and all(line.startswith(f'  {who}| ') for line in rest), rest
+        assert 'Traceback' not in stdout
+        assert not out.exists() and not node_processes(str(tmp_path))
+    finally:
+        kill_all(demo, str(tmp_path))
+
+
+def test_an_invalid_params_file_is_one_line_before_anything_starts(tmp_path):
+    text = (CONFIG / 'paper_sim.yaml').read_text()
+    assert '    safe_radius: 0.5\n' in text
+    config = private_config(tmp_path, text=text.replace('    safe_radius: 0.5\n',
+                                                        '    safe_radius: 0.9\n'))
+    done = run_demo(tmp_path / 'out', domain_id=DOMAIN_ID, config=config)
+    assert done.returncode == 1 and done.stdout == ''
+    assert done.stderr.startswith(f'error: {config}: controller: safe_radius: must be < '
+                                  'desired_radius'), done.stderr
+    assert done.stderr.count('\n') == 1 and not (tmp_path / 'out').exists()
 
 
 @pytest.mark.parametrize('signum, status', [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
@@ -100,22 +113,19 @@ def test_an_interrupted_demo_stops_its_nodes_and_keeps_the_earlier_outputs(
 
 
 def test_a_stalled_run_fails_in_one_line_on_its_progress_deadline(tmp_path):
-    """A hung simulator (SIGSTOP): no new message for --stall-timeout s, whatever the pace."""
+    """A hung simulator (SIGSTOP): no new range for --stall-timeout s, whatever the pace."""
     config = private_config(tmp_path)
     out = tmp_path / 'out'
     demo = DemoProcess(out, config, '--duration', '600', '--stall-timeout', '3',
                        domain_id=DOMAIN_ID, logs=tmp_path / 'logs')
     try:
         demo.wait_for_line(moving)
-        sims = [pid for pid in node_processes(str(tmp_path))
-                if b'circumnav_ros.sim_robot' in Path(f'/proc/{pid}/cmdline').read_bytes()]
-        assert len(sims) == 1
-        os.kill(sims[0], signal.SIGSTOP)
+        os.kill(node_pid(tmp_path, 'sim_robot'), signal.SIGSTOP)
         returncode, stdout, stderr = demo.finish()
         first, *rest = stderr.splitlines()
         assert returncode == 1, stderr
         assert first.startswith('error: the run stalled at t = ') and first.endswith(
-            'nothing new for 3 s (--stall-timeout)'), first
+            'no new range for 3 s (--stall-timeout)'), first
         assert all(line.startswith(('  controller| ', '  sim_robot| ')) for line in rest)
         assert not out.exists() and not node_processes(str(tmp_path))
         assert 'Traceback' not in stdout
