@@ -37,6 +37,8 @@ from circumnav_ros import config
 from circumnav_ros.core.closed_loop import summarize, Trajectory
 
 TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', '/diagnostics')
+# the recorder hears a publisher on each of these before sim_robot may start stepping
+HEARD = ('/range', '/odom', '/clock', '/cmd_vel', '/wheel_speeds')
 DEFAULT_RATE_HZ = 100.0
 PROGRESS_PERIOD = 1.0  # wall s between progress lines
 QUIET = 0.25  # wall s without a new range or odom once every range is answered: recorded
@@ -308,10 +310,22 @@ def read_run(bag: Path) -> dict[str, Any]:
             'range': np.array(ranges), 'diagnostics': diag}
 
 
+def steps(args: argparse.Namespace) -> int:
+    """Return the number of simulation steps of the run, 0 and the last included."""
+    return int(round(args.duration * args.rate)) + 1
+
+
+def distinct_steps(odom: np.ndarray) -> np.ndarray:
+    """Return the odom rows of distinct stamps, in order (sim_robot re-sends an unheard step)."""
+    _, first = np.unique(odom[:, 0], return_index=True)
+    return odom[np.sort(first)]
+
+
 def trajectory(run: dict[str, Any], target: tuple[float, float]) -> Trajectory:
     """Pair each odom sample with the command answering its range (lockstep order)."""
-    n = min(len(run['odom']), len(run['cmd']))
-    t, x, y, yaw = run['odom'][:n].T
+    odom = distinct_steps(run['odom'])
+    n = min(len(odom), len(run['cmd']))
+    t, x, y, yaw = odom[:n].T
     v, w = run['cmd'][:n].T
     r = np.hypot(x - target[0], y - target[1])
     nan = np.full(n, math.nan)
@@ -336,14 +350,15 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
     from std_msgs.msg import Float64MultiArray
     types = dict(zip(TOPICS, (Range, TwistStamped if stamped else Twist, Float64MultiArray,
                               Odometry, DiagnosticArray)))
-    # lockstep starts once the controller and this recorder are subscribed; the sim stops by
-    # itself at the duration and stays up until every message is recorded. Its lockstep
-    # timeout (wall s) steps with the held command when an answer is late: 0.2 s was reached
-    # beside two CPU hogs, and the run changed (converged at 21.19 s, not 21.18 s).
-    sim_params = {'publish_clock': True, 'lockstep': True, 'lockstep_subscribers': 2,
+    # lockstep starts once the controller, the recorder and run_nodes' gate are subscribed; the
+    # sim stops by itself at the duration and stays up until every message is recorded. Its
+    # lockstep
+    # timeout (wall s) steps with the held command when an answer is late: 0.2 s was
+    # reached beside two CPU hogs, and the run changed (converged at 21.19 s, not 21.18 s).
+    sim_params = {'publish_clock': True, 'lockstep': True, 'lockstep_subscribers': 3,
                   'lockstep_timeout': LOCKSTEP_TIMEOUT, 'stop_after': float(args.duration),
                   'range_rate_hz': float(args.rate)}
-    expected = int(round(args.duration * args.rate)) + 1  # lockstep: one range per step
+    expected = steps(args)  # lockstep: one range per step
     # held: an interrupt is raised where the run checks for it, not inside a callback, and
     # never between starting a process and knowing it, nor while stopping the processes
     with ros_environment() as env, INTERRUPTS.held():
@@ -354,7 +369,8 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
         try:
             recorder = Recorder(bag, types, context=context,
                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
-            return run_nodes(args, recorder, env, sim_params, expected)
+            return run_nodes(args, recorder, env, sim_params, expected,
+                             gate=(types['range'], types['odom']))
         finally:
             if recorder is not None:
                 recorder.destroy_node()
@@ -362,11 +378,26 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
 
 
 def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
-              sim_params: dict[str, Any], expected: int) -> dict[str, int]:
-    """Start the node processes, record ``expected`` ranges, stop the processes."""
+              sim_params: dict[str, Any], expected: int, gate: tuple[Any, Any]
+              ) -> dict[str, int]:
+    """
+    Start the node processes, record ``expected`` ranges, stop the processes.
+
+    DDS discovery is one-sided: sim_robot can see the recorder's subscriptions before the
+    recorder hears sim_robot, and the recording then misses the first steps (once here,
+    2.5 simulated s). So sim_robot waits for one more subscriber on range and odom (the
+    ``gate``: the two message types), which subscribes only once the recorder hears every
+    publisher of ``HEARD``. The gate's node is never spun: it costs nothing per message, and
+    the recorder keeps one executor from the first step to the last (a switch of executors
+    while the run goes let it fall behind, and its log times drift from the stamps).
+    """
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+
     from circumnav_ros.spin import spin_nodes
 
     children: list[Child] = []
+    gates: list[Any] = []
     progress = Progress(recorder.get_clock(), args.duration)
     watch = Watch(recorder, children, args.stall_timeout, progress)
     recorded = False
@@ -376,6 +407,16 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
                                                          use_sim_time=True), env))
         children.append(Child('sim_robot', node_command('sim_robot', args.config,
                                                         **sim_params), env))
+
+        def hearing() -> bool:
+            watch.poll()
+            heard = {s.topic_name for s in recorder.subscriptions if s.get_publisher_count()}
+            return heard.issuperset(HEARD)
+        spin_nodes([recorder], until=hearing, timeout_sec=0.05)
+        gates.append(Node('demo_gate', context=recorder.context))
+        for topic, msg_type in zip(('range', 'odom'), gate):
+            gates[0].create_subscription(msg_type, topic, lambda _: None,
+                                         qos_profile_sensor_data, raw=True)
 
         def ended() -> bool:
             # every range of the run, or (dropouts) the sim's end and a quiet moment
@@ -398,6 +439,8 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
     finally:
         for child in reversed(children):  # the sim first: the controller still answers it
             child.stop()
+        for node in gates:
+            node.destroy_node()
         counts = dict(recorder.counts)
         (recorder.close if recorded else getattr(recorder, 'abort', recorder.close))()
     return counts
@@ -478,9 +521,14 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     wall = time.monotonic() - start
     run = read_run(outputs.staged(outputs.bag))
     target = (scenario.target_x, scenario.target_y)
+    recorded = len(distinct_steps(run['odom']))
+    if recorded < steps(args):
+        first = run['odom'][0, 0] if len(run['odom']) else math.nan
+        raise DemoError(f'the recording has {recorded} of the run\'s {steps(args)} steps (the '
+                        f'first at t = {first:.2f} s): the recorder missed messages')
     traj = trajectory(run, target)
     if len(traj.t) < 2:
-        raise DemoError(f'nothing recorded (did the nodes start?) {counts}')
+        raise DemoError(f'too short to summarise: {len(traj.t)} step(s), {counts}')
     summary = summarize(traj, params)
     last = run['diagnostics'][-1] if run['diagnostics'] else {}
     low = float(last.get('certified_range_low', 'nan'))

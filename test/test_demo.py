@@ -131,3 +131,13 @@ def test_a_stalled_run_fails_in_one_line_on_its_progress_deadline(tmp_path):
         assert 'Traceback' not in stdout
     finally:
         kill_all(demo, str(tmp_path))
+
+
+def test_a_step_sent_again_counts_once_and_keeps_its_place():
+    """sim_robot sends an unheard step again: one row per stamp, in the order recorded."""
+    import numpy as np
+
+    from circumnav_ros.demo import distinct_steps
+    odom = np.array([[0.0, 1.3, 0.25, 0.4], [0.0, 1.3, 0.25, 0.4], [0.01, 1.305, 0.252, 0.41],
+                     [0.02, 1.31, 0.254, 0.42]])
+    np.testing.assert_array_equal(distinct_steps(odom), odom[[0, 2, 3]])
