@@ -29,12 +29,12 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any, Callable, IO, Iterator, Sequence
+from typing import Any, Callable, IO, Iterator, Sequence, TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # the rest is imported where it is used: a Ctrl-C at once meets main()
+    import numpy as np
 
-from circumnav_ros import config
-from circumnav_ros.core.closed_loop import summarize, Trajectory
+    from circumnav_ros.core.closed_loop import Trajectory
 
 TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', '/diagnostics')
 # the recorder hears a publisher on each of these before sim_robot may start stepping
@@ -286,6 +286,7 @@ class Progress:
 
 def read_run(bag: Path) -> dict[str, Any]:
     """Read the recorded topics back (rosbags, Jazzy typestore) as arrays."""
+    import numpy as np
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
 
@@ -317,12 +318,18 @@ def steps(args: argparse.Namespace) -> int:
 
 def distinct_steps(odom: np.ndarray) -> np.ndarray:
     """Return the odom rows of distinct stamps, in order (sim_robot re-sends an unheard step)."""
+    import numpy as np
+
     _, first = np.unique(odom[:, 0], return_index=True)
     return odom[np.sort(first)]
 
 
 def trajectory(run: dict[str, Any], target: tuple[float, float]) -> Trajectory:
     """Pair each odom sample with the command answering its range (lockstep order)."""
+    import numpy as np
+
+    from circumnav_ros.core.closed_loop import Trajectory
+
     odom = distinct_steps(run['odom'])
     n = min(len(odom), len(run['cmd']))
     t, x, y, yaw = odom[:n].T
@@ -339,6 +346,7 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
+    from circumnav_ros import config
     from circumnav_ros.record import Recorder
 
     sections = config.read_sections(args.config)
@@ -515,6 +523,9 @@ def parser() -> argparse.ArgumentParser:
 
 def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bool]:
     """Record a run, write its summary's PNG, commit the outputs; return (summary, success)."""
+    from circumnav_ros import config
+    from circumnav_ros.core.closed_loop import summarize
+
     params, scenario = config.load(args.config)  # checked already: this cannot fail
     start = time.monotonic()
     counts = record(args, outputs.staged(outputs.bag))
@@ -550,9 +561,11 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo; return the exit status."""
     with INTERRUPTS:
-        args = parser().parse_args(argv)
         outputs = None
         try:
+            from circumnav_ros import config
+
+            args = parser().parse_args(argv)
             try:
                 config.load(args.config)
                 with INTERRUPTS.held():
