@@ -41,13 +41,14 @@ _STATE = [_COLUMN[name] for name in STATE_LABELS]
 BLOCK = 2048  # commands encoded and written at once (bounded memory)
 
 
-def range_stream(bag: Bag, topic: str, time: str = 'log',
-                 extra: tuple[str, ...] = ()) -> Iterator[tuple[str, int, int, Any]]:
+def range_stream(bag: Bag, topic: str, time: str = 'log', extra: tuple[str, ...] = ()
+                 ) -> Iterator[tuple[str, int, int, int, Any]]:
     """
-    Yield (topic, log ns, stamp ns, item) in log-time order; for ``topic`` a RangeSample.
+    Yield (topic, log ns, stamp ns, header ns, item) in log-time order.
 
-    The stamp is the log time, or the header stamp with ``time='header'``; the sample's
-    stamp is ``seconds`` of it. Messages of the ``extra`` topics are yielded decoded.
+    For ``topic`` the item is a RangeSample; the stamp is the log time, or the header
+    stamp with ``time='header'``, and the sample's stamp is ``seconds`` of it. Messages of
+    the ``extra`` topics are yielded decoded (header ns: their log time).
     """
     if time not in TIMES:
         raise BagError(f'--time {time!r}: expected log or header')
@@ -55,7 +56,7 @@ def range_stream(bag: Bag, topic: str, time: str = 'log',
     fast = not bag.is_ros1
     for name, log_ns, raw in bag.raw([topic, *extra]):
         if name != topic:
-            yield name, log_ns, log_ns, bag.decode(raw, bag.topics[name])
+            yield name, log_ns, log_ns, log_ns, bag.decode(raw, bag.topics[name])
             continue
         if fast:
             try:
@@ -68,7 +69,7 @@ def range_stream(bag: Bag, topic: str, time: str = 'log',
             head_ns, low, high, r = stamp_ns(msg.header), msg.min_range, msg.max_range, \
                 msg.range
         ns = head_ns if header else log_ns
-        yield name, log_ns, ns, RangeSample(seconds(ns), r, low, high)
+        yield name, log_ns, ns, head_ns, RangeSample(seconds(ns), r, low, high)
 
 
 def seconds(ns: int) -> float:
@@ -164,9 +165,14 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
             stamps.clear()
             commands.clear()
 
-        for name, log_ns, ns, item in range_stream(bag, topic, time, tuple(recorded[:1])):
+        # a TwistStamped answer carries its range's stamp: pair by it, exactly; a Twist by
+        # log time (``match_recorded``)
+        stamped = bool(recorded) and bag.topics[recorded[0]] == TWIST_STAMPED
+        out_key = array('q')
+        for name, log_ns, ns, head_ns, item in range_stream(bag, topic, time,
+                                                            tuple(recorded[:1])):
             if name != topic:
-                rec_t.append(log_ns)
+                rec_t.append(stamp_ns(item.header) if stamped else log_ns)
                 rec_w.append(recorded_omega(item))
                 continue
             res = update(item.stamp, item.range, None, item.min_range, item.max_range)
@@ -179,6 +185,7 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
                 flush()
             if keep:
                 out_t.append(log_ns)
+                out_key.append(head_ns if stamped else log_ns)
                 out_r.append(res.range)
                 out_w.append(res.angular)
         flush()
@@ -186,8 +193,11 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
         summary.update(range_topic=topic, time=time, typestore=bag.store, out=str(out),
                        written=writer.written)
         if recorded:
-            # recorded commands are matched to replayed ones by log time: nearest
-            idx = np.array(match_recorded(rec_t, out_t), dtype=int)
+            if stamped:
+                first = {t: k for k, t in reversed(list(enumerate(rec_t)))}
+                idx = np.array([first.get(t, -1) for t in out_key], dtype=int)
+            else:
+                idx = np.array(match_recorded(rec_t, out_key), dtype=int)
             ok = idx >= 0
             diff = np.frombuffer(rec_w)[idx[ok]] - np.frombuffer(out_w)[ok] if ok.any() \
                 else np.zeros(0)

@@ -1,0 +1,144 @@
+"""``circumnav_ros.demo`` when things go wrong: outputs in the way, a failing node, Ctrl-C."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import shutil
+import signal
+
+import pytest
+
+from conftest import CONFIG
+from demo_support import (DEMO_DOMAIN_ID as DOMAIN_ID, DemoProcess, kill_all, node_processes,
+                          private_config, run_demo)
+
+
+def old_outputs(out: Path) -> dict[str, bytes]:
+    """Write stand-ins for an earlier run's bag and plot; return every file under ``out``."""
+    (out / 'paper_sim').mkdir(parents=True)
+    (out / 'paper_sim' / 'metadata.yaml').write_text('an earlier run\n')
+    (out / 'paper_sim.png').write_bytes(b'an earlier plot')
+    return tree(out)
+
+
+def tree(out: Path) -> dict[str, bytes]:
+    """Return relative path -> content of every file under ``out`` (hidden ones too)."""
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob('*'))
+            if p.is_file()}
+
+
+def moving(line: str) -> bool:
+    """Return True for a progress line past the start (``t = 1.2 / 600 s``, t > 0)."""
+    return line.startswith('t = ') and float(line.split()[2]) > 0.0
+
+
+@pytest.mark.parametrize('existing', ['paper_sim', 'paper_sim.png'])
+def test_existing_outputs_are_refused_without_force(tmp_path, existing):
+    out = tmp_path / 'out'
+    old_outputs(out)
+    for path in out.iterdir():
+        if path.name != existing:
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
+    before = tree(out)
+    done = run_demo(out, domain_id=DOMAIN_ID)
+    assert done.returncode == 1
+    assert done.stderr == f'error: {out / existing} exists (--force replaces it)\n'
+    assert done.stdout == ''  # refused before anything started
+    assert tree(out) == before and sorted(os.listdir(out)) == [existing]
+
+
+def node_pid(marker: Path, module: str) -> int:
+    """Return the pid of the run's ``circumnav_ros.nodes.<module>`` process."""
+    name = f'circumnav_ros.nodes.{module}'.encode()
+    pids = [pid for pid in node_processes(str(marker))
+            if name in Path(f'/proc/{pid}/cmdline').read_bytes()]
+    assert len(pids) == 1, pids
+    return pids[0]
+
+
+@pytest.mark.parametrize('who', ['controller', 'sim_robot'])
+def test_a_node_that_dies_ends_the_demo_with_one_line(tmp_path, who):
+    """The reason in one line; the node's own last output below it, labelled and bounded."""
+    config = private_config(tmp_path)
+    out = tmp_path / 'out'
+    demo = DemoProcess(out, config, '--duration', '600', domain_id=DOMAIN_ID,
+                       logs=tmp_path / 'logs')
+    try:
+        demo.wait_for_line(moving)
+        os.kill(node_pid(tmp_path, who), signal.SIGKILL)
+        returncode, stdout, stderr = demo.finish()
+        first, *rest = stderr.splitlines()
+        assert returncode == 1, stderr
+        assert first.startswith(f'error: {who} was killed by SIGKILL'), first
+        assert len(rest) <= 8 and all(line.startswith(f'  {who}| ') for line in rest), rest
+        assert 'Traceback' not in stdout
+        assert not out.exists() and not node_processes(str(tmp_path))
+    finally:
+        kill_all(demo, str(tmp_path))
+
+
+def test_an_invalid_params_file_is_one_line_before_anything_starts(tmp_path):
+    text = (CONFIG / 'paper_sim.yaml').read_text()
+    assert '    safe_radius: 0.5\n' in text
+    config = private_config(tmp_path, text=text.replace('    safe_radius: 0.5\n',
+                                                        '    safe_radius: 0.9\n'))
+    done = run_demo(tmp_path / 'out', domain_id=DOMAIN_ID, config=config)
+    assert done.returncode == 1 and done.stdout == ''
+    assert done.stderr.startswith(f'error: {config}: controller: safe_radius: must be < '
+                                  'desired_radius'), done.stderr
+    assert done.stderr.count('\n') == 1 and not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize('signum, status', [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_demo_stops_its_nodes_and_keeps_the_earlier_outputs(
+        tmp_path, signum, status):
+    config = private_config(tmp_path)
+    out = tmp_path / 'out'
+    before = old_outputs(out)
+    demo = DemoProcess(out, config, '--force', '--duration', '600', domain_id=DOMAIN_ID,
+                       logs=tmp_path / 'logs')
+    try:
+        demo.wait_for_line(moving)
+        partial = list(out.glob('.paper_sim.*.partial/*'))
+        assert partial, sorted(os.listdir(out))  # the recording under way
+        demo.proc.send_signal(signum)
+        returncode, stdout, stderr = demo.finish()
+        assert returncode == status, stderr
+        name = signal.Signals(signum).name
+        assert stderr == f'interrupted ({name}): nodes stopped, nothing written\n'
+        assert 'Traceback' not in stdout
+        assert tree(out) == before and sorted(os.listdir(out)) == ['paper_sim', 'paper_sim.png']
+        assert not node_processes(str(tmp_path))
+    finally:
+        kill_all(demo, str(tmp_path))
+
+
+def test_a_stalled_run_fails_in_one_line_on_its_progress_deadline(tmp_path):
+    """A hung simulator (SIGSTOP): no new range for --stall-timeout s, whatever the pace."""
+    config = private_config(tmp_path)
+    out = tmp_path / 'out'
+    demo = DemoProcess(out, config, '--duration', '600', '--stall-timeout', '3',
+                       domain_id=DOMAIN_ID, logs=tmp_path / 'logs')
+    try:
+        demo.wait_for_line(moving)
+        os.kill(node_pid(tmp_path, 'sim_robot'), signal.SIGSTOP)
+        returncode, stdout, stderr = demo.finish()
+        first, *rest = stderr.splitlines()
+        assert returncode == 1, stderr
+        assert first.startswith('error: the run stalled at t = ') and first.endswith(
+            'no new range for 3 s (--stall-timeout)'), first
+        assert all(line.startswith(('  controller| ', '  sim_robot| ')) for line in rest)
+        assert not out.exists() and not node_processes(str(tmp_path))
+        assert 'Traceback' not in stdout
+    finally:
+        kill_all(demo, str(tmp_path))
+
+
+def test_a_step_sent_again_counts_once_and_keeps_its_place():
+    """sim_robot sends an unheard step again: one row per stamp, in the order recorded."""
+    import numpy as np
+
+    from circumnav_ros.demo import distinct_steps
+    odom = np.array([[0.0, 1.3, 0.25, 0.4], [0.0, 1.3, 0.25, 0.4], [0.01, 1.305, 0.252, 0.41],
+                     [0.02, 1.31, 0.254, 0.42]])
+    np.testing.assert_array_equal(distinct_steps(odom), odom[[0, 2, 3]])
