@@ -34,6 +34,7 @@ except ImportError:  # pragma: no cover - depends on the install
     TFMessage = None
 
 START_SETTLE_NS = 300_000_000  # lockstep: wait this long (wall) after the controller connects
+LOCKSTEP_POLL = 0.05  # s (wall): lockstep's start and overdue checks at least this often
 
 
 def seconds_to_time(t: float) -> Time:
@@ -77,6 +78,7 @@ class SimRobot(Node):
         self._last_cmd_t = 0.0
         self._answered = False
         self._waiting = False
+        self._pending: tuple[int, int] | None = None  # stamp of the range in wait
         self._started = False
         self._connected_at: Time | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -92,7 +94,8 @@ class SimRobot(Node):
         self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
                                  self.on_cmd_vel, 10)
         if self.lockstep:
-            self.create_timer(self.lockstep_timeout / 4.0, self.on_lockstep_timer,
+            self.create_timer(min(self.lockstep_timeout / 4.0, LOCKSTEP_POLL),
+                              self.on_lockstep_timer,
                               clock=self._steady)
         else:
             clock = self._steady if self.publish_clock else None
@@ -115,9 +118,15 @@ class SimRobot(Node):
                                                 sc.max_wheel_speed)
         self.commands += 1
         self._last_cmd_t = self.t
-        if self.lockstep and self._waiting:
+        if self.lockstep and self._waiting and self._answers(msg):
             self._answered = True
             self.advance()
+
+    def _answers(self, msg: Twist | TwistStamped) -> bool:
+        """Tell whether a command answers the range in wait (a TwistStamped carries its stamp)."""
+        if not isinstance(msg, TwistStamped) or self._pending is None:
+            return True
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec) == self._pending
 
     def on_lockstep_timer(self) -> None:
         """Start once the controller is connected; step if a command is overdue."""
@@ -132,7 +141,8 @@ class SimRobot(Node):
                 self._connected_at = self._steady.now()
             elif (self._steady.now() - self._connected_at).nanoseconds > START_SETTLE_NS:
                 self._started = True  # discovery settled: other listeners hear step 0 too
-                self.publish_step()
+                if not self.publish_step():
+                    self.advance()  # step 0's range dropped: nothing to wait for
             return
         waited = (self._steady.now() - self._published_at).nanoseconds * 1e-9
         if self._waiting and waited > self.lockstep_timeout:
@@ -154,25 +164,30 @@ class SimRobot(Node):
         self.halted = reason
 
     def advance(self) -> None:
-        """Integrate over one step with the held command, then sense and publish."""
-        self._waiting = False
-        if self.halted:
-            return
-        if self.stop_steps is not None and self.step_index >= self.stop_steps:
-            return  # stop_after reached: hold still, publish nothing
-        if self.t - self._last_cmd_t > self.cmd_timeout:
-            self.v_cmd = self.w_cmd = 0.0
-        v_new, w_new = self.v_cmd, self.w_cmd
-        self.pose = plant.step(self.pose, (self.v_held, self.w_held), (v_new, w_new), self.dt,
-                               self.scenario.latency)
-        self.v_held, self.w_held = v_new, w_new
-        self.step_index += 1
-        self.publish_step()
+        """
+        Integrate over one step with the held command, then sense and publish.
 
-    def publish_step(self, redraw: bool = True) -> None:
-        """Publish /clock, odom, TF, range rate and (unless dropped) range for this step."""
+        In lockstep a dropped range has no answer to wait for: the robot steps on with the
+        held command at once, as it would in real time.
+        """
+        self._waiting = False
+        while not self.halted:
+            if self.stop_steps is not None and self.step_index >= self.stop_steps:
+                return  # stop_after reached: hold still, publish nothing
+            if self.t - self._last_cmd_t > self.cmd_timeout:
+                self.v_cmd = self.w_cmd = 0.0
+            v_new, w_new = self.v_cmd, self.w_cmd
+            self.pose = plant.step(self.pose, (self.v_held, self.w_held), (v_new, w_new),
+                                   self.dt, self.scenario.latency)
+            self.v_held, self.w_held = v_new, w_new
+            self.step_index += 1
+            if self.publish_step() or not self.lockstep:
+                return
+
+    def publish_step(self, redraw: bool = True) -> bool:
+        """Publish /clock, odom, TF, range rate and (unless dropped) range; say if a range went."""
         if self.halted or not self.context.ok():
-            return
+            return True
         stamp = seconds_to_time(self.t).to_msg()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
@@ -189,13 +204,15 @@ class SimRobot(Node):
         self.rate_pub.publish(Float64(data=rate))
         self._published_at = self._steady.now()
         if u < s.dropout:
-            return
+            return False
         msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
                     max_range=0.0, range=r + noise, variance=s.noise_std ** 2)
         msg.header.stamp = stamp
         msg.header.frame_id = self.frame_id
         self._waiting = self.lockstep
+        self._pending = (stamp.sec, stamp.nanosec)
         self.range_pub.publish(msg)
+        return True
 
     def publish_odom(self, stamp) -> None:
         """Publish the ground-truth pose and body twist (and the TF when available)."""

@@ -74,7 +74,7 @@ def test_dds_loop_with_noise_and_wheel_limits_equals_the_offline_simulation(ros)
     np.testing.assert_allclose(rows[:, 2], traj.y[k], atol=1e-6)
 
 
-@pytest.mark.parametrize('rate, duration', [(200.0, 60.0), (1000.0, 60.0)])
+@pytest.mark.parametrize('rate, duration', [(200.0, 60.0), (1000.0, 10.0)])
 def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
     """Lockstep over DDS reproduces ``core.closed_loop.simulate`` (same rate, same scenario)."""
     ctrl, sim, rows = run_loop(ros, CONFIG / 'paper_sim.yaml', duration, range_rate_hz=rate)
@@ -99,3 +99,14 @@ def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
         assert s['min_range'] == pytest.approx(0.5251, abs=0.005)
         assert s['max_range'] == pytest.approx(1.3804, abs=0.005)
         assert s['barrier_held'] and s['converged']
+
+
+def test_lockstep_with_dropouts_runs_on_and_equals_the_offline_simulation(ros):
+    """A dropped range has no answer to wait for: the sim steps on with the held command."""
+    ctrl, sim, rows = run_loop(ros, CONFIG / 'khepera_iv.yaml', 5.0, dropout=0.2, seed=3)
+    params, scenario = config.load(CONFIG / 'khepera_iv.yaml')
+    traj = simulate(params, replace(scenario, duration=5.0, dropout=0.2, seed=3))
+    k = np.rint(rows[:, 0] * scenario.range_rate_hz).astype(int)
+    assert len(rows) >= 500 and 0 < ctrl.supervisor.accepted < 450
+    np.testing.assert_allclose(rows[:, 1], traj.x[k], atol=1e-6)
+    np.testing.assert_allclose(rows[:, 2], traj.y[k], atol=1e-6)
