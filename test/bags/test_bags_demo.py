@@ -8,6 +8,7 @@ from pathlib import Path
 from circumnav_ros.bags.reader import Bag
 from circumnav_ros.cli import main
 from conftest import CONFIG
+from bag_support import read_replay_with_mcap
 from demo_support import run_demo
 
 
@@ -29,6 +30,7 @@ def test_demo_recording_replays_to_the_recorded_commands(capsys, tmp_path):
     s = json.loads(capsys.readouterr().out)
     assert s['read'] >= 1900 and s['accepted'] == s['read'] == s['recorded_matched']
     assert s['recorded_omega_rms_diff'] <= 1e-9
+    read_replay_with_mcap(tmp_path / 'replay', s['accepted'])
     png = tmp_path / 'demo.png'
     assert main(['plot', str(bag), '--config', str(CONFIG / 'paper_sim.yaml'),
                  '--out', str(png), '--json']) == 0

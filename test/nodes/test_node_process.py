@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+from bag_support import read_with_mcap
 from demo_support import DEMO_DOMAIN_ID, run_demo
 
 
@@ -34,6 +35,12 @@ def test_demo_runs_both_nodes_as_processes_and_records_a_bag(tmp_path):
     assert counts['/diagnostics'] >= 2  # >= 1 Hz of simulated time (t = 1, 2 s)
     assert types['/range'] == 'sensor_msgs/msg/Range'
     assert types['/cmd_vel'] == 'geometry_msgs/msg/TwistStamped'  # stamped with its range
+    # and the official mcap library reads the same bag: counts, schemas, values
+    read = read_with_mcap(out / 'paper_sim', counts, types)
+    ranges = [m.range for _, m in read['/range']]
+    assert all(0.5 < r < 1.4 for r in ranges)
+    stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in read['/range']}
+    assert {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in read['/cmd_vel']} == stamps
 
 
 def test_invalid_params_file_exits_non_zero_with_the_reason(tmp_path):

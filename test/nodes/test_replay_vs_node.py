@@ -12,7 +12,7 @@ from circumnav_ros.bags.reader import Bag
 from circumnav_ros.cli import main
 from circumnav_ros.nodes.controller import Controller
 from circumnav_ros.sim.closed_loop import Scenario, simulate
-from bag_support import write_bag
+from bag_support import read_replay_with_mcap, write_bag
 from conftest import CONFIG
 
 T0_NS = 1_000 * 10**9
@@ -69,4 +69,7 @@ def test_replay_gives_the_live_nodes_commands(ros, tmp_path, capsys):
     with Bag(out) as b:
         replayed = [(m.linear.x, m.angular.z) for _, _, m in b.messages(['/cmd_vel'])]
     assert len(replayed) == len(got) == len(data) - 3
+    read = read_replay_with_mcap(out, len(got))
+    np.testing.assert_allclose([m.angular.z for _, m in read['/cmd_vel']],
+                               [w for _, w in got], rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.array(replayed), np.array(got), rtol=0, atol=1e-9)
