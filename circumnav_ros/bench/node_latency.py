@@ -169,10 +169,8 @@ def rows(quick: bool) -> list[Row]:
             f'{COLD_RATE_HZ:g} Hz (preflight running)', ctrl_p99, 'ms', echo_p99,
             f'trivial echo node, cold start the same way (median of {len(cold_echo)})',
             '<= 1.5 x echo + 1 ms', ctrl_p99 <= cold_goal),
-        Row('controller node: Range lost at 1 kHz', ctrl[0], '%', echo[0], base, '0 %',
-            ctrl[0] == 0.0),
-        Row('controller node: ranges answered together with a newer one', ctrl[1], '%',
-            echo[1], base, '-', True),
+        Row('controller node: ranges not answered at 1 kHz (skipped for a newer one, or '
+            'lost)', ctrl[1], '%', echo[1], base, '<= echo + 1 %', ctrl[1] <= echo[1] + 1.0),
         Row('controller node: range->cmd_vel p50', ctrl[2], 'ms', echo[2], base, '-', True),
         Row('controller node: range->cmd_vel p99', ctrl[3], 'ms', echo[3], base, '<= 1 ms',
             ctrl[3] <= 1.0),

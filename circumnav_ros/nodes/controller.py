@@ -39,8 +39,10 @@ from circumnav_ros.ros.options import ControllerOptions
 from circumnav_ros.ros.preflight_monitor import PreflightMonitor, ProcessRunner, Runner
 from circumnav_ros.ros.executor import run
 
-# Best effort hears both reliable and best-effort publishers; deep enough for 1 kHz bursts.
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+# Best effort hears both reliable and best-effort publishers. Depth 1: the controller acts on
+# the newest range; one that a newer replaced while the node was busy is skipped (z
+# integrates over the longer hold), and none can wait behind a missed executor notification.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.BEST_EFFORT)
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 WATCHDOG_PERIOD = 0.05  # s (wall clock): the watchdog, the preflight poll, the diagnostics
@@ -68,6 +70,7 @@ class Controller(Node):
     """
 
     NAME = 'controller'
+    EVENTS_EXECUTOR = True  # the fast executor: with depth-1 inputs no range waits behind
 
     def __init__(self, preflight_runner: Runner | None = None, **kwargs) -> None:
         super().__init__(self.NAME, **kwargs)

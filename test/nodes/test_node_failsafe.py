@@ -193,12 +193,12 @@ def test_a_second_source_on_the_range_topic_is_refused_and_named(ros):
     ctrl, _ = connect(ros, range_timeout=60.0)
     w = Watcher(ros)
     assert ros.spin_until(lambda: w.pub.get_subscription_count() > 0)
+    sup = ctrl.supervisor
     for k in range(20):
-        w.send(0.9, 'robot1')
-        w.send(0.6, 'robot2')
-        sup = ctrl.supervisor
-        assert ros.spin_until(lambda: sup.accepted + sup.rejected['foreign_source']
-                              == 2 * (k + 1))
+        for r, frame, done in ((0.9, 'robot1', 2 * k + 1), (0.6, 'robot2', 2 * k + 2)):
+            w.send(r, frame)  # one at a time: the controller keeps only the newest range
+            assert ros.spin_until(lambda: sup.accepted + sup.rejected['foreign_source']
+                                  == done)
     assert ctrl.supervisor.accepted == 20 and ctrl.supervisor.rejected['foreign_source'] == 20
     assert ctrl.core.source == 'robot1' and ctrl.supervisor.last.range == pytest.approx(0.9)
     ctrl.publish_diagnostics()

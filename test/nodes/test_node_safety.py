@@ -56,37 +56,34 @@ def hostile(rng: np.random.Generator, k: int) -> tuple[float, int, int, float, f
 
 def test_fuzz_ten_thousand_hostile_ranges(ros):
     ctrl, peer = connect(ros)
+    sup = ctrl.supervisor
     rng = np.random.default_rng(7)
-    sent = 0
-    for batch in range(100):
-        for i in range(100):
-            r, sec, nanosec, low, high = hostile(rng, batch * 100 + i)
-            peer.send(r, sec, nanosec, min_range=low, max_range=high)
-            sent += 1
-        # let the controller catch up (best-effort input: a lost message is allowed)
-        sup = ctrl.supervisor
-        ros.spin_until(lambda: sup.accepted + sum(sup.rejected.values()) >= sent, 2.0)
-    handled = ctrl.supervisor.accepted + sum(ctrl.supervisor.rejected.values())
-    assert 0.9 * sent <= handled <= sent
-    assert ctrl.supervisor.accepted > 500 and sum(ctrl.supervisor.rejected.values()) > 5000
+    for k in range(10_000):
+        r, sec, nanosec, low, high = hostile(rng, k)
+        peer.send(r, sec, nanosec, min_range=low, max_range=high)
+        # one at a time (the controller keeps only the newest range); best effort may lose one
+        ros.spin_until(lambda: sup.accepted + sum(sup.rejected.values()) >= k + 1, 2.0)
+    handled = sup.accepted + sum(sup.rejected.values())
+    assert 0.99 * 10_000 <= handled <= 10_000
+    assert sup.accepted > 500 and sum(sup.rejected.values()) > 5000
     assert {'nan', 'no_return', 'too_close', 'negative', 'out_of_limits', 'stale_stamp'} \
-        <= {k for k, v in ctrl.supervisor.rejected.items() if v}
+        <= {k for k, v in sup.rejected.items() if v}
     # still alive: a valid range with a newer stamp than any before gets a finite command
     peer.send(0.9, sec=2 ** 31 - 1)
-    sup = ctrl.supervisor
     assert ros.spin_until(lambda: sup.last is not None and sup.last.stamp >= 2 ** 31 - 1)
-    # ranges that waited together give one command, from the newest accepted (on_range)
-    assert ros.spin_until(lambda: len(peer.twists) >= 90, 5.0)
+    assert ros.spin_until(lambda: len(peer.twists) >= sup.accepted)  # one command each
     assert all(math.isfinite(v) and math.isfinite(w) for v, w in peer.twists)
 
 
-def test_a_burst_of_ranges_gets_one_command_each_in_order(ros):
-    """The wait-set executor takes every waiting range: none is left behind or skipped."""
+def test_a_burst_of_ranges_is_answered_from_the_newest(ros):
+    """Depth 1: ranges a newer one replaced are skipped; the newest is never left waiting."""
     ctrl, peer = connect(ros)
     for k in range(1, 51):
         peer.send(0.9 + 0.001 * k, sec=k)
-    assert ros.spin_until(lambda: len(peer.twists) == 50)
-    assert ctrl.supervisor.accepted == 50 and ctrl.supervisor.last.stamp == 50.0
+    assert ros.spin_until(lambda: ctrl.supervisor.last is not None
+                          and ctrl.supervisor.last.stamp == 50.0)
+    assert 1 <= ctrl.supervisor.accepted <= 50
+    assert ros.spin_until(lambda: len(peer.twists) == ctrl.supervisor.accepted)
     assert ctrl.supervisor.last.range == pytest.approx(0.95, abs=1e-6)
     assert peer.twists[-1] == pytest.approx((ctrl.supervisor.last.linear,
                                              ctrl.supervisor.last.angular))
