@@ -89,6 +89,7 @@ class RangeController:
         """Use ``params`` from the next sample on; z and the sample history are kept."""
         self.params = params
         self.law = law.Law(params)
+        self._weight_dt, self._weight = math.nan, 1.0  # the low-pass weight of a period
         self._rate = params.law == 'range_rate'
         self._boost = not self._rate and params.boost_scale > 0.0
 
@@ -123,7 +124,9 @@ class RangeController:
         sensor (a Range's frame_id): the first accepted sample fixes it, and samples of any
         other source are rejected (``foreign_source``: two robots' ranges on one topic).
         """
-        reason = classify_range(r, min_range, max_range)
+        reason = None
+        if not 0.0 <= r < math.inf or min_range != 0.0 or max_range != 0.0:
+            reason = classify_range(r, min_range, max_range)  # else usable: the common case
         if reason is None:
             if self.source is not None and source != self.source:
                 reason = 'foreign_source'
@@ -158,8 +161,13 @@ class RangeController:
         else:
             b = law.beta(z, y, kappa)
             if self._boost:
-                r_f = r if fresh else law.lowpass(
-                    self._r_f, r, law.filter_weight(dt, p.damping_boost_filter))
+                if fresh:
+                    r_f = r
+                else:
+                    if dt != self._weight_dt:  # at a steady rate, computed once
+                        self._weight_dt = dt
+                        self._weight = law.filter_weight(dt, p.damping_boost_filter)
+                    r_f = law.lowpass(self._r_f, r, self._weight)
                 lam = lw.boost(r_f)
                 if not fresh:
                     b, z = law.ratchet(b, z, y, self._lam, lam, kappa)
