@@ -31,6 +31,8 @@ import tempfile
 import time
 from typing import Any, Callable, IO, Iterator, Sequence, TYPE_CHECKING
 
+from circumnav_ros.interrupts import Interrupted, INTERRUPTS
+
 if TYPE_CHECKING:  # the rest is imported where it is used: a Ctrl-C at once meets main()
     import numpy as np
 
@@ -65,69 +67,6 @@ class DemoError(Exception):
     def __init__(self, reason: str, children: Sequence['Child'] = ()) -> None:
         super().__init__(reason)
         self.children = tuple(children)
-
-
-class Interrupted(BaseException):
-    """SIGINT or SIGTERM arrived (``signum``)."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-class Interrupts:
-    """
-    Within ``with INTERRUPTS``: the first SIGINT or SIGTERM raises ``Interrupted``.
-
-    The next ones are ignored, so that the clean-up runs once. Within ``held()`` the first
-    one waits for the end of the block: a process started is a process known, and the
-    outputs move in together or not at all.
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.holding = 0
-        self.pending: int | None = None
-        self.previous: dict[int, Any] = {}
-
-    def __enter__(self) -> 'Interrupts':
-        """Install the handlers."""
-        self.pending = None
-        self.previous = {sig: signal.signal(sig, self.interrupt) for sig in self.SIGNALS}
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        """Restore the previous handlers."""
-        for sig, handler in self.previous.items():
-            signal.signal(sig, handler)
-
-    def interrupt(self, signum: int, frame: Any) -> None:
-        """Handle SIGINT or SIGTERM: raise now, or when the held block ends."""
-        for sig in self.SIGNALS:
-            signal.signal(sig, signal.SIG_IGN)
-        self.pending = signum
-        if not self.holding:
-            raise Interrupted(signum)
-
-    def check(self) -> None:
-        """Raise ``Interrupted`` if a signal arrived (a point in a held block where it may)."""
-        if self.pending is not None:
-            raise Interrupted(self.pending)
-
-    @contextmanager
-    def held(self) -> Iterator[None]:
-        """Hold an interrupt back until the end of the block."""
-        self.holding += 1
-        try:
-            yield
-        finally:
-            self.holding -= 1
-        if not self.holding and self.pending is not None:
-            raise Interrupted(self.pending)
-
-
-INTERRUPTS = Interrupts()
 
 
 @contextmanager

@@ -19,7 +19,6 @@ the next command writes into that directory; nothing else there is touched.
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
 import ctypes
 import enum
 import errno
@@ -27,14 +26,13 @@ import os
 from pathlib import Path
 import re
 import shutil
-import signal
 import stat
 import tempfile
-import threading
-from types import FrameType, TracebackType
-from typing import Iterator, NamedTuple, Sequence
+from types import TracebackType
+from typing import NamedTuple, Sequence
 
 from circumnav_ros.bags.errors import OutputError
+from circumnav_ros.interrupts import INTERRUPTS
 
 TMP_TAG = '.circumnav-tmp-'
 _REMNANT = re.compile(r'\.(?P<name>.+)\.circumnav-tmp-(?P<pid>[0-9]+)-[a-z0-9_]+')
@@ -56,59 +54,6 @@ class Output(NamedTuple):
     option: str
     path: Path | None
     kind: Kind = Kind.FILE
-
-
-class Interrupted(BaseException):
-    """SIGINT or SIGTERM arrived: unwinds every ``with`` block; exit status 128 + signum."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-class _Gate:
-    """The signal handler of ``signals_raise``: raises, or holds the signal while closed."""
-
-    def __init__(self) -> None:
-        self.closed = 0
-        self.pending: int | None = None
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        if self.closed:
-            self.pending = signum
-            return
-        raise Interrupted(signum)
-
-
-_GATE = _Gate()
-
-
-@contextmanager
-def signals_raise(signums: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
-    """Make ``signums`` raise ``Interrupted`` in the ``with`` block; restore the handlers."""
-    if threading.current_thread() is not threading.main_thread():
-        yield  # handlers can be set in the main thread only
-        return
-    previous = {s: signal.signal(s, _GATE) for s in signums}
-    try:
-        yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-
-
-@contextmanager
-def _held_signals(raise_pending: bool = True) -> Iterator[None]:
-    """Hold the signals of ``signals_raise`` in the block; raise a held one after it."""
-    _GATE.closed += 1
-    try:
-        yield
-    finally:
-        _GATE.closed -= 1
-        if not _GATE.closed and _GATE.pending is not None:
-            signum, _GATE.pending = _GATE.pending, None
-            if raise_pending:
-                raise Interrupted(signum)
 
 
 def _load_renameat2():
@@ -322,7 +267,7 @@ class Outputs:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         """Move every output in (on success); remove the temporary directories."""
-        with _held_signals(raise_pending=exc_type is None):
+        with INTERRUPTS.held(raise_pending=exc_type is None):
             try:
                 if exc_type is None:
                     self._commit()
@@ -344,9 +289,7 @@ class Outputs:
                     raise OutputError(f'{out.option} {out.path}: cannot write '
                                       f'({err.strerror or err})') from None
                 done.append((staged, target, exists))
-            if _GATE.pending is not None:
-                signum, _GATE.pending = _GATE.pending, None
-                raise Interrupted(signum)
+            INTERRUPTS.check()  # a signal held while they moved in: all out again
         except BaseException:
             for staged, target, exists in reversed(done):
                 if exists:

@@ -18,7 +18,7 @@ import sys
 from typing import Sequence
 
 from circumnav_ros.bags.errors import one_line
-from circumnav_ros.bags.outputs import Interrupted, signals_raise
+from circumnav_ros.interrupts import Interrupted, INTERRUPTS
 
 
 class UsageError(Exception):
@@ -65,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``circumnav`` console script."""
     name = 'circumnav'
     try:
-        with signals_raise():
+        with INTERRUPTS:
             args = build_parser().parse_args(argv)
             name = f'circumnav {args.command}'
             return int(args.run(args))

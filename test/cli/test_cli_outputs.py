@@ -450,7 +450,8 @@ def test_an_interrupt_while_outputs_move_in_takes_them_all_out(tmp_path, monkeyp
         move(src, dst)
         os.kill(os.getpid(), signal.SIGTERM)  # held until every output has moved
     monkeypatch.setattr(outputs, '_move_new', move_then_signal)
-    with pytest.raises(outputs.Interrupted), outputs.signals_raise():
+    from circumnav_ros.interrupts import Interrupted, INTERRUPTS
+    with pytest.raises(Interrupted), INTERRUPTS:
         with Outputs([Output('--a', a), Output('--b', b)], force=True) as staged:
             staged['--a'].write_bytes(b'new a')
             staged['--b'].write_bytes(b'new b')
