@@ -79,6 +79,24 @@ def _drive_until_moving(ros, w: Watcher, proc: subprocess.Popen) -> None:
     assert proc.poll() is None
 
 
+def _run_to_exit(ros, w: Watcher, proc: subprocess.Popen, signum: int | None = None) -> str:
+    """Drive ``proc`` until it moves, signal it (if ``signum``), feed ranges until it exits."""
+    try:
+        _drive_until_moving(ros, w, proc)
+        if signum is not None:
+            proc.send_signal(signum)
+
+        def ended() -> bool:
+            w.send()  # ranges keep flowing at the rate of the spin
+            return proc.poll() is not None
+        assert ros.spin_until(ended, timeout=60.0)
+        ros.spin_until(lambda: any('halted' in m for _, m in w.status), timeout=5.0)
+        return proc.communicate(timeout=30)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 PLAIN = '''
     import sys
     from circumnav_ros.nodes.controller import main
@@ -91,19 +109,7 @@ def test_a_signal_while_ranges_flow_ends_in_a_zero_twist(ros, tmp_path, signum):
     """The issue's first failure: the node exited 0 and left v = 0.5, omega = 0.74 standing."""
     w = Watcher(ros)
     proc = _process(PLAIN, tmp_path)
-    try:
-        _drive_until_moving(ros, w, proc)
-        proc.send_signal(signum)
-
-        def ended() -> bool:
-            w.send()  # ranges keep flowing at the rate of the spin
-            return proc.poll() is not None
-        assert ros.spin_until(ended, timeout=60.0)
-        ros.spin_until(lambda: any('halted' in m for _, m in w.status), timeout=5.0)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    err = _run_to_exit(ros, w, proc, signum)
     assert proc.returncode == 0, err
     assert w.twists[-1] == (0.0, 0.0)
     assert w.wheels[-1] == [0.0, 0.0] and w.joints[-1] == [0.0, 0.0]
@@ -129,18 +135,7 @@ def test_an_exception_in_a_callback_ends_in_a_zero_twist_and_exit_1(ros, tmp_pat
 
         sys.exit(run(Faulty, ['controller', '--ros-args', '-p', 'range_timeout:=30.0']))
     ''', tmp_path)
-    try:
-        _drive_until_moving(ros, w, proc)
-
-        def ended() -> bool:
-            w.send()
-            return proc.poll() is not None
-        assert ros.spin_until(ended, timeout=60.0)
-        ros.spin_until(lambda: any('halted' in m for _, m in w.status), timeout=5.0)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    err = _run_to_exit(ros, w, proc)
     assert proc.returncode == 1
     assert w.twists[-1] == (0.0, 0.0) and w.wheels[-1] == [0.0, 0.0]
     assert any('halted: exception in a callback: ZeroDivisionError: injected fault' in m
