@@ -48,7 +48,7 @@ def z_hold(z: Any, y: Any, kappa: float, h: Any, xp: Any = SCALAR) -> Any:
     Advance z' = -kappa z + y (eq. control_2b) exactly over ``h`` with y held (zero-order hold).
 
     z(t + h) = exp(-kappa h) z(t) + (1 - exp(-kappa h)) y / kappa; ``h`` is the sample
-    period times the z clock (``z_rate``).
+    period times the z clock (``Law.command``'s rho).
     """
     decay = xp.exp(-kappa * h)
     return decay * z + (1.0 - decay) * (y / kappa)
@@ -201,31 +201,24 @@ class Law:
         """
         Return (v, omega, factor, omega_nominal, rho) for range ``r`` and Omega's argument ``s``.
 
-        ``turn_rate`` then ``saturate``, and the z clock ``z_rate`` this command sets;
-        ``period`` is the sample period the step guard assumes (s). A NaN nominal turn
-        rate counts as +inf (never sent).
+        ``turn_rate`` then ``saturate``; ``period`` is the sample period the step guard
+        assumes (s). A NaN nominal turn rate counts as +inf (never sent). rho is the z clock
+        this command sets for the next hold (``z_clock``): ``time``, 1 (the paper);
+        ``arc_length``, the saturation factor (z follows the time-rescaled law);
+        ``adaptive``, max(factor, |omega| / kappa), so z keeps up with fast turns
+        (docs/design.md, section 1).
         """
         nominal = self.turn_rate(r, s, xp)
         undefined = nominal != nominal
         if xp.any(undefined):
             nominal = xp.where(undefined, math.inf, nominal)
         lin, ang, factor = self.saturate(nominal, r, period, xp)
-        return lin, ang, factor, nominal, self.z_rate(factor, ang, xp)
-
-    def z_rate(self, factor: Any, omega: Any, xp: Any = SCALAR) -> Any:
-        """
-        Return the z clock rho for the next hold (``z_clock``).
-
-        ``time``: 1 (the paper); ``arc_length``: the saturation factor (z follows the
-        time-rescaled law); ``adaptive``: max(factor, |omega| / kappa), so z keeps up with
-        fast turns (docs/design.md, section 1).
-        """
         clock = self.clock
-        if clock == 'time':
-            return 1.0
-        if clock == 'arc_length':
-            return factor
-        return xp.maximum(factor, abs(omega) / self.kappa)
+        if clock == 'adaptive':
+            rho = xp.maximum(factor, abs(ang) / self.kappa)
+        else:
+            rho = 1.0 if clock == 'time' else factor
+        return lin, ang, factor, nominal, rho
 
 
 def hold(accepted: Any, new: Any, held: Any, silent: Any, timeout: float,

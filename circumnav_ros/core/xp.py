@@ -10,7 +10,7 @@ and give the same bits.
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
+from types import ModuleType
 
 
 def _power(s: float, n: int) -> float:
@@ -21,9 +21,15 @@ def _power(s: float, n: int) -> float:
         return math.copysign(math.inf, s)
 
 
-SCALAR = SimpleNamespace(
+def _where(condition: bool, a: float, b: float) -> float:
+    return a if condition else b
+
+
+# a module object, not a SimpleNamespace: CPython specialises attribute loads on modules
+# (about 35 ns a call less, a tenth of the scalar control step)
+SCALAR = ModuleType('circumnav_ros.core.xp.SCALAR', 'math under numpy\'s names, for floats')
+SCALAR.__dict__.update(
     exp=math.exp, expm1=math.expm1, sqrt=math.sqrt, sin=math.sin, cos=math.cos,
     tanh=math.tanh, arctan=math.atan, arctan2=math.atan2, copysign=math.copysign,
     isfinite=math.isfinite, isinf=math.isinf, isnan=math.isnan, power=_power,
-    minimum=min, maximum=max, all=bool, any=bool,
-    where=lambda condition, a, b: a if condition else b)
+    minimum=min, maximum=max, all=bool, any=bool, where=_where)

@@ -60,10 +60,9 @@ def model(params: ControllerParams, scenario: Scenario) -> Model:
                     r_f = r  # the raw range: lambda follows r itself
                 lam = lw.boost(r_f)
             arg = lam * b
-        lin, ang, factor, _, _ = lw_rate.command(r, arg, 1.0)
+        lin, ang, factor, _, rho = lw_rate.command(r, arg, 1.0)
         lin, ang = plant.executed(lin, ang, scenario.limit_wheels, scenario.wheel_base,
                                   scenario.max_wheel_speed)
-        rho = lw.z_rate(factor, ang)
         z_dot = rho * b
         if boosted:
             moving = rf_dot if tau > 0.0 else plant.range_rate(x, y, c, s, lin, tx, ty, r)
