@@ -28,6 +28,6 @@ def wheel_limit(v: Any, omega: Any, wheel_base: float, max_wheel_speed: float,
                 xp: Any = SCALAR) -> tuple[Any, Any]:
     """Clip each wheel to +-max_wheel_speed as motor hardware does; return (v, omega)."""
     left, right = wheel_speeds(v, omega, wheel_base)
-    left = xp.minimum(xp.maximum(left, -max_wheel_speed), max_wheel_speed)
-    right = xp.minimum(xp.maximum(right, -max_wheel_speed), max_wheel_speed)
+    left = xp.clip(left, -max_wheel_speed, max_wheel_speed)
+    right = xp.clip(right, -max_wheel_speed, max_wheel_speed)
     return body_speeds(left, right, wheel_base)

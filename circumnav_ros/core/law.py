@@ -124,7 +124,7 @@ class Law:
         eq. Vr); the clamp at E_R_CLAMP of the width keeps the law finite for a range at or
         beyond a law barrier.
         """
-        e = xp.minimum(xp.maximum(e_r, self.clamp_low), self.clamp_high)
+        e = xp.clip(e_r, self.clamp_low, self.clamp_high)
         return e, self.delta_a_sq + self.delta_step * (e_r > 0.0)
 
     def turn_rate(self, r: Any, s: Any, xp: Any = SCALAR) -> Any:
@@ -181,7 +181,7 @@ class Law:
         v = self.v
         if not self.scale:
             limit = self.clip_limit
-            return v, xp.minimum(xp.maximum(omega, -limit), limit), 1.0
+            return v, xp.clip(omega, -limit, limit), 1.0
         size = abs(omega)
         factor = xp.minimum(self.vmax / (abs(v) + self.half * size), self.cap / (size + _TINY))
         if self.guard > 0.0:

@@ -14,6 +14,9 @@ from circumnav_ros.core import law
 from circumnav_ros.core.kinematics import wheel_speeds
 from circumnav_ros.core.params import ControllerParams
 
+_INF = math.inf
+_new = tuple.__new__  # builds a Command without NamedTuple's argument parsing (3x faster)
+
 # Why a sample was not used; keys of the rejection counts in diagnostics and summaries.
 REASONS = ('nan', 'too_close', 'no_return', 'negative', 'out_of_limits', 'stale_stamp',
            'bad_stamp', 'no_range_rate', 'foreign_source')
@@ -125,12 +128,13 @@ class RangeController:
         other source are rejected (``foreign_source``: two robots' ranges on one topic).
         """
         reason = None
-        if not 0.0 <= r < math.inf or min_range != 0.0 or max_range != 0.0:
+        if not 0.0 <= r < _INF or min_range != 0.0 or max_range != 0.0:
             reason = classify_range(r, min_range, max_range)  # else usable: the common case
         if reason is None:
-            if self.source is not None and source != self.source:
+            known = self.source
+            if known is not None and source != known:
                 reason = 'foreign_source'
-            elif not math.isfinite(stamp):
+            elif not -_INF < stamp < _INF:
                 reason = 'bad_stamp'
             elif stamp <= self.last_stamp:
                 reason = 'stale_stamp'
@@ -169,16 +173,16 @@ class RangeController:
                         self._weight = law.filter_weight(dt, p.damping_boost_filter)
                     r_f = law.lowpass(self._r_f, r, self._weight)
                 lam = lw.boost(r_f)
-                if not fresh:
+                if not fresh and lam > self._lam:
                     b, z = law.ratchet(b, z, y, self._lam, lam, kappa)
                 self._r_f = r_f
                 self._lam = lam
             s = lam * b
-        period = p.range_timeout if fresh else dt
-        lin, ang, factor, nominal, self._last_clock = lw.command(r, s, period)
+        lin, ang, factor, nominal, self._last_clock = lw.command(
+            r, s, p.range_timeout if fresh else dt)
         left, right = wheel_speeds(lin, ang, p.wheel_base)
         self.z = z
         self.last_stamp = stamp
         self._last_y = y
-        return Command(stamp, r, lin, ang, left, right, factor, nominal, z, b,
-                       r - p.desired_radius, False, lam)
+        return _new(Command, (stamp, r, lin, ang, left, right, factor, nominal, z,
+                              b, r - p.desired_radius, False, lam))

@@ -25,6 +25,21 @@ def _where(condition: bool, a: float, b: float) -> float:
     return a if condition else b
 
 
+# numpy.minimum / maximum for two floats, NaN from either side as numpy gives; the builtin
+# min and max take several times as long for two arguments
+def _minimum(a: float, b: float) -> float:
+    return a if a < b or a != a else b
+
+
+def _maximum(a: float, b: float) -> float:
+    return a if a > b or a != a else b
+
+
+def _clip(a: float, low: float, high: float) -> float:
+    """numpy.clip for a float: NaN stays NaN."""
+    return low if a < low else (high if a > high else a)
+
+
 # a module object, not a SimpleNamespace: CPython specialises attribute loads on modules
 # (about 35 ns a call less, a tenth of the scalar control step)
 SCALAR = ModuleType('circumnav_ros.core.xp.SCALAR', 'math under numpy\'s names, for floats')
@@ -32,4 +47,4 @@ SCALAR.__dict__.update(
     exp=math.exp, expm1=math.expm1, sqrt=math.sqrt, sin=math.sin, cos=math.cos,
     tanh=math.tanh, arctan=math.atan, arctan2=math.atan2, copysign=math.copysign,
     isfinite=math.isfinite, isinf=math.isinf, isnan=math.isnan, power=_power,
-    minimum=min, maximum=max, all=bool, any=bool, where=_where)
+    minimum=_minimum, maximum=_maximum, clip=_clip, all=bool, any=bool, where=_where)

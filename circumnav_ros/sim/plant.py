@@ -77,8 +77,8 @@ def executed(v: Any, omega: Any, limit_wheels: bool, wheel_base: float,
         if xp.any(over):
             lv, lw = wheel_limit(v, omega, wheel_base, max_wheel_speed, xp)
             v, omega = xp.where(over, lv, v), xp.where(over, lw, omega)
-    return (xp.minimum(xp.maximum(v, -SPEED_CEILING), SPEED_CEILING),
-            xp.minimum(xp.maximum(omega, -TURN_RATE_CEILING), TURN_RATE_CEILING))
+    return (xp.clip(v, -SPEED_CEILING, SPEED_CEILING),
+            xp.clip(omega, -TURN_RATE_CEILING, TURN_RATE_CEILING))
 
 
 def sensed_range(x: Any, y: Any, target_x: Any, target_y: Any, xp: Any = SCALAR) -> Any:
