@@ -195,9 +195,25 @@ def scenario(sections: Mapping[str, Mapping[str, Any]], path: str | Path = '',
 
 def load(path: str | Path, overrides: Mapping[str, Any] | None = None
          ) -> tuple[ControllerParams, Scenario]:
-    """Read a params file: (controller parameters, simulated robot scenario)."""
+    """
+    Read a params file: (controller parameters, simulated robot scenario).
+
+    ``overrides`` (``--set``) name controller parameters or scenario parameters (the
+    ``sim_robot`` section's, e.g. ``target_motion``); a name in both groups
+    (``wheel_base``, ``max_wheel_speed``) is the controller's. Any other name is an error.
+    """
     sections = read_sections(path)
-    return controller_params(sections, path, overrides), scenario(sections, path)
+    overrides = dict(overrides or {})
+    mine = specs(ControllerParams)
+    theirs = {n for n in specs(Scenario) if n not in mine}
+    unknown = [k for k in overrides if k not in mine and k not in theirs]
+    if unknown:
+        allowed = [*mine, *theirs]
+        raise ConfigError('; '.join(f'--set: unknown parameter {shown(k)}'
+                                    f'{suggestion(str(k), allowed)}' for k in unknown))
+    to_scenario = {k: overrides.pop(k) for k in list(overrides) if k in theirs}
+    return (controller_params(sections, path, overrides),
+            scenario(sections, path, **to_scenario))
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

@@ -25,6 +25,8 @@ controller:
     damping_boost: 0.0
     damping_boost_limit: 3000.0
     damping_boost_filter: 0.5
+    max_target_speed: 0.0  # a static target: the paper's law
+    radial_gain: 10.0      # used only when max_target_speed > 0
 sim_robot:
   ros__parameters:
     initial_x: 1.3

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import json
+import math
 import os
 from pathlib import Path
 
@@ -11,12 +13,15 @@ import numpy as np
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
 from circumnav_ros.cli import add_force, sample_count, UsageError
-from circumnav_ros.sim import preflight
+from circumnav_ros.sim import preflight, target
+from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim.closed_loop import Scenario
 
 NAME = 'preflight'
 HELP = 'simulate a grid of starts (range x heading) per design mode and report safety'
 
+TARGET_FIELDS = ('target_x', 'target_y', 'target_vx', 'target_vy', 'target_orbit_radius',
+                 'target_speed')
 MAX_RUNS = 1_000_000
 """Starts per mode (--ranges x --headings): their outcomes stay within ~100 MB a mode."""
 MAX_STEPS = 1_000_000
@@ -48,6 +53,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter of the file (repeatable; the '
                         '`config` mode runs it as given, the other modes replace the design)')
+    p.add_argument('--target-motion', choices=target.MOTIONS, default=None,
+                   help='how the target moves (default: the file\'s sim_robot target_motion)')
+    p.add_argument('--target-speed', type=float, default=None,
+                   help='target speed, m/s (constant: along each direction; circle, random: '
+                        'target_speed; default: the file\'s)')
+    p.add_argument('--target-directions', type=int, default=8,
+                   help='constant: directions of the target velocity per start (8)')
     p.add_argument('--workers', type=int, default=usable_cores(),
                    help='processes for the batch simulation (default and most: one per '
                         'usable CPU)')
@@ -73,11 +85,13 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
     cmap = ListedColormap(['#d62728', '#ffbf00', '#2ca02c'])
     for ax, res in zip(axes[0], results):
         o = res.outcomes
+        # a start's worst outcome over the target's directions
         code = np.where(~o.barrier_held, 0, np.where(o.converged, 2, 1))
-        starts = preflight.start_grid(res.params, n_ranges, n_headings)
-        low, high = starts.x[0], starts.x[-1]
+        code = code.reshape(n_ranges, n_headings, -1).min(axis=2)
+        starts = res.starts
+        low, high = starts.x.min(), starts.x.max()
         half = (high - low) / (2 * (n_ranges - 1)) if n_ranges > 1 else 0.005  # a cell, m
-        ax.imshow(code.reshape(n_ranges, n_headings), cmap=cmap, vmin=0, vmax=2,
+        ax.imshow(code, cmap=cmap, vmin=0, vmax=2,
                   aspect='auto', origin='lower', interpolation='nearest',
                   extent=(0.0, 360.0, low - half, high + half))
         ax.set_title(f'{res.mode}: {np.mean(o.barrier_held):.0%} safe, '
@@ -88,6 +102,36 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90, format=image_format(path))
     plt.close(fig)
+
+
+def target_scenario(args: argparse.Namespace, scenario: Scenario, base: ControllerParams,
+                    duration: float) -> Scenario:
+    """Return the grid's scenario: the flags' sensing and target over the file's target."""
+    if args.target_directions < 1:
+        raise UsageError(f'--target-directions must be >= 1 (got {args.target_directions})')
+    motion = args.target_motion or scenario.target_motion
+    values = dict(target_motion=motion)
+    if args.target_speed is not None:
+        if not 0.0 <= args.target_speed <= 10.0:
+            raise UsageError(f'--target-speed must be in [0, 10] m/s (got {args.target_speed})')
+        values.update(target_vx=args.target_speed, target_vy=0.0,
+                      target_speed=args.target_speed)
+    elif motion == 'constant' and scenario.target_motion != 'constant':
+        raise UsageError('--target-motion constant needs --target-speed (the file has no '
+                         'constant target velocity)')
+    sensing = Scenario(range_rate_hz=args.rate, noise_std=args.noise, dropout=args.dropout,
+                       duration=duration, wheel_base=base.wheel_base,
+                       max_wheel_speed=base.max_wheel_speed)
+    return replace(sensing, **{**{f: getattr(scenario, f) for f in TARGET_FIELDS}, **values})
+
+
+def _cm(value: float | None) -> float | None:
+    return None if value is None else value * 100.0
+
+
+def _speed(s: Scenario) -> float:
+    return math.hypot(s.target_vx, s.target_vy) if s.target_motion == 'constant' \
+        else s.target_speed if s.target_motion != 'static' else 0.0
 
 
 def check_size(runs: int, steps: float, modes: int) -> None:
@@ -105,7 +149,8 @@ def check_size(runs: int, steps: float, modes: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the grid; exit 0 when the configuration's own mode is 100 % safe, else 1."""
-    base, _ = config.load(args.config, dict(config.parse_assignment(s) for s in args.set))
+    base, scenario = config.load(args.config,
+                                 dict(config.parse_assignment(s) for s in args.set))
     modes = tuple(m.strip() for m in args.modes.split(',') if m.strip())
     unknown = [m for m in modes if m not in preflight.MODES]
     if unknown or not modes:
@@ -120,41 +165,49 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError('--duration must be > 0')
     if args.workers < 1:
         raise UsageError(f'--workers must be >= 1 (got {args.workers})')
-    sensing = Scenario(range_rate_hz=args.rate, noise_std=args.noise, dropout=args.dropout,
-                       duration=duration, wheel_base=base.wheel_base,
-                       max_wheel_speed=base.max_wheel_speed)
-    check_size(args.ranges * args.headings, sample_count(duration, args.rate), len(modes))
+    sensing = target_scenario(args, scenario, base, duration)
+    directions = args.target_directions if sensing.target_motion == 'constant' else 1
+    check_size(args.ranges * args.headings * directions, sample_count(duration, args.rate),
+               len(modes))
     outputs = Outputs([Output('--plot', args.plot)], [('--config', args.config)], args.force)
     if args.plot:
         from circumnav_ros.figures import image_format
         image_format(args.plot)
     with outputs as staged:
         results = preflight.run(base, modes, args.ranges, args.headings, sensing,
-                                workers=min(args.workers, usable_cores()))
+                                workers=min(args.workers, usable_cores()),
+                                directions=directions if directions > 1 else 0)
         if '--plot' in staged:
             plot_maps(staged['--plot'], results, args.ranges, args.headings)
-    rows = [preflight.summarize(r, args.ranges, args.headings) for r in results]
+    rows = [preflight.summarize(r) for r in results]
     default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
     starts = preflight.start_grid(base, args.ranges, 1)
     env = preflight.envelopes(default_params, starts.x)
     report = {'config': str(args.config), 'rate': args.rate, 'noise': args.noise,
               'dropout': args.dropout, 'duration': duration, 'ranges': args.ranges,
               'headings': args.headings, 'default_mode': preflight.DEFAULT_MODE,
+              'target_motion': sensing.target_motion, 'target_speed': _speed(sensing),
+              'target_directions': directions,
               'rows': rows, 'certified_envelope': env}
     if args.json:
         print(json.dumps(report))
     else:
         print(f'{args.config}: {args.ranges} x {args.headings} starts, {args.rate:g} Hz, '
               f'noise {args.noise * 1000:g} mm, {duration:g} s')
+        if sensing.target_motion != 'static':
+            spread = f', {directions} directions per start' if directions > 1 else ''
+            print(f'target {sensing.target_motion} at {_speed(sensing):g} m/s{spread}')
         print(f'{"mode":<8} {"safe":>7} {"conv.":>7} {"worst margin":>13} '
-              f'{"worst start (r, hdg)":>21} {"t50":>6} {"t95":>6} {"max wheel":>10}')
+              f'{"worst start (r, hdg)":>21} {"t50":>6} {"t95":>6} {"max wheel":>10} '
+              f'{"err p95":>8}')
         for r in rows:
             ws = r['worst_start']
             print(f'{r["mode"]:<8} {r["safe_fraction"]:>7.1%} {r["converged_fraction"]:>7.1%} '
                   f'{r["worst_margin"] * 1000:>10.1f} mm '
                   f'{ws["range"]:>11.3f} m {np.degrees(ws["heading"]):>5.0f} deg '
                   f'{_fmt(r["converge_time_p50"], "6.1f")} {_fmt(r["converge_time_p95"], "6.1f")}'
-                  f' {r["max_wheel_speed"]:>8.3f} m/s')
+                  f' {r["max_wheel_speed"]:>8.3f} m/s'
+                  f' {_fmt(_cm(r["radial_error_p95"]), "5.2f")} cm')
         lows = [e['range_low'] for e in env]
         highs = [e['range_high'] for e in env]
         print(f'certified envelope ({preflight.DEFAULT_MODE}, worst heading, Theorem 4): '

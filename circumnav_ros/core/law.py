@@ -91,7 +91,7 @@ class Law:
     __slots__ = ('p', 'omega', 'v', 'v_over_d', 'vk1', 'vk2', 'd', 'clamp_low', 'clamp_high',
                  'delta_a_sq', 'delta_step', 'boost_scale', 'boost_limit', 'half', 'vmax',
                  'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa', 'scale', 'linear',
-                 'clock')
+                 'clock', 'vk3')
 
     def __init__(self, p: ControllerParams) -> None:
         self.p = p
@@ -99,6 +99,7 @@ class Law:
         self.v = v = p.linear_speed
         self.d = p.desired_radius
         self.v_over_d, self.vk1, self.vk2 = v / p.desired_radius, v * p.k1, v * p.k2
+        self.vk3 = v * p.radial_gain if p.max_target_speed > 0.0 else 0.0
         self.kappa = p.kappa
         self.clamp_low, self.clamp_high = -p.delta_a * E_R_CLAMP, p.delta_b * E_R_CLAMP
         self.delta_a_sq = p.delta_a * p.delta_a
@@ -136,8 +137,9 @@ class Law:
         barrier term with e_r clamped (``clamped``).
         """
         e, delta_sq = self.clamped(r - self.d, xp)
-        return (self.v_over_d + self.vk1 * (s if self.linear else self.omega(s, xp))
-                + self.vk2 * ((e / r) / (delta_sq - e * e)))
+        omega = (self.v_over_d + self.vk1 * (s if self.linear else self.omega(s, xp))
+                 + self.vk2 * ((e / r) / (delta_sq - e * e)))
+        return omega if self.vk3 == 0.0 else omega + self.vk3 * (e / r)
 
     def boost(self, r_f: Any, xp: Any = SCALAR) -> Any:
         """

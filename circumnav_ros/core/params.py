@@ -254,6 +254,12 @@ class ControllerParams(Parameters):
     damping_boost_filter: float = parameter(0.5, 'time constant of the low-passed range '
                                             'that lambda is computed from (0: the raw '
                                             'range)', 's', 0.0, 60.0, min_abs=1e-3, off=True)
+    max_target_speed: float = parameter(0.0, 'the fastest target the design must follow '
+                                        '(0: a static target, the paper\'s law)', 'm/s',
+                                        0.0, 5.0)
+    radial_gain: float = parameter(10.0, 'moving target (max_target_speed > 0): gain k3 of '
+                                   'the radial term v k3 (r - d)/r added to omega',
+                                   '1/m', 0.0, 1.0e4)
 
     def rules(self) -> list[str]:
         """Return the cross-field rules this set breaks."""

@@ -15,19 +15,26 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from circumnav_ros.core import law
-from circumnav_ros.sim import plant
-from circumnav_ros.sim.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE, steps
+from circumnav_ros.sim import plant, target
+from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
+                                           RADIAL_ERROR_WINDOW, steps)
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim.scenario import Scenario
 
 
 class Starts(NamedTuple):
-    """Start poses (m, rad) and noise seeds of N runs."""
+    """
+    Start poses (m, rad) and noise seeds of N runs, relative to the target's start.
+
+    ``target_heading`` (rad, optional) gives each run's direction of a ``constant``
+    target velocity (at the scenario's speed).
+    """
 
     x: np.ndarray
     y: np.ndarray
     yaw: np.ndarray
     seed: np.ndarray
+    target_heading: np.ndarray | None = None
 
 
 class Outcomes(NamedTuple):
@@ -41,6 +48,7 @@ class Outcomes(NamedTuple):
     max_wheel_speed: np.ndarray
     max_abs_omega: np.ndarray
     final_range: np.ndarray
+    radial_error_p95: np.ndarray
     steps: int
 
     @property
@@ -69,12 +77,13 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
     params : ControllerParams
         The controller, as the node would run it.
     starts : Starts
-        N start poses and seeds (target at the origin).
+        N start poses and seeds, relative to the target's start (``Scenario.target_start``).
     sensing : Scenario
         Target, sample rate, noise, dropouts, latency, duration and the hardware wheel
         limit; its start pose and seed are replaced by each start's.
     chunk : int
-        Runs simulated together; bounds memory (noise is drawn in blocks of chunk x 1024).
+        Runs simulated together; bounds memory (noise is drawn in blocks of chunk x 256,
+        the radial error of the last ``RADIAL_ERROR_WINDOW`` s is kept as float32).
     workers : int
         Processes that simulate chunks in parallel (``spawn``, so safe beside DDS threads);
         1 runs in this process. Results do not depend on it.
@@ -83,7 +92,8 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
     n = len(starts.x)
     if workers > 1 and n > 1:
         chunk = min(chunk, -(-n // workers))
-    pieces = [Starts(*(a[lo:lo + chunk] for a in starts)) for lo in range(0, n, chunk)]
+    pieces = [Starts(*(None if a is None else a[lo:lo + chunk] for a in starts))
+              for lo in range(0, n, chunk)]
     if workers > 1 and len(pieces) > 1:
         ctx = multiprocessing.get_context('spawn')
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
@@ -117,16 +127,20 @@ class _Draws:
         self.s, self.n_steps, self.block = s, n_steps, block
         self.noise = None if s.noise_std == 0.0 else []
         self.drop = None if s.dropout == 0.0 else []
+        self.turns = [] if s.target_motion == 'random' and s.target_speed > 0.0 else None
         for seed in seeds:
             noise_rng, drop_rng = plant.noise_streams(int(seed))
             if self.noise is not None:
                 self.noise.append(noise_rng)
             if self.drop is not None:
                 self.drop.append(drop_rng)
+            if self.turns is not None:
+                self.turns.append(target.target_stream(int(seed)))
         m = len(seeds)
         self.noise_block = None if self.noise is None else np.empty((m, block))
         self.drop_raw = None if self.drop is None else np.empty((m, block))
         self.drop_block = None if self.drop is None else np.empty((m, block), dtype=bool)
+        self.turn_block = None if self.turns is None else np.empty((m, block))
         self.start = -block
 
     @staticmethod
@@ -135,8 +149,8 @@ class _Draws:
             getattr(g, draw)(size, out=out[i, :size])
         return out[:, :size]
 
-    def at(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """Return (noise, dropped) of step k for every run (None when absent)."""
+    def at(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """Return (noise, dropped, target turn draw) of step k per run (None when absent)."""
         if k >= self.start + self.block:
             self.start = k
             size = min(self.block, self.n_steps - k)
@@ -146,9 +160,12 @@ class _Draws:
             if self.drop is not None:
                 raw = self._fill(self.drop, 'random', self.drop_raw, size)
                 np.less(raw, self.s.dropout, out=self.drop_block[:, :size])
+            if self.turns is not None:
+                self._fill(self.turns, 'standard_normal', self.turn_block, size)
         i = k - self.start
         return (None if self.noise_block is None else self.noise_block[:, i],
-                None if self.drop_block is None else self.drop_block[:, i])
+                None if self.drop_block is None else self.drop_block[:, i],
+                None if self.turn_block is None else self.turn_block[:, i])
 
 
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
@@ -170,11 +187,15 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     timeout = p.range_timeout
     boost = not rate_law and p.boost_scale > 0.0
     tau = p.damping_boost_filter
-    tx, ty = s.target_x, s.target_y
     hw_half = 0.5 * s.wheel_base
-
-    x, y, c, sn = starts.x.astype(float), starts.y.astype(float), np.cos(starts.yaw), \
-        np.sin(starts.yaw)
+    mover = target.motion(s, starts.target_heading, np)
+    ones = np.ones(m)
+    goal = tuple(ones * a for a in mover.pose)
+    tx0, ty0 = goal[0][0], goal[1][0]
+    x, y = starts.x + tx0, starts.y + ty0
+    c, sn = np.cos(starts.yaw), np.sin(starts.yaw)
+    tail_from = max(n_steps - int(round(RADIAL_ERROR_WINDOW * s.range_rate_hz)), 0)
+    tail = np.empty((n_steps - tail_from, m), dtype=np.float32)
     z = np.full(m, np.nan)
     started = np.zeros(m, dtype=bool)
     last_stamp = np.full(m, -np.inf)
@@ -197,11 +218,15 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     try:
         for k in range(n_steps):
             t = k * dt
+            tx, ty, tc, ts = goal
             r = plant.sensed_range(x, y, tx, ty, np)
             np.minimum(r_min, r, out=r_min)
             np.maximum(r_max, r, out=r_max)
-            np.copyto(last_out, k, where=np.abs(r - d) >= CONVERGED_TOLERANCE)
-            noise, dropped = draws.at(k)
+            error = np.abs(r - d)
+            np.copyto(last_out, k, where=error >= CONVERGED_TOLERANCE)
+            if k >= tail_from:
+                tail[k - tail_from] = error
+            noise, dropped, turn = draws.at(k)
             meas = r if noise is None else r + noise
             accepted = meas >= 0.0 if dropped is None else (meas >= 0.0) & ~dropped
             live = accepted & (meas > r_i) & (meas < r_o)
@@ -218,7 +243,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     else np.full(m, p.initial_z)
                 z_new = np.where(fresh, z0, z_new)
             if rate_law:
-                b = arg = meas * plant.range_rate(x, y, c, sn, v, tx, ty, r)
+                b = arg = meas * plant.range_rate(x, y, c, sn, v, tx, ty, r,
+                                                  mover.speed * tc, mover.speed * ts)
             else:
                 b = law.beta(z_new, y_out, kappa)
                 arg = b
@@ -267,14 +293,16 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             np.maximum(max_w, abs_w, out=max_w)
             x, y, c, sn = plant.step((x, y, c, sn), (v_held, w_held), (v_new, w_new), dt,
                                      s.latency, np)
+            goal = target.step(mover, goal, dt, turn, np)
             v_held, w_held = v_new, w_new
     finally:
         np.seterr(**old)
     t_conv = np.where(last_out < n_steps - 1, (last_out + 1) * dt, np.nan)
     converged = np.isfinite(t_conv) & ((n_steps - 1) * dt - t_conv >= CONVERGED_HOLD)
     inner, outer = r_min - r_i, r_o - r_max
+    p95 = np.percentile(tail, 95.0, axis=0).astype(float) if len(tail) else np.full(m, np.nan)
     return Outcomes((inner > 0.0) & (outer > 0.0), inner, outer, converged,
-                    np.where(converged, t_conv, np.nan), max_wheel, max_w, r, n_steps)
+                    np.where(converged, t_conv, np.nan), max_wheel, max_w, r, p95, n_steps)
 
 
 def converged_fraction(outcomes: Outcomes) -> float:

@@ -12,13 +12,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from circumnav_ros.core import law
-from circumnav_ros.sim import plant
+from circumnav_ros.sim import plant, target
 from circumnav_ros.core.range_controller import Command, RangeController
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim.scenario import Scenario
 
 CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
 CONVERGED_HOLD = 5.0        # s: ... for the last this long counts as converged
+RADIAL_ERROR_WINDOW = 20.0  # s: the steady radial error is |r - d| over the last this long
 
 
 class Trajectory(NamedTuple):
@@ -36,6 +37,8 @@ class Trajectory(NamedTuple):
     beta: np.ndarray
     factor: np.ndarray
     boost: np.ndarray
+    target_x: np.ndarray
+    target_y: np.ndarray
 
 
 def steps(scenario: Scenario) -> int:
@@ -57,20 +60,25 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
     noise_rng, drop_rng = plant.noise_streams(scenario.seed)
     noise = noise_rng.standard_normal(n) * scenario.noise_std
     dropped = drop_rng.random(n) < scenario.dropout
+    mover = target.motion(scenario)
+    turns = target.target_stream(scenario.seed).standard_normal(n) \
+        if mover.kind == 'random' else None
     ctrl = RangeController(params)
-    out = np.empty((n, 12))
+    out = np.empty((n, 14))
     pose = plant.pose(scenario.initial_x, scenario.initial_y, scenario.initial_yaw)
-    tx, ty = scenario.target_x, scenario.target_y
+    goal = mover.pose
     held = (0.0, 0.0)
     last_ok = 0.0
     for k in range(n):
         t = k * dt
         x, y, c, s = pose
+        tx, ty, tc, ts = goal
         r = plant.sensed_range(x, y, tx, ty)
         meas = r + float(noise[k])  # a Python float, as from a ROS message
         cmd = None
         if not dropped[k]:
-            rdot = plant.range_rate(x, y, c, s, params.linear_speed, tx, ty, r)
+            rdot = plant.range_rate(x, y, c, s, params.linear_speed, tx, ty, r,
+                                    mover.speed * tc, mover.speed * ts)
             result = ctrl.update(t, meas, rdot)
             if isinstance(result, Command):
                 cmd = result
@@ -86,8 +94,9 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
                   ctrl.z if cmd is None else cmd.z,
                   math.nan if cmd is None else cmd.beta,
                   math.nan if cmd is None else cmd.factor,
-                  math.nan if cmd is None else cmd.boost)
+                  math.nan if cmd is None else cmd.boost, tx, ty)
         pose = plant.step(pose, held, new, dt, scenario.latency)
+        goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))
         held = new
     return Trajectory(*out.T)
 
@@ -122,4 +131,15 @@ def summarize(traj: Trajectory, params: ControllerParams) -> dict[str, Any]:
         'converged': converged,
         'converged_time': t_conv if converged else None,
         'samples': int(len(traj.t)),
+        'radial_error_p95': radial_error_p95(traj.t, traj.range, d),
     }
+
+
+def radial_error_p95(t: np.ndarray, r: np.ndarray, d: float) -> float:
+    """Return the 95th percentile of |r - d| over the last ``RADIAL_ERROR_WINDOW`` s (m)."""
+    tail = np.abs(r[max(len(t) - int(round(RADIAL_ERROR_WINDOW / _period(t))), 0):] - d)
+    return float(np.percentile(tail, 95.0)) if tail.size else math.nan
+
+
+def _period(t: np.ndarray) -> float:
+    return float(t[1] - t[0]) if len(t) > 1 else math.inf

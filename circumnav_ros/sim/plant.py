@@ -88,9 +88,14 @@ def sensed_range(x: Any, y: Any, target_x: Any, target_y: Any, xp: Any = SCALAR)
 
 
 def range_rate(x: Any, y: Any, c: Any, s: Any, v: Any, target_x: Any, target_y: Any,
-               r: Any) -> Any:
-    """Return the true range rate rdot = v (e . heading) / r (eq. range_dynamics), m/s."""
-    return v * ((x - target_x) * c + (y - target_y) * s) / r
+               r: Any, target_vx: Any = 0.0, target_vy: Any = 0.0) -> Any:
+    """
+    Return the true range rate (m/s): rdot = (v heading - u) . e / r, e = p - p_T.
+
+    Eq. (range_dynamics) for a static target (u = 0); ``target_vx``, ``target_vy`` are the
+    target's velocity u.
+    """
+    return ((v * c - target_vx) * (x - target_x) + (v * s - target_vy) * (y - target_y)) / r
 
 
 def heading(c: Any, s: Any, xp: Any = SCALAR) -> Any:

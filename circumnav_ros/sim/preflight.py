@@ -18,7 +18,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.sim.batch import grid_starts, Outcomes, simulate_batch
+from circumnav_ros.sim.batch import grid_starts, Outcomes, simulate_batch, Starts
 from circumnav_ros.core.certificate import worst_case
 from circumnav_ros.sim.closed_loop import Scenario
 from circumnav_ros.core.range_controller import RangeController
@@ -26,9 +26,10 @@ from circumnav_ros.core.params import ControllerParams
 
 DESIGN_FIELDS = ('saturation', 'z_clock', 'z_init', 'initial_z', 'barrier_margin',
                  'max_turn_rate', 'step_guard', 'damping_boost', 'damping_boost_limit',
-                 'damping_boost_filter')
+                 'damping_boost_filter', 'radial_gain')
 _PAPER = dict(saturation='none', z_clock='time', z_init='value', initial_z=0.0,
-              barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0, damping_boost=0.0)
+              barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0, damping_boost=0.0,
+              radial_gain=0.0)
 DEFAULT_MODE = 'guarded'
 MODES = ('paper', 'clip', 'scale', DEFAULT_MODE, 'config')
 # m: starts span [r_i + 2 cm, r_o - 2 cm], the grid of docs/design.md section 0
@@ -42,6 +43,7 @@ class ModeResult(NamedTuple):
     params: ControllerParams
     limit_wheels: bool
     outcomes: Outcomes
+    starts: Starts
 
 
 def mode_params(base: ControllerParams, mode: str) -> tuple[ControllerParams, bool]:
@@ -58,45 +60,77 @@ def mode_params(base: ControllerParams, mode: str) -> tuple[ControllerParams, bo
     raise ValueError(f'mode: must be one of {", ".join(MODES)} (got {mode!r})')
 
 
-def start_grid(params: ControllerParams, n_ranges: int, n_headings: int):
-    """Return the preflight starts for ``params``' radii."""
-    return grid_starts(params.safe_radius + START_MARGIN, params.sensing_radius - START_MARGIN,
-                       n_ranges, n_headings)
+def start_grid(params: ControllerParams, n_ranges: int, n_headings: int,
+               directions: int = 0, margin: float = START_MARGIN) -> Starts:
+    """
+    Return the preflight starts for ``params``' radii, relative to the target's start.
+
+    Ranges span [r_i + margin, r_o - margin]. ``directions`` > 0 repeats each start with
+    that many evenly spread directions of a ``constant`` target velocity (run
+    ``i * directions + j`` has direction ``2 pi j / directions``).
+    """
+    starts = grid_starts(params.safe_radius + margin, params.sensing_radius - margin,
+                         n_ranges, n_headings)
+    if directions < 1:
+        return starts
+    n = len(starts.x)
+    spread = np.linspace(0.0, 2.0 * np.pi, directions, endpoint=False)
+    return Starts(np.repeat(starts.x, directions), np.repeat(starts.y, directions),
+                  np.repeat(starts.yaw, directions), np.arange(n * directions),
+                  np.tile(spread, n))
 
 
 def run(base: ControllerParams, modes: tuple[str, ...], n_ranges: int, n_headings: int,
-        sensing: Scenario, workers: int = 1) -> list[ModeResult]:
-    """Simulate every mode over the same grid (same seeds, so the same noise)."""
+        sensing: Scenario, workers: int = 1, directions: int = 0,
+        margin: float = START_MARGIN) -> list[ModeResult]:
+    """
+    Simulate every mode over the same grid (same seeds, so the same noise).
+
+    ``sensing`` carries the target's motion; ``directions`` spreads a ``constant`` target's
+    velocity over that many directions per start (``start_grid``).
+    """
     if n_ranges < 1 or n_headings < 1:
         raise ValueError('ranges and headings: must be >= 1')
-    starts = start_grid(base, n_ranges, n_headings)
+    if sensing.target_motion != 'constant':
+        directions = 0
+    starts = start_grid(base, n_ranges, n_headings, directions, margin)
     out = []
     for mode in modes:
         params, limit = mode_params(base, mode)
         out.append(ModeResult(mode, params, limit,
                               simulate_batch(params, starts,
                                              replace(sensing, limit_wheels=limit),
-                                             workers=workers)))
+                                             workers=workers), starts))
     return out
 
 
-def summarize(result: ModeResult, n_ranges: int, n_headings: int) -> dict[str, Any]:
-    """One table row: the keys of ``circumnav preflight --json`` rows."""
+def summarize(result: ModeResult) -> dict[str, Any]:
+    """
+    One table row: the keys of ``circumnav preflight --json`` rows.
+
+    ``radial_error_p95`` is the largest, over the runs that stayed inside, of each run's
+    95th percentile of |r - d| over its last ``RADIAL_ERROR_WINDOW`` s (m).
+    """
     o = result.outcomes
-    starts = start_grid(result.params, n_ranges, n_headings)
+    starts = result.starts
     worst = int(np.argmin(o.margin))
     times = o.converged_time[o.converged]
+    steady = o.radial_error_p95[o.barrier_held]
+    worst_start = {'range': float(starts.x[worst]), 'heading': float(starts.yaw[worst])}
+    if starts.target_heading is not None:
+        worst_start['target_direction'] = float(starts.target_heading[worst])
     return {
         'mode': result.mode,
         'runs': int(len(o.margin)),
         'safe_fraction': float(np.mean(o.barrier_held)),
         'converged_fraction': float(np.mean(o.converged)),
         'worst_margin': float(o.margin[worst]),
-        'worst_start': {'range': float(starts.x[worst]), 'heading': float(starts.yaw[worst])},
+        'worst_start': worst_start,
         'converge_time_p50': float(np.percentile(times, 50)) if times.size else None,
         'converge_time_p95': float(np.percentile(times, 95)) if times.size else None,
         'max_wheel_speed': float(o.max_wheel_speed.max()),
         'max_abs_omega': float(o.max_abs_omega.max()),
+        'radial_error_p95': float(steady.max()) if steady.size else None,
     }
 
 

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 import math
 
 from circumnav_ros.core.params import parameter, Parameters
+from circumnav_ros.sim.target import MOTIONS, motion
 
 
 @dataclass(frozen=True)
@@ -18,8 +19,18 @@ class Scenario(Parameters):
     initial_x: float = parameter(1.3, 'initial x position', 'm', -1e3, 1e3)
     initial_y: float = parameter(0.25, 'initial y position', 'm', -1e3, 1e3)
     initial_yaw: float = parameter(math.radians(25.0), 'initial heading', 'rad', -10.0, 10.0)
-    target_x: float = parameter(0.0, 'target x position', 'm', -1e3, 1e3)
-    target_y: float = parameter(0.0, 'target y position', 'm', -1e3, 1e3)
+    target_x: float = parameter(0.0, 'target x position at t = 0 (circle: the centre)', 'm',
+                                -1e3, 1e3)
+    target_y: float = parameter(0.0, 'target y position at t = 0 (circle: the centre)', 'm',
+                                -1e3, 1e3)
+    target_motion: str = parameter('static', 'how the target moves (sim.target)', '',
+                                   choices=MOTIONS)
+    target_vx: float = parameter(0.0, 'constant: target velocity, x', 'm/s', -10.0, 10.0)
+    target_vy: float = parameter(0.0, 'constant: target velocity, y', 'm/s', -10.0, 10.0)
+    target_orbit_radius: float = parameter(0.5, 'circle: radius of the target\'s circle', 'm',
+                                           1e-3, 1e3)
+    target_speed: float = parameter(0.0, 'circle, random: target speed (random: its bound)',
+                                    'm/s', 0.0, 10.0)
     range_rate_hz: float = parameter(100.0, 'range sample rate (one simulation step per '
                                      'sample)', 'Hz', 0.1, 1e4)
     noise_std: float = parameter(0.0, 'Gaussian range noise sigma', 'm', 0.0, 10.0)
@@ -44,5 +55,12 @@ class Scenario(Parameters):
 
     @property
     def initial_range(self) -> float:
-        """Return the true range at t = 0 (m)."""
-        return math.hypot(self.initial_x - self.target_x, self.initial_y - self.target_y)
+        """Return the true range at t = 0 (m), to the target's start (``target_start``)."""
+        tx, ty = self.target_start
+        return math.hypot(self.initial_x - tx, self.initial_y - ty)
+
+    @property
+    def target_start(self) -> tuple[float, float]:
+        """Return the target's position at t = 0 (m)."""
+        pose = motion(self).pose
+        return pose[0], pose[1]

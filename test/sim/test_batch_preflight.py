@@ -77,14 +77,14 @@ def test_paper_mode_matches_design_table():
     assert (starts.x.min(), starts.x.max()) == pytest.approx((0.52, 1.38))  # the reference grid
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=60.0)
     res = preflight.run(base, ('paper', 'clip'), 12, 48, sensing)
-    paper, clip = (preflight.summarize(r, 12, 48) for r in res)
+    paper, clip = (preflight.summarize(r) for r in res)
     assert paper['safe_fraction'] == pytest.approx(0.70, abs=0.03)
     assert paper['converged_fraction'] == pytest.approx(0.70, abs=0.03)
     assert clip['safe_fraction'] == pytest.approx(0.60, abs=0.03)
     # the table's last row: scaling with the barriers moved 1 cm inwards
     scaled, _ = preflight.mode_params(base, 'scale')
     row = preflight.summarize(preflight.run(scaled.with_changes(barrier_margin=0.01),
-                                            ('config',), 12, 48, sensing)[0], 12, 48)
+                                            ('config',), 12, 48, sensing)[0])
     assert row['safe_fraction'] == 1.0
     assert row['converged_fraction'] == pytest.approx(0.78, abs=0.03)
 
@@ -104,7 +104,7 @@ def test_default_design_meets_the_issue_targets(gains, duration):
     """Issue 5: Khepera IV at 100 Hz, 1 mm noise: 100 % safe, >= 99 % converged in time."""
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=duration)
     res = preflight.run(ControllerParams(**gains), ('guarded',), 12, 48, sensing)[0]
-    row = preflight.summarize(res, 12, 48)
+    row = preflight.summarize(res)
     assert row['safe_fraction'] == 1.0
     assert row['converged_fraction'] >= 0.99
     assert row['max_wheel_speed'] <= 0.814 + 1e-9
@@ -192,7 +192,7 @@ def test_preflight_workers_are_capped_at_the_usable_cores(capsys, monkeypatch, a
     cores = len(os.sched_getaffinity(0))
     seen = []
 
-    def record(*args, workers):
+    def record(*args, workers, **kwargs):
         seen.append(workers)
         raise RuntimeError('stop here')
     monkeypatch.setattr(preflight, 'run', record)
@@ -237,13 +237,12 @@ def test_every_grid_run_stays_inside_its_certified_envelope(gains):
     assert o.barrier_held.all()
 
 
-def test_batch_with_an_offset_target_equals_the_centred_one():
+def test_batch_starts_are_relative_to_an_offset_target():
     params = ControllerParams(**PAPER_GAINS)
     starts = grid_starts(0.6, 1.3, 2, 3)
-    moved = starts._replace(x=starts.x + 1.0, y=starts.y + 2.0)
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=5.0)
     centred = simulate_batch(params, starts, sensing)
-    offset = simulate_batch(params, moved, replace(sensing, target_x=1.0, target_y=2.0))
+    offset = simulate_batch(params, starts, replace(sensing, target_x=1.0, target_y=2.0))
     np.testing.assert_allclose(offset.inner_margin, centred.inner_margin, atol=1e-12)
     np.testing.assert_allclose(offset.final_range, centred.final_range, atol=1e-12)
 
@@ -282,3 +281,58 @@ def test_sigterm_stops_a_parallel_preflight_and_its_workers(tmp_path):
             time.sleep(0.05)
         assert not os.path.exists(f'/proc/{pid}') or \
             open(f'/proc/{pid}/stat').read().split()[2] == 'Z'
+
+
+@pytest.mark.parametrize('motion', [
+    dict(target_motion='constant', target_vx=0.08, target_vy=-0.06),
+    dict(target_motion='circle', target_orbit_radius=0.5, target_speed=0.1),
+    dict(target_motion='random', target_speed=0.1)])
+def test_batch_agrees_with_the_scalar_loop_for_a_moving_target(motion):
+    params = ControllerParams(**EXPERIMENT_GAINS)
+    starts = grid_starts(0.6, 1.3, 2, 3)
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=25.0, target_x=0.3,
+                       **motion)
+    headings = None
+    if motion['target_motion'] == 'constant':  # one direction per run, speed kept
+        headings = np.linspace(0.0, 2.0 * np.pi, len(starts.x), endpoint=False)
+        starts = starts._replace(target_heading=headings)
+    batch = simulate_batch(params, starts, sensing, chunk=4)
+    tx0, ty0 = sensing.target_start
+    for i in range(len(starts.x)):
+        sc = replace(sensing, initial_x=tx0 + float(starts.x[i]), initial_y=ty0,
+                     initial_yaw=float(starts.yaw[i]), seed=int(starts.seed[i]))
+        if headings is not None:
+            sc = replace(sc, target_vx=0.1 * np.cos(headings[i]),
+                         target_vy=0.1 * np.sin(headings[i]))
+        traj = simulate(params, sc)
+        s = summarize(traj, params)
+        assert np.ptp(traj.target_x) + np.ptp(traj.target_y) > 0.5  # it did move
+        assert batch.barrier_held[i] == s['barrier_held']
+        assert batch.inner_margin[i] == pytest.approx(s['min_range'] - 0.5, abs=1e-6)
+        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-6)
+        assert batch.radial_error_p95[i] == pytest.approx(s['radial_error_p95'], abs=1e-6)
+
+
+def test_preflight_cli_spreads_a_constant_target_over_directions(capsys):
+    code = main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), '--ranges', '2',
+                 '--headings', '3', '--duration', '5', '--modes', 'config', '--workers', '1',
+                 '--target-motion', 'constant', '--target-speed', '0.05',
+                 '--target-directions', '4', '--json'])
+    report = json.loads(capsys.readouterr().out)
+    row = report['rows'][0]
+    assert (report['target_motion'], report['target_speed'], report['target_directions']) \
+        == ('constant', 0.05, 4)
+    assert row['runs'] == 2 * 3 * 4
+    assert code == (0 if row['safe_fraction'] == 1.0 else 1)
+    assert 0.0 <= row['worst_start']['target_direction'] < 2.0 * np.pi
+    assert row['radial_error_p95'] > 0.0
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--target-motion', 'constant'], 'needs --target-speed'),
+    (['--target-speed', '-1'], '--target-speed must be in'),
+    (['--target-directions', '0'], '--target-directions must be >= 1')])
+def test_preflight_cli_target_errors(capsys, args, message):
+    code = main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), *args])
+    assert code == 2
+    assert message in capsys.readouterr().err
