@@ -10,6 +10,7 @@ from rosbags.typesys import get_typestore, Stores
 
 RANGE = 'sensor_msgs/msg/Range'
 TWIST = 'geometry_msgs/msg/Twist'
+POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 
 
 def range_msg(store, stamp_ns: int, r: float, low: float = 0.0, high: float = 0.0):
@@ -36,11 +37,13 @@ def twist_msg(store, v: float, w: float):
 
 def write_bag(path: Path, topics: dict[str, Sequence[tuple[int, float]]],
               storage: str = 'mcap', store: Stores = Stores.ROS2_JAZZY,
-              commands: Sequence[tuple[int, float, float]] = (), version: int = 9) -> Path:
+              commands: Sequence[tuple[int, float, float]] = (), version: int = 9,
+              poses: Mapping[str, Sequence[tuple[int, float, float]]] = {}) -> Path:
     """
     Write Range topics {name: [(log ns, range)]} (+ /cmd_vel commands) into a bag.
 
     ``storage``: 'mcap', 'sqlite3' (rosbag2 ``version``) or 'ros1'. Header stamps = log times.
+    ``poses`` (rosbag2 only): PoseStamped topics {name: [(log ns, x, y)]}.
     """
     ts = get_typestore(Stores.ROS1_NOETIC if storage == 'ros1' else store)
     if storage == 'ros1':
@@ -56,6 +59,10 @@ def write_bag(path: Path, topics: dict[str, Sequence[tuple[int, float]]],
             conn = w.add_connection(name, RANGE, typestore=ts)
             for ns, r in samples:
                 w.write(conn, ns, ts.serialize_cdr(range_msg(ts, ns, r), RANGE))
+        for name, samples in poses.items():
+            conn = w.add_connection(name, POSE_STAMPED, typestore=ts)
+            for ns, x, y in samples:
+                w.write(conn, ns, ts.serialize_cdr(pose_msg(ts, ns, x, y), POSE_STAMPED))
         if commands:
             conn = w.add_connection('/cmd_vel', TWIST, typestore=ts)
             for ns, v, omega in commands:
@@ -80,22 +87,27 @@ def range_raw(ns: int, r: float, store: Stores = Stores.ROS2_JAZZY) -> bytes:
     return bytes(ts.serialize_cdr(range_msg(ts, ns, r), RANGE))
 
 
+def pose_msg(store, stamp_ns: int, x: float, y: float, z: float = 0.0, frame_id: str = 'w'):
+    """Build a PoseStamped at (x, y, z), identity orientation, header stamp ``stamp_ns``."""
+    t = store.types
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    return t[POSE_STAMPED](
+        header=t['std_msgs/msg/Header'](
+            stamp=t['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id=frame_id),
+        pose=t['geometry_msgs/msg/Pose'](
+            position=t['geometry_msgs/msg/Point'](x=x, y=y, z=z),
+            orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)))
+
+
 def write_pose_bag(path: Path, positions: Sequence[tuple[float, float, float]],
                    topic: str = '/pose') -> Path:
     """Write one PoseStamped per position (x, y, z) on ``topic``, the k-th at k s."""
     ts = get_typestore(Stores.ROS2_JAZZY)
-    t = ts.types
     with Writer(path, version=9) as w:
-        c = w.add_connection(topic, 'geometry_msgs/msg/PoseStamped', typestore=ts)
+        c = w.add_connection(topic, POSE_STAMPED, typestore=ts)
         for k, (x, y, z) in enumerate(positions):
-            msg = t['geometry_msgs/msg/PoseStamped'](
-                header=t['std_msgs/msg/Header'](
-                    stamp=t['builtin_interfaces/msg/Time'](sec=k, nanosec=0), frame_id='w'),
-                pose=t['geometry_msgs/msg/Pose'](
-                    position=t['geometry_msgs/msg/Point'](x=x, y=y, z=z),
-                    orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0,
-                                                                  w=1.0)))
-            w.write(c, k * 10**9, ts.serialize_cdr(msg, 'geometry_msgs/msg/PoseStamped'))
+            w.write(c, k * 10**9,
+                    ts.serialize_cdr(pose_msg(ts, k * 10**9, x, y, z), POSE_STAMPED))
     return path
 
 
@@ -118,9 +130,15 @@ REPLAY_TOPICS = {'/cmd_vel': 'geometry_msgs/msg/Twist',
                  '/controller_state': 'std_msgs/msg/Float64MultiArray'}
 
 
-def read_replay_with_mcap(out: Path, accepted: int) -> dict[str, list[tuple[int, Any]]]:
-    """Check a replay output with ``read_with_mcap``: ``accepted`` messages on each topic."""
-    return read_with_mcap(out, {t: accepted for t in REPLAY_TOPICS}, REPLAY_TOPICS)
+def read_replay_with_mcap(out: Path, accepted: int, copied: Mapping[str, int] = {}
+                          ) -> dict[str, list[tuple[int, Any]]]:
+    """
+    Check a replay output with ``read_with_mcap``: ``accepted`` messages on each topic.
+
+    ``copied``: the PoseStamped topics the replay copied (its ``copied``), topic -> count.
+    """
+    return read_with_mcap(out, {**{t: accepted for t in REPLAY_TOPICS}, **copied},
+                          {**REPLAY_TOPICS, **dict.fromkeys(copied, POSE_STAMPED)})
 
 
 def read_with_mcap(path: Path, counts: Mapping[str, int],

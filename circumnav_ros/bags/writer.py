@@ -28,6 +28,7 @@ from rosbags.typesys.store import Typestore
 
 from circumnav_ros.bags.cdr import FixedLayout
 from circumnav_ros.bags.errors import BagError
+from circumnav_ros.bags.reader import POSE_STAMPED
 
 FAST_ROSBAGS = '0.11.9'
 """The rosbags release whose MCAP storage internals ``bags.mcap_fast`` builds on."""
@@ -137,6 +138,21 @@ class BagWriter:
     def serialize(self, msg: object, msgtype: str) -> bytes:
         """Serialize a message with the output typestore."""
         return bytes(self.typestore.serialize_cdr(msg, msgtype))
+
+    def serialize_pose(self, msg: Any) -> bytes:
+        """Serialize a PoseStamped of any distro's typestore (ROS 1 too) as the output's."""
+        t = self.typestore.types
+        head, pose = msg.header, msg.pose
+        p, q = pose.position, pose.orientation
+        out = t[POSE_STAMPED](
+            header=t['std_msgs/msg/Header'](
+                stamp=t['builtin_interfaces/msg/Time'](sec=head.stamp.sec,
+                                                       nanosec=head.stamp.nanosec),
+                frame_id=head.frame_id),
+            pose=t['geometry_msgs/msg/Pose'](
+                position=t['geometry_msgs/msg/Point'](x=p.x, y=p.y, z=p.z),
+                orientation=t['geometry_msgs/msg/Quaternion'](x=q.x, y=q.y, z=q.z, w=q.w)))
+        return self.serialize(out, POSE_STAMPED)
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:

@@ -8,7 +8,7 @@ import pytest
 
 from circumnav_ros.bags import cdr
 from circumnav_ros.bags.errors import BagError
-from circumnav_ros.bags.reader import Bag, RANGE
+from circumnav_ros.bags.reader import Bag, POSE_STAMPED, RANGE
 from circumnav_ros.cli import main
 from bag_support import read_replay_with_mcap, read_with_mcap, tree
 from conftest import BAGS, CONFIG
@@ -18,6 +18,7 @@ B03 = BAGS / '03_tiers_uwb_static_4robots_galactic_db3' / 'rosbag2_2022_10_04-11
 B04 = BAGS / '04_webots_walker_range_twist_humble_db3' / 'rosbag2_2025_11_25-01_28_41'
 B07 = BAGS / '07_ros1_sonar_range_bag' / 'sonar_filter_test.bag'
 B08 = BAGS / '08_rosbag2_talker_qos_mismatch_db3' / 'talker'
+POSES = {'/robot_pose': POSE_STAMPED, '/target_pose': POSE_STAMPED}
 UWB = ['--set', 'desired_radius=2.5', '--set', 'safe_radius=1.0', '--set',
        'sensing_radius=4.0']
 
@@ -162,10 +163,13 @@ def test_bag02_mocap_range_minus_uwb(capsys, tmp_path):
     assert s['bias'] == pytest.approx(0.25, abs=0.03)
     assert s['std'] == pytest.approx(0.06, abs=0.02)
     assert 1.4 < s['min_range'] < s['max_range'] < 3.0
+    assert s['robot_poses'] == 5342 and 0 < s['target_poses'] <= 5342
     with Bag(out) as bag:
-        assert bag.topics == {'/range': RANGE} and bag.count('/range') == 5342
+        assert bag.topics == {'/range': RANGE, **POSES} and bag.count('/range') == 5342
         ranges = [m.range for _, _, m in bag.messages(['/range'])]
-    independent = read_with_mcap(out, {'/range': 5342}, {'/range': RANGE})['/range']
+    independent = read_with_mcap(
+        out, {'/range': 5342, '/robot_pose': 5342, '/target_pose': s['target_poses']},
+        {'/range': RANGE, **POSES})['/range']
     assert [m.range for _, m in independent] == ranges
 
 
@@ -175,7 +179,9 @@ def test_bag03_mocap_range_of_static_bodies_with_fixed_target(capsys, tmp_path):
                  '--out', str(tmp_path / 'm'), '--json']) == 0
     s = json.loads(capsys.readouterr().out)
     assert s['written'] == 483 and s['max_range'] - s['min_range'] < 0.01
-    read_with_mcap(tmp_path / 'm', {'/range': 483}, {'/range': RANGE})
+    assert s['target_pose_topic'] is None and s['target_poses'] == 0
+    read_with_mcap(tmp_path / 'm', {'/range': 483, '/robot_pose': 483},
+                   {'/range': RANGE, '/robot_pose': POSE_STAMPED})
 
 
 def test_plot_real_bag_with_range_and_commands(capsys, tmp_path):

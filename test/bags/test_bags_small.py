@@ -370,8 +370,12 @@ def test_mocap_range_fixed_target(capsys, tmp_path):
         msgs = [m for _, _, m in bag.messages(['/range'])]
     assert [m.range for m in msgs[:2]] == [5.0, pytest.approx(np.hypot(3, 5), rel=1e-7)]
     assert msgs[3].header.stamp.sec == 3 and msgs[0].header.frame_id == 'base_link'
-    independent = read_with_mcap(out, {'/range': 10}, {'/range': 'sensor_msgs/msg/Range'})
+    independent = read_with_mcap(out, {'/range': 10, '/robot_pose': 10},
+                                 {'/range': 'sensor_msgs/msg/Range',
+                                  '/robot_pose': 'geometry_msgs/msg/PoseStamped'})
     assert [m.range for _, m in independent['/range']] == [m.range for m in msgs]
+    assert [(t, m.pose.position.y) for t, m in independent['/robot_pose']] \
+        == [(k * 10**9, 4.0 + k) for k in range(10)]
     assert [(m.header.stamp.sec, m.header.frame_id) for _, m in independent['/range']] \
         == [(k, 'base_link') for k in range(10)]
 

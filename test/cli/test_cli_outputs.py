@@ -110,7 +110,9 @@ def test_force_replaces_an_existing_output_whole(capsys, tmp_path, inputs, case)
         if case[0] == 'replay':
             read_replay_with_mcap(target, 50)
         else:
-            read_with_mcap(target, {'/range': 10}, {'/range': 'sensor_msgs/msg/Range'})
+            read_with_mcap(target, {'/range': 10, '/robot_pose': 10},
+                           {'/range': 'sensor_msgs/msg/Range',
+                            '/robot_pose': 'geometry_msgs/msg/PoseStamped'})
     elif case[1] == '--csv':
         assert target.read_text().splitlines()[0].split(',')[0] in ('t', 'stamp')
     else:
