@@ -175,6 +175,10 @@ class Bag:
         """Return the topics (with messages) whose type is one of ``msgtypes``."""
         return [t for t, m in self.topics.items() if m in msgtypes and self.count(t)]
 
+    def named(self, msgtype: str, name: str) -> list[str]:
+        """Return the topics (with messages) of ``msgtype`` whose last name is ``name``."""
+        return [t for t in self.of_type(msgtype) if t.rsplit('/', 1)[-1] == name]
+
     def pick(self, msgtypes: Sequence[str], topic: str | None, option: str) -> str:
         """
         Return ``topic`` after checking it, or the only topic of one of ``msgtypes``.

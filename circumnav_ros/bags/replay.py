@@ -7,7 +7,10 @@ Output topics (one message each per accepted range, at that range's time):
 - ``/wheel_speeds``: std_msgs/msg/Float64MultiArray ``[left, right]`` (m/s);
 - ``/controller_state``: std_msgs/msg/Float64MultiArray with ``STATE_LABELS``.
 
-The label of the single layout dimension is the comma-joined field names.
+The label of the single layout dimension is the comma-joined field names. The pose context
+of the input, its PoseStamped topics named ``robot_pose`` and ``target_pose`` (in any
+namespace; ``COPIED``), is copied too, message by message at its log time, so that a plot of
+the output shows where the robot and the target were; no other topic is copied.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ import numpy as np
 from circumnav_ros.bags import cdr
 from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.reader import (
-    Bag, FLOAT64_ARRAY, RANGE, stamp_ns, TWIST, TWIST_STAMPED)
+    Bag, FLOAT64_ARRAY, POSE_STAMPED, RANGE, stamp_ns, TWIST, TWIST_STAMPED)
 from circumnav_ros.bags.outputs import Kind, Output, Outputs
 from circumnav_ros.bags.writer import BagWriter
 from circumnav_ros.core.range_controller import Command, Rejection, RangeController
@@ -34,6 +37,7 @@ STATE_LABELS = ('range', 'z', 'beta', 'e_r', 'factor', 'angular_nominal', 'stopp
 OUTPUT_TOPICS = (('/cmd_vel', TWIST), ('/wheel_speeds', FLOAT64_ARRAY),
                  ('/controller_state', FLOAT64_ARRAY))
 TIMES = ('log', 'header')
+COPIED = ('robot_pose', 'target_pose')
 _COLUMN = {name: k for k, name in enumerate(Command._fields)}
 _LINEAR, _ANGULAR = _COLUMN['linear'], _COLUMN['angular']
 _WHEELS = [_COLUMN['wheel_left'], _COLUMN['wheel_right']]
@@ -134,7 +138,12 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
         bag = stack.enter_context(Bag(bag_path))
         topic = bag.pick([RANGE], range_topic, '--range-topic')
         recorded = [t for t in bag.of_type(TWIST, TWIST_STAMPED) if t.endswith('cmd_vel')]
-        writer = stack.enter_context(BagWriter(staged['--out'], OUTPUT_TOPICS, fast_writer))
+        copied = {t: len(OUTPUT_TOPICS) + k for k, t in enumerate(
+            t for name in COPIED for t in bag.named(POSE_STAMPED, name))}
+        writer = stack.enter_context(BagWriter(
+            staged['--out'], [*OUTPUT_TOPICS, *((t, POSE_STAMPED) for t in copied)],
+            fast_writer))
+        copies = dict.fromkeys(copied, 0)
         rows = None
         if '--csv' in staged:
             fh = stack.enter_context(open(staged['--csv'], 'w', newline=''))
@@ -169,8 +178,13 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
         # log time (``match_recorded``)
         stamped = bool(recorded) and bag.topics[recorded[0]] == TWIST_STAMPED
         out_key = array('q')
-        for name, log_ns, ns, head_ns, item in range_stream(bag, topic, time,
-                                                            tuple(recorded[:1])):
+        for name, log_ns, ns, head_ns, item in range_stream(
+                bag, topic, time, (*recorded[:1], *copied)):
+            if name in copied:
+                flush()  # the output stays in log-time order
+                writer.write(copied[name], log_ns, writer.serialize_pose(item))
+                copies[name] += 1
+                continue
             if name != topic:
                 rec_t.append(stamp_ns(item.header) if stamped else log_ns)
                 rec_w.append(recorded_omega(item))
@@ -191,7 +205,7 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
         flush()
         summary = tally.summary()
         summary.update(range_topic=topic, time=time, typestore=bag.store, out=str(out),
-                       written=writer.written)
+                       written=writer.written, copied=copies)
         if recorded:
             if stamped:
                 first = {t: k for k, t in reversed(list(enumerate(rec_t)))}

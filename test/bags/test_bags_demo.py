@@ -5,7 +5,7 @@ import json
 import os
 from pathlib import Path
 
-from circumnav_ros.bags.reader import Bag
+from circumnav_ros.bags.reader import Bag, POSE_STAMPED
 from circumnav_ros.cli import main
 from conftest import CONFIG
 from bag_support import read_replay_with_mcap
@@ -30,10 +30,16 @@ def test_demo_recording_replays_to_the_recorded_commands(capsys, tmp_path):
     s = json.loads(capsys.readouterr().out)
     assert s['read'] >= 1900 and s['accepted'] == s['read'] == s['recorded_matched']
     assert s['recorded_omega_rms_diff'] <= 1e-9
-    read_replay_with_mcap(tmp_path / 'replay', s['accepted'])
+    # the pose context (target_pose, once the demo records it) is copied, nothing else
+    with Bag(bag) as b:
+        context = {t: b.count(t) for name in ('robot_pose', 'target_pose')
+                   for t in b.named(POSE_STAMPED, name)}
+    assert s['copied'] == context
+    read_replay_with_mcap(tmp_path / 'replay', s['accepted'], s['copied'])
     png = tmp_path / 'demo.png'
     assert main(['plot', str(bag), '--config', str(CONFIG / 'paper_sim.yaml'),
                  '--out', str(png), '--json']) == 0
     p = json.loads(capsys.readouterr().out)
     assert p['pose_topic'] == '/odom' and p['range_topic'] == '/range'
+    assert p['target_poses'] == context.get(p['target_topic'], 0)
     assert png.stat().st_size > 20_000
