@@ -23,7 +23,8 @@ def image_format(path: str | Path) -> str:
 def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
                 omega: Sequence[float], params: ControllerParams,
                 xy: tuple[Sequence[float], Sequence[float]] | None = None,
-                target: tuple[float, float] = (0.0, 0.0),
+                target: tuple[float, float] | tuple[Sequence[float], Sequence[float]]
+                = (0.0, 0.0),
                 e_r_bounds: tuple[float, float] | None = None, title: str = '') -> Path:
     """
     Write the four-panel PNG and return its path.
@@ -38,8 +39,10 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
         Radii, speed and design for the reference lines.
     xy : (x, y), optional
         Robot positions (m) for the trajectory panel; the panel says so when absent.
-    target : (x, y)
-        Target position (m).
+    target : (x, y) or (xs, ys)
+        Target position (m), or the moving target's path: two sequences of equal,
+        non-zero length, in the frame of ``xy``. A path is drawn with its start and end;
+        the radii are drawn around its end.
     e_r_bounds : (low, high), optional
         Certified radial error bounds (Theorem 4) drawn on the radial error panel.
     title : str
@@ -51,15 +54,26 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
     import matplotlib.pyplot as plt
 
     t_arr, r_arr, w_arr = (np.asarray(a, dtype=float) for a in (t, r, omega))
+    moving = np.ndim(target[0]) > 0
+    tx, ty = (np.atleast_1d(np.asarray(v, dtype=float)) for v in target)
+    if tx.ndim != 1 or tx.shape != ty.shape or not len(tx):
+        raise ValueError('target: a point (x, y) or a path (xs, ys) of equal, non-zero '
+                         f'lengths (got {tx.shape} and {ty.shape})')
+    end = (tx[-1], ty[-1])
     d, r_i, r_o = params.desired_radius, params.safe_radius, params.sensing_radius
     fig, axes = plt.subplots(1, 4, figsize=(17, 4.2))
     ax = axes[0]
     circle = np.linspace(0.0, 2.0 * np.pi, 361)
     for radius, style, label in ((r_i, 'r--', 'r_i (safe)'), (d, 'g:', 'd'),
                                  (r_o, 'b--', 'r_o (sensing)')):
-        ax.plot(target[0] + radius * np.cos(circle), target[1] + radius * np.sin(circle),
+        ax.plot(end[0] + radius * np.cos(circle), end[1] + radius * np.sin(circle),
                 style, lw=1, label=label)
-    ax.plot(*target, 'kx', label='target')
+    if moving:
+        ax.plot(tx, ty, '-', color='tab:orange', lw=1, label='target path')
+        ax.plot(tx[0], ty[0], '^', color='tab:orange', ms=5, label='target start')
+        ax.plot(*end, 'kx', label='target end')
+    else:
+        ax.plot(*end, 'kx', label='target')
     if xy is not None and len(xy[0]):
         ax.plot(xy[0], xy[1], 'k-', lw=1, label='robot')
         ax.plot(xy[0][0], xy[1][0], 'ko', ms=4)
@@ -69,7 +83,7 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
     ax.set_xlabel('x (m)')
     ax.set_ylabel('y (m)')
     ax.set_title('trajectory')
-    ax.legend(fontsize=7, loc='upper right')
+    ax.legend(fontsize=7, loc='best' if moving else 'upper right')
     ax = axes[1]
     ax.plot(t_arr, r_arr - d, 'k-', lw=1, label='e_r = r - d')
     ax.axhline(-(d - r_i), color='r', ls='--', lw=1, label='-delta_a')

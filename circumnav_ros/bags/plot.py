@@ -4,7 +4,10 @@ The paper's four panels from a bag: demo recordings and replay outputs alike.
 Range comes from the Range topic (``range_topic``, or the only one), else from
 ``/controller_state`` (a replay output); omega from the ``cmd_vel`` Twist/TwistStamped topic,
 held (zero-order) at each range time; the trajectory from the first Odometry topic, else the
-first PoseStamped topic. Times are log times from the first range.
+first PoseStamped topic named ``robot_pose``, else the first other PoseStamped topic. The
+target's path comes from the PoseStamped ``target_topic``, else from the one named
+``target_pose`` (any namespace); without one the target is at the origin. Times are log times
+from the first range.
 """
 from __future__ import annotations
 
@@ -31,7 +34,8 @@ def _position(msg: Any) -> tuple[float, float]:
 
 def plot_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
              range_topic: str | None = None, title: str = '', force: bool = False,
-             inputs: Sequence[tuple[str, str | Path | None]] = ()) -> dict[str, Any]:
+             inputs: Sequence[tuple[str, str | Path | None]] = (),
+             target_topic: str | None = None) -> dict[str, Any]:
     """
     Write the four-panel PNG of ``bag_path`` to ``out``; return what was plotted.
 
@@ -51,9 +55,11 @@ def plot_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
         cmds = [t for t in bag.of_type(TWIST, TWIST_STAMPED) if t.endswith('cmd_vel')]
         if not cmds:
             raise BagError(f'{bag_path}: no cmd_vel Twist or TwistStamped topic to plot')
-        poses = bag.of_type(ODOMETRY) or bag.of_type(POSE_STAMPED)
-        topics = [source, cmds[0], *poses[:1]]
-        t_r, r, t_w, w, x, y = (array('d') for _ in range(6))
+        target = _target_topic(bag, target_topic)
+        poses = bag.of_type(ODOMETRY) or bag.named(POSE_STAMPED, 'robot_pose') \
+            or [t for t in bag.of_type(POSE_STAMPED) if t != target]
+        topics = [source, cmds[0], *poses[:1], *([target] if target else [])]
+        t_r, r, t_w, w, x, y, tx, ty = (array('d') for _ in range(8))
         for topic, ns, msg in bag.messages(topics):
             if topic == source:
                 t_r.append(ns * 1e-9)
@@ -61,6 +67,10 @@ def plot_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
             elif topic == cmds[0]:
                 t_w.append(ns * 1e-9)
                 w.append(recorded_omega(msg))
+            elif topic == target:
+                px, py = _position(msg)
+                tx.append(px)
+                ty.append(py)
             else:
                 px, py = _position(msg)
                 x.append(px)
@@ -76,7 +86,20 @@ def plot_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
     xy = (np.frombuffer(x), np.frombuffer(y)) if len(x) else None
     with outputs as staged:
         four_panels(staged['--out'], tr - tr[0], np.frombuffer(r), omega, params, xy=xy,
+                    target=(np.frombuffer(tx), np.frombuffer(ty)) if len(tx) else (0.0, 0.0),
                     title=title or bag_path.name)
     return {'range_topic': source, 'cmd_topic': cmds[0],
             'pose_topic': poses[0] if poses else None, 'ranges': len(t_r),
-            'commands': len(t_w), 'out': str(out)}
+            'commands': len(t_w), 'out': str(out), 'target_topic': target,
+            'target_poses': len(tx)}
+
+
+def _target_topic(bag: Bag, topic: str | None) -> str | None:
+    """Return the target's PoseStamped topic: ``topic``, else the only ``*target_pose``."""
+    if topic is not None:
+        return bag.pick([POSE_STAMPED], topic, '--target-topic')
+    found = bag.named(POSE_STAMPED, 'target_pose')
+    if len(found) > 1:
+        raise BagError(f'{bag.path}: {len(found)} target_pose topics, choose one with '
+                       f'--target-topic: {", ".join(found)}')
+    return found[0] if found else None

@@ -23,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter (repeatable)')
     p.add_argument('--range-topic', help='Range topic (needed when the bag has several)')
+    p.add_argument('--target-topic',
+                   help='PoseStamped topic of a moving target (default: the *target_pose one)')
     add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
@@ -34,5 +36,6 @@ def run(args: argparse.Namespace) -> int:
     params = config.controller_params(sections, args.config or '', overrides) \
         if sections or overrides else ControllerParams()
     print_summary(plot_bag(args.bag, args.out, params, args.range_topic, force=args.force,
-                           inputs=[('--config', args.config)]), args.json)
+                           inputs=[('--config', args.config)],
+                           target_topic=args.target_topic), args.json)
     return 0
