@@ -91,7 +91,7 @@ class Law:
     __slots__ = ('p', 'omega', 'v', 'v_over_d', 'vk1', 'vk2', 'd', 'clamp_low', 'clamp_high',
                  'delta_a_sq', 'delta_step', 'boost_scale', 'boost_limit', 'half', 'vmax',
                  'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa', 'scale', 'linear',
-                 'clock', 'vk3')
+                 'clock', 'vk3', 'floor', 'moving', 'floor_spin')
 
     def __init__(self, p: ControllerParams) -> None:
         self.p = p
@@ -99,15 +99,21 @@ class Law:
         self.v = v = p.linear_speed
         self.d = p.desired_radius
         self.v_over_d, self.vk1, self.vk2 = v / p.desired_radius, v * p.k1, v * p.k2
-        self.vk3 = v * p.radial_gain if p.max_target_speed > 0.0 else 0.0
+        self.moving = p.max_target_speed > 0.0
+        self.vk3 = v * p.radial_gain if self.moving else 0.0
+        self.floor = p.speed_floor
         self.kappa = p.kappa
         self.clamp_low, self.clamp_high = -p.delta_a * E_R_CLAMP, p.delta_b * E_R_CLAMP
         self.delta_a_sq = p.delta_a * p.delta_a
         self.delta_step = p.delta_b * p.delta_b - self.delta_a_sq  # delta_b^2 - delta_a^2
         self.boost_scale, self.boost_limit = p.boost_scale, p.damping_boost_limit
         self.half, self.vmax = 0.5 * p.wheel_base, p.max_wheel_speed
-        self.cap = p.max_turn_rate or TURN_RATE_CEILING
+        # the turn cap, a hair under it: omega * (cap / |omega|) may round 1 ulp above cap
+        self.cap = (p.max_turn_rate or TURN_RATE_CEILING) * (1.0 - 1e-12)
         self.spin = min(self.vmax / self.half, self.cap)
+        # the turn rate the wheels allow at the floor speed (moving target)
+        self.floor_spin = min(max(self.vmax - abs(v) * self.floor, 0.0) / self.half,
+                              TURN_RATE_CEILING)
         self.lo, self.hi = p.desired_radius - p.delta_a, p.desired_radius + p.delta_b
         self.guard = p.step_guard / abs(v)
         limit = max(self.vmax - abs(v), 0.0) / self.half if p.saturation == 'clip' \
@@ -136,10 +142,15 @@ class Law:
         eq. (control_1) and s = lambda beta (the boosted beta) for eq. (control_2a); the
         barrier term with e_r clamped (``clamped``).
         """
+        if self.moving:  # escaping: r may be anywhere (even 0) beyond the inner barrier
+            r = xp.maximum(r, self.p.safe_radius)
         e, delta_sq = self.clamped(r - self.d, xp)
-        omega = (self.v_over_d + self.vk1 * (s if self.linear else self.omega(s, xp))
-                 + self.vk2 * ((e / r) / (delta_sq - e * e)))
-        return omega if self.vk3 == 0.0 else omega + self.vk3 * (e / r)
+        barrier = self.vk2 * ((e / r) / (delta_sq - e * e))
+        if self.moving:
+            # moving target: no barrier turn while the error shrinks (e s < 0: moving away
+            # from the nearer barrier), and the radial term k3 (docs/design.md, section 6)
+            barrier = xp.where(e * s < 0.0, 0.0, barrier) + self.vk3 * (e / r)
+        return self.v_over_d + self.vk1 * (s if self.linear else self.omega(s, xp)) + barrier
 
     def boost(self, r_f: Any, xp: Any = SCALAR) -> Any:
         """
@@ -190,6 +201,8 @@ class Law:
             gap = xp.maximum(xp.minimum(r - self.lo, self.hi - r), GAP_FLOOR)
             factor = xp.minimum(factor, gap * self.guard / period)
         factor = xp.minimum(factor, 1.0)
+        if self.moving:
+            return self._floored(omega, factor, size, xp)
         lin, ang = v * factor, omega * factor
         infinite = size == math.inf
         if xp.any(infinite):
@@ -197,6 +210,25 @@ class Law:
             ang = xp.where(infinite, xp.copysign(self.spin, omega), ang)
             factor = xp.where(infinite, 0.0, factor)
         return lin, ang, factor
+
+    def _floored(self, omega: Any, factor: Any, size: Any, xp: Any) -> tuple[Any, Any, Any]:
+        """
+        ``saturate`` for a moving target: the factor at least ``speed_floor``.
+
+        Where the floor lifts the factor, omega is clipped to what the wheels allow at the
+        floor speed (the path's curvature is bounded instead of the speed going to 0).
+        """
+        floor = self.floor
+        factor = xp.maximum(factor, floor)
+        lin = self.v * factor
+        ang = omega * factor
+        lifted = factor == floor
+        if xp.any(lifted):
+            spin = self.floor_spin
+            ang = xp.where(lifted, xp.clip(ang, -spin, spin), ang)
+        if xp.any(size == math.inf):
+            ang = xp.where(size == math.inf, xp.copysign(self.floor_spin, omega), ang)
+        return lin, xp.clip(ang, -TURN_RATE_CEILING, TURN_RATE_CEILING), factor
 
     def command(self, r: Any, s: Any, period: Any, xp: Any = SCALAR
                 ) -> tuple[Any, Any, Any, Any, Any]:

@@ -50,6 +50,12 @@ class Spec(NamedTuple):
     ros: bool
 
 
+# s: a moving target's extra law margin per m/s of max_target_speed (docs/design.md, section 6)
+TARGET_MARGIN_TIME = 0.25
+# the speed floor of a moving target, in units of max_target_speed / |v|
+SPEED_FLOOR_GAIN = 1.5
+
+
 def parameter(default: Any, description: str, unit: str = '', low: float | None = None,
               high: float | None = None, choices: tuple[str, ...] = (),
               min_abs: float = 0.0, off: bool = False, ros: bool = True) -> Any:
@@ -273,8 +279,13 @@ class ControllerParams(Parameters):
             errs.append(f'design_power: must be an odd integer >= 1 '
                         f'(got {self.design_power!r})')
         if not errs and (self.delta_a <= 0.0 or self.delta_b <= 0.0):
-            errs.append(f'barrier_margin: must be smaller than d - r_i ({d - r_i:g}) and '
-                        f'r_o - d ({r_o - d:g}) (got {self.barrier_margin!r})')
+            name = 'barrier_margin' if self.max_target_speed == 0.0 else \
+                f'barrier_margin + {TARGET_MARGIN_TIME:g} s * max_target_speed'
+            errs.append(f'{name}: must be smaller than d - r_i ({d - r_i:g}) and '
+                        f'r_o - d ({r_o - d:g}) (got {self.law_margin!r})')
+        if self.max_target_speed >= abs(self.linear_speed):
+            errs.append(f'max_target_speed: must be < |linear_speed| ({abs(self.linear_speed):g}'
+                        f'): a faster target cannot be circled (got {self.max_target_speed!r})')
         if self.saturation == 'clip' and abs(self.linear_speed) >= self.max_wheel_speed:
             errs.append(f'linear_speed: |v| must be < max_wheel_speed '
                         f'({self.max_wheel_speed:g}) for saturation clip, or the robot '
@@ -285,14 +296,35 @@ class ControllerParams(Parameters):
         return errs
 
     @cached_property
+    def law_margin(self) -> float:
+        """
+        How far inside each barrier the law's barrier lies (m).
+
+        ``barrier_margin``, plus ``max_target_speed * TARGET_MARGIN_TIME`` for a moving
+        target: how far the target may carry the range while the robot turns its radial
+        motion around (docs/design.md, section 6).
+        """
+        return self.barrier_margin + self.max_target_speed * TARGET_MARGIN_TIME
+
+    @cached_property
     def delta_a(self) -> float:
-        """Inner barrier width d - r_i of the law (eq. barriers), margin included."""
-        return self.desired_radius - self.safe_radius - self.barrier_margin
+        """Inner barrier width d - r_i of the law (eq. barriers), ``law_margin`` included."""
+        return self.desired_radius - self.safe_radius - self.law_margin
 
     @cached_property
     def delta_b(self) -> float:
-        """Outer barrier width r_o - d of the law (eq. barriers), margin included."""
-        return self.sensing_radius - self.desired_radius - self.barrier_margin
+        """Outer barrier width r_o - d of the law (eq. barriers), ``law_margin`` included."""
+        return self.sensing_radius - self.desired_radius - self.law_margin
+
+    @cached_property
+    def speed_floor(self) -> float:
+        """
+        Return the least saturation factor for a moving target (SPEED_FLOOR_GAIN ubar / |v|).
+
+        So that the robot, wherever it heads, never moves slower than the target can
+        (0 for a static target: the time rescaling may stop the robot).
+        """
+        return min(SPEED_FLOOR_GAIN * self.max_target_speed / abs(self.linear_speed), 1.0)
 
     @cached_property
     def boost_scale(self) -> float:

@@ -38,6 +38,7 @@ class Command(NamedTuple):
     e_r: float
     stopped: bool
     boost: float = 1.0
+    escape: bool = False  # moving target: the range is at or beyond a barrier, the law runs on
 
 
 class Rejection(NamedTuple):
@@ -122,7 +123,10 @@ class RangeController:
         Take one range sample (stamp in s, r in m) and return the command to hold until the next.
 
         A rejected sample changes nothing. A range at or beyond a barrier (r <= r_i or
-        r >= r_o) gives a stop command (zero twist, ``stopped``) and resets z. A gap longer
+        r >= r_o) gives a stop command (zero twist, ``stopped``) and resets z; for a moving
+        target (``max_target_speed`` > 0) the law runs on instead (``escape``): it turns the
+        robot until the range moves back towards the circle, then drives out at least at
+        the floor speed (docs/design.md, section 6). A gap longer
         than ``range_timeout`` since the last sample re-initialises z. ``source`` names the
         sensor (a Range's frame_id): the first accepted sample fixes it, and samples of any
         other source are rejected (``foreign_source``: two robots' ranges on one topic).
@@ -144,7 +148,8 @@ class RangeController:
             return Rejection(stamp, r, reason)
         self.source = source
         p = self.params
-        if not (p.safe_radius < r < p.sensing_radius):
+        escape = not (p.safe_radius < r < p.sensing_radius)
+        if escape and not self.law.moving:
             self.reset()
             self.last_stamp = stamp
             return Command(stamp, r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, math.nan,
@@ -185,4 +190,4 @@ class RangeController:
         self.last_stamp = stamp
         self._last_y = y
         return _new(Command, (stamp, r, lin, ang, left, right, factor, nominal, z,
-                              b, r - p.desired_radius, False, lam))
+                              b, r - p.desired_radius, False, lam, escape))

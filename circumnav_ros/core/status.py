@@ -20,6 +20,9 @@ class ControllerState:
     halted: str = ''                # why the node stopped for good ('' while running)
     started: bool = False           # a range was accepted since start
     at_barrier: bool = False        # the last accepted range was at or beyond a barrier
+    escaping: str = ''              # moving target: which barrier the range is at or beyond
+    target_speed: float = float('nan')  # estimated target speed (m/s)
+    max_target_speed: float = 0.0   # the design's bound (m/s; 0: static)
     silent_for: float = 0.0         # s without an accepted range (node clock)
     timed_out: bool = False         # the watchdog is holding the robot stopped
     last_rejection: str = ''        # reason of the last rejected sample since the last accepted
@@ -37,6 +40,9 @@ def reasons(s: ControllerState) -> list[tuple[int, str]]:
     if s.timed_out:
         why = f' (last sample rejected: {s.last_rejection})' if s.last_rejection else ''
         out.append((ERROR, f'stopped: no usable range for {s.silent_for:.2f} s{why}'))
+    elif s.escaping:
+        way = 'moving away from the target' if s.escaping == 'inner' else 'turning back'
+        out.append((ERROR, f'range at or beyond the {s.escaping} barrier: escaping ({way})'))
     elif s.at_barrier:
         out.append((ERROR, 'stopped: range at or beyond a barrier'))
     if not s.started and not s.timed_out and not s.halted:
@@ -44,6 +50,9 @@ def reasons(s: ControllerState) -> list[tuple[int, str]]:
     if s.foreign_source:
         out.append((WARN, f'refused ranges from a second source (frame_id '
                           f'{s.foreign_source!r}); following {s.source!r}'))
+    if s.max_target_speed > 0.0 and s.target_speed > s.max_target_speed:
+        out.append((WARN, f'target too fast: about {s.target_speed:.3f} m/s, the design '
+                          f'holds up to max_target_speed {s.max_target_speed:g} m/s'))
     out.extend((WARN, w) for w in s.warnings)
     return sorted(out, key=lambda item: -item[0])
 

@@ -18,8 +18,10 @@ from circumnav_ros.core.certificate import Certificate, worst_case
 from circumnav_ros.core.range_controller import Command, RangeController, REASONS, Rejection
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.status import ControllerState
+from circumnav_ros.core.target_speed import TargetSpeedEstimator
 
 SIM_TIME_BACKSTOP = 2.0  # s (wall) without a range that stop the robot under use_sim_time
+ESTIMATE_PERIOD = 1.0  # s (node clock) between two target speed estimates
 
 
 class Monitor(Protocol):
@@ -69,6 +71,9 @@ class Supervisor:
         self.first_range = math.nan
         self._input = (0.0, 0.0)  # (node clock, wall clock) of the last accepted range
         self.range_rate = (math.nan, -math.inf)  # the last range rate (m/s), its arrival (s)
+        self.estimator = TargetSpeedEstimator()
+        self.target_speed = math.nan  # the latest estimate (m/s)
+        self._estimated_at = -math.inf
 
     def start(self, now: float, wall: float) -> None:
         """Start the clocks of the watchdog (the node's start-up)."""
@@ -123,6 +128,10 @@ class Supervisor:
             self._certify()
         if not result.stopped and self.monitor is not None:
             self.monitor.on_sample(result.stamp, self.params)
+        if result.stopped:
+            self.estimator.reset()
+        else:
+            self.estimator.add(result.stamp, result.range, result.linear, result.angular)
         self.last = result
         return result
 
@@ -148,12 +157,16 @@ class Supervisor:
         range nothing is commanded.
         """
         warnings = (self.monitor.poll() if self.monitor is not None else None) or []
+        if now - self._estimated_at >= ESTIMATE_PERIOD or now < self._estimated_at:
+            self._estimated_at = now
+            self.target_speed = self.estimator.estimate()
         if self.halted or self.last is None or not self.silence(now, wall)[1]:
             return False, warnings
         if not self.timed_out:
             self.timed_out = True
             self.timeouts += 1
             self.core.reset()
+            self.estimator.reset()
         return True, warnings
 
     def halt(self, reason: str) -> None:
@@ -180,15 +193,25 @@ class Supervisor:
         return ControllerState(
             halted=self.halted, started=last is not None,
             at_barrier=last is not None and last.stopped,
+            escaping=self._escaping(),
+            target_speed=self.target_speed, max_target_speed=self.params.max_target_speed,
             silent_for=self.silence(now, wall)[0], timed_out=self.timed_out,
             last_rejection=self.last_rejection, foreign_source=self.foreign_source,
             source=self.core.source or '', warnings=tuple(self.warnings()))
+
+    def _escaping(self) -> str:
+        """Return which barrier the last range was at or beyond while escaping ('' if none)."""
+        last = self.last
+        if last is None or not last.escape:
+            return ''
+        return 'inner' if last.e_r < 0.0 else 'outer'
 
     def status_key(self) -> tuple:
         """Return what a range can change of the status (cheap, compared per range)."""
         last = self.last
         monitor = self.monitor
-        return (last is None, last is not None and last.stopped, self.timed_out,
+        return (last is None, last is not None and last.stopped, self._escaping(),
+                self.target_speed > self.params.max_target_speed > 0.0, self.timed_out,
                 self.foreign_source, self.certificate is not None and self.certificate.covers,
                 len(monitor.warnings) if monitor else 0, monitor.error if monitor else '')
 
@@ -205,6 +228,8 @@ class Supervisor:
             'saturation_factor': last.factor if last else math.nan,
             'linear': last.linear if moving else 0.0,
             'angular': last.angular if moving else 0.0,
+            'escaping': self._escaping(),
+            'target_speed_estimate': self.target_speed,
             'certified_range_low': cert.range_low if cert else math.nan,
             'certified_range_high': cert.range_high if cert else math.nan,
             'certificate_covers': cert.covers if cert else False,

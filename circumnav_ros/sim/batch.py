@@ -229,7 +229,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             noise, dropped, turn = draws.at(k)
             meas = r if noise is None else r + noise
             accepted = meas >= 0.0 if dropped is None else (meas >= 0.0) & ~dropped
-            live = accepted & (meas > r_i) & (meas < r_o)
+            # a moving target's law runs on at and beyond a barrier (escape)
+            live = accepted if lw.moving else accepted & (meas > r_i) & (meas < r_o)
             all_live = bool(live.all())
             at_barrier = accepted & ~live
             # steady: every run was live at the previous sample, (k - 1) dt ago

@@ -15,6 +15,7 @@ from circumnav_ros.core import law
 from circumnav_ros.sim import plant, target
 from circumnav_ros.core.range_controller import Command, RangeController
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.target_speed import speed_over_last_turn
 from circumnav_ros.sim.scenario import Scenario
 
 CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
@@ -132,7 +133,20 @@ def summarize(traj: Trajectory, params: ControllerParams) -> dict[str, Any]:
         'converged_time': t_conv if converged else None,
         'samples': int(len(traj.t)),
         'radial_error_p95': radial_error_p95(traj.t, traj.range, d),
+        'target_speed_estimate': target_speed_estimate(traj),
     }
+
+
+def target_speed_estimate(traj: Trajectory) -> float | None:
+    """
+    Return the controller's target speed estimate at the end of a run (m/s; None if none).
+
+    ``core.target_speed`` over the samples the controller used, as the node reports it.
+    """
+    used = np.isfinite(traj.factor)
+    speed = speed_over_last_turn(traj.t[used], traj.measured[used], traj.linear[used],
+                                 traj.angular[used])
+    return speed if math.isfinite(speed) else None
 
 
 def radial_error_p95(t: np.ndarray, r: np.ndarray, d: float) -> float:

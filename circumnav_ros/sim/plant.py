@@ -1,8 +1,9 @@
 """
 The simulated robot, each equation once.
 
-The exact unicycle arc (eq. system_model), the hardware's wheel limit, and what the robot
-senses (range, range rate).
+The exact unicycle arc (eq. system_model; ``core.kinematics.arc``, which the target speed
+estimate's dead reckoning shares), the hardware's wheel limit, and what the robot senses
+(range, range rate).
 
 The pose is (x, y, c, s) with (c, s) = (cos, sin) of the heading, rotated by each step (one
 transcendental per step fewer than carrying the angle). Every function takes floats
@@ -16,41 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from circumnav_ros.core.kinematics import SPEED_CEILING, TURN_RATE_CEILING, wheel_limit
+from circumnav_ros.core.kinematics import arc, SPEED_CEILING, TURN_RATE_CEILING, wheel_limit
 from circumnav_ros.core.xp import SCALAR
 
-SERIES = 1e-6  # |omega dt| below this: the arc's series expansion (no 0 / 0)
-COS_FROM_SIN = 1.5  # |omega dt| up to this: cos from sin, sqrt(1 - sin^2) (cos >= 0 there)
-
-
-def arc(x: Any, y: Any, c: Any, s: Any, v: Any, omega: Any, dt: float,
-        xp: Any = SCALAR) -> tuple[Any, Any, Any, Any]:
-    """
-    Integrate the unicycle exactly over ``dt`` with (v, omega) held; return (x, y, c, s).
-
-    The path is a circular arc: x += v dt (sinc c - cosc s), y += v dt (sinc s + cosc c)
-    with sinc = sin(omega dt) / (omega dt), cosc = (1 - cos(omega dt)) / (omega dt) (their
-    series to O(dth^3) for tiny turns, so the step is continuous as omega -> 0), and the
-    heading (c, s) rotated by omega dt.
-    """
-    dth = omega * dt
-    sin_d = xp.sin(dth)
-    size = abs(dth)
-    if xp.all(size <= COS_FROM_SIN):
-        cos_d = xp.sqrt(1.0 - sin_d * sin_d)
-    else:
-        cos_d = xp.where(size <= COS_FROM_SIN, xp.sqrt(xp.maximum(1.0 - sin_d * sin_d, 0.0)),
-                         xp.cos(dth))
-    if xp.any(size < SERIES):
-        small = size < SERIES
-        safe = xp.where(small, 1.0, dth)
-        sinc = xp.where(small, 1.0 - dth * dth / 6.0, sin_d / safe)
-        cosc = xp.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - cos_d) / safe)
-    else:
-        sinc, cosc = sin_d / dth, (1.0 - cos_d) / dth
-    dist = v * dt
-    return (x + dist * (sinc * c - cosc * s), y + dist * (sinc * s + cosc * c),
-            c * cos_d - s * sin_d, s * cos_d + c * sin_d)
+__all__ = ['arc', 'executed', 'heading', 'noise_streams', 'pose', 'range_rate', 'sensed_range',
+           'step']
 
 
 def step(pose: tuple[Any, Any, Any, Any], held: tuple[Any, Any], new: tuple[Any, Any],

@@ -288,8 +288,9 @@ def test_sigterm_stops_a_parallel_preflight_and_its_workers(tmp_path):
     dict(target_motion='circle', target_orbit_radius=0.5, target_speed=0.1),
     dict(target_motion='random', target_speed=0.1)])
 def test_batch_agrees_with_the_scalar_loop_for_a_moving_target(motion):
-    params = ControllerParams(**EXPERIMENT_GAINS)
-    starts = grid_starts(0.6, 1.3, 2, 3)
+    """The moving-target design (floor, gate, escape) in both state machines, run by run."""
+    params = ControllerParams(**EXPERIMENT_GAINS, max_target_speed=0.1)
+    starts = grid_starts(0.52, 1.38, 3, 4)
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=25.0, target_x=0.3,
                        **motion)
     headings = None
@@ -336,3 +337,23 @@ def test_preflight_cli_target_errors(capsys, args, message):
     code = main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), *args])
     assert code == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('motion, speed, worst_error', [
+    ('constant', 0.05, 0.03), ('circle', 0.1, 0.06)])
+def test_the_moving_target_design_keeps_the_barrier_and_a_small_error(
+        motion, speed, worst_error):
+    """A small grid of the README's moving-target table: every start safe, error bounded."""
+    base = ControllerParams(**EXPERIMENT_GAINS, max_target_speed=0.1)
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=60.0,
+                       target_motion=motion, target_vx=speed, target_speed=speed,
+                       target_orbit_radius=0.5)
+    res = preflight.run(base, ('config',), 3, 16, sensing, workers=1, directions=4,
+                        margin=0.05)[0]
+    row = preflight.summarize(res)
+    assert row['runs'] == 3 * 16 * (4 if motion == 'constant' else 1)
+    assert row['safe_fraction'] == 1.0
+    assert row['radial_error_p95'] <= worst_error
+    static = preflight.run(base.with_changes(max_target_speed=0.0), ('config',), 3, 16,
+                           sensing, workers=1, directions=4, margin=0.05)[0]
+    assert preflight.summarize(static)['safe_fraction'] < 1.0  # the static design does not
