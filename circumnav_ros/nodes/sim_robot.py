@@ -1,18 +1,21 @@
 """
 ``sim_robot`` node: a simulated differential-drive robot that senses its range to a target.
 
-Integrates the unicycle exactly (``core.plant.step``) with the held command, clips
+Integrates the unicycle exactly (``sim.plant.step``) with the held command, clips
 each wheel as motor hardware does (``wheel_limit``), stops after ``cmd_timeout`` without a
-command, and publishes range (noise, dropout, latency as in ``core.closed_loop``), the true
-range rate, odometry and, when ``tf2_msgs`` is importable, the odom -> base_link TF. It can
-own simulated time (``publish_clock``) and step in lockstep with the controller.
+command, and moves the target by ``sim.target`` (static, constant, circle, random: the
+same path as ``sim.closed_loop.simulate`` for the same scenario and seed). Every step it
+publishes odometry, the target's true pose (``target_pose``), the range to the target
+(noise, dropout, latency as in ``sim.closed_loop``), the true range rate and, when
+``tf2_msgs`` is importable, the odom -> base_link TF. It can own simulated time
+(``publish_clock``) and step in lockstep with the controller.
 """
 from __future__ import annotations
 
 import math
 from typing import Sequence
 
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -22,7 +25,7 @@ from sensor_msgs.msg import Range
 from std_msgs.msg import Float64
 
 from circumnav_ros.ros import parameters as ros_params
-from circumnav_ros.sim import plant
+from circumnav_ros.sim import plant, target
 from circumnav_ros.sim.scenario import Scenario
 from circumnav_ros.ros.options import SimRobotOptions
 from circumnav_ros.ros.executor import run
@@ -42,8 +45,17 @@ def seconds_to_time(t: float) -> Time:
     return Time(nanoseconds=int(round(t * 1e9)))
 
 
+def set_planar_pose(pose, x: float, y: float, c: float, s: float) -> None:
+    """Fill a geometry_msgs/Pose with a planar pose (heading as cos, sin: a yaw quaternion)."""
+    yaw = plant.heading(c, s)
+    pose.position.x = x
+    pose.position.y = y
+    pose.orientation.z = math.sin(0.5 * yaw)
+    pose.orientation.w = math.cos(0.5 * yaw)
+
+
 class SimRobot(Node):
-    """Simulated unicycle robot with a range sensor to a fixed target."""
+    """Simulated unicycle robot with a range sensor to a (possibly moving) target."""
 
     NAME = 'sim_robot'
     EVENTS_EXECUTOR = True  # its lockstep recovers a message taken late (spin.run)
@@ -69,6 +81,10 @@ class SimRobot(Node):
         # the same per-step draws as core.closed_loop.simulate for the same seed
         self.noise_rng, self.drop_rng = plant.noise_streams(s.seed)
         self.pose = plant.pose(s.initial_x, s.initial_y, s.initial_yaw)  # (x, y, cos, sin)
+        self.mover = target.motion(s)
+        self.target_pose = self.mover.pose  # (x, y, cos, sin), as the robot's
+        # one draw per step from the run's target stream (random), as simulate's
+        self.target_rng = target.target_stream(s.seed) if self.mover.kind == 'random' else None
         self.step_index = 0
         # the last step published: t = stop_steps * dt (None: run on)
         self.stop_steps = int(round(stop_after * s.range_rate_hz)) if stop_after > 0.0 else None
@@ -88,6 +104,7 @@ class SimRobot(Node):
         self.range_pub = self.create_publisher(Range, 'range', 10)
         self.rate_pub = self.create_publisher(Float64, 'range_rate', 10)
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.target_pub = self.create_publisher(PoseStamped, 'target_pose', 10)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
             if self.publish_clock else None
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 10) if TFMessage else None
@@ -180,26 +197,35 @@ class SimRobot(Node):
             self.pose = plant.step(self.pose, (self.v_held, self.w_held), (v_new, w_new),
                                    self.dt, self.scenario.latency)
             self.v_held, self.w_held = v_new, w_new
+            draw = 0.0 if self.target_rng is None else float(self.target_rng.standard_normal())
+            self.target_pose = target.step(self.mover, self.target_pose, self.dt, draw)
             self.step_index += 1
             if self.publish_step() or not self.lockstep:
                 return
 
     def publish_step(self, redraw: bool = True) -> bool:
-        """Publish /clock, odom, TF, range rate and (unless dropped) range; say if a range went."""
+        """
+        Publish /clock, odom, TF, target_pose, range rate and (unless dropped) range.
+
+        Return whether a range went out.
+        """
         if self.halted or not self.context.ok():
             return True
         stamp = seconds_to_time(self.t).to_msg()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
         self.publish_odom(stamp)
+        self.publish_target(stamp)
         s = self.scenario
         x, y, c, sn = self.pose
-        r = plant.sensed_range(x, y, s.target_x, s.target_y)
+        tx, ty, tc, ts = self.target_pose
+        r = plant.sensed_range(x, y, tx, ty)
         if redraw or not hasattr(self, '_draw'):
             self._draw = (self.noise_rng.standard_normal() * s.noise_std,
                           self.drop_rng.random())
         noise, u = self._draw
-        rate = plant.range_rate(x, y, c, sn, self.v_held, s.target_x, s.target_y, r) \
+        speed = self.mover.speed
+        rate = plant.range_rate(x, y, c, sn, self.v_held, tx, ty, r, speed * tc, speed * ts) \
             if r > 0.0 else 0.0
         self.rate_pub.publish(Float64(data=rate))
         self._published_at = self._steady.now()
@@ -220,12 +246,8 @@ class SimRobot(Node):
         odom.header.stamp = stamp
         odom.header.frame_id = self.odom_frame
         odom.child_frame_id = self.base_frame
-        x, y, c, s = self.pose
-        yaw = plant.heading(c, s)
-        odom.pose.pose.position.x = x
-        odom.pose.pose.position.y = y
-        odom.pose.pose.orientation.z = math.sin(0.5 * yaw)
-        odom.pose.pose.orientation.w = math.cos(0.5 * yaw)
+        x, y = self.pose[:2]
+        set_planar_pose(odom.pose.pose, *self.pose)
         odom.twist.twist.linear.x = self.v_held
         odom.twist.twist.angular.z = self.w_held
         self.odom_pub.publish(odom)
@@ -237,6 +259,14 @@ class SimRobot(Node):
             tf.transform.translation.y = y
             tf.transform.rotation = odom.pose.pose.orientation
             self.tf_pub.publish(TFMessage(transforms=[tf]))
+
+    def publish_target(self, stamp) -> None:
+        """Publish the target's true pose (its heading as the orientation) in the odom frame."""
+        msg = PoseStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.odom_frame
+        set_planar_pose(msg.pose, *self.target_pose)
+        self.target_pub.publish(msg)
 
 
 def main(args: Sequence[str] | None = None) -> int:
