@@ -150,3 +150,24 @@ def test_free_running_sim_moves_the_target_on_its_circle(ros):
     np.testing.assert_allclose([p.pose.position.x for p in poses], xs[k], atol=1e-12)
     np.testing.assert_allclose([p.pose.position.y for p in poses], ys[k], atol=1e-12)
     assert np.ptp(xs[k]) > 0.0  # it moved
+
+
+def test_moving_target_file_is_the_experiment_around_a_circling_target():
+    """config/moving_target.yaml: khepera_iv.yaml's controller but max_target_speed, its start."""
+    from circumnav_ros import config
+    from circumnav_ros.core.params import names
+    from conftest import CONFIG
+
+    moving, khepera = (config.read_sections(CONFIG / name)
+                       for name in ('moving_target.yaml', 'khepera_iv.yaml'))
+    assert set(moving['controller']) == set(names())
+    assert moving['controller'] == dict(khepera['controller'], max_target_speed=0.1)
+    params, scenario = config.load(CONFIG / 'moving_target.yaml')
+    assert (scenario.target_motion, scenario.target_orbit_radius, scenario.target_speed) \
+        == ('circle', 0.5, 0.1)
+    assert scenario.target_start == (0.5, 0.0)
+    assert 0.75 <= scenario.initial_range <= 0.9
+    radial = (scenario.initial_x - 0.5, scenario.initial_y)
+    heading = (math.cos(scenario.initial_yaw), math.sin(scenario.initial_yaw))
+    assert abs(radial[0] * heading[0] + radial[1] * heading[1]) < 1e-9  # tangential
+    assert params.max_target_speed == scenario.target_speed

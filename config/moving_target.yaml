@@ -1,0 +1,51 @@
+# A moving target: the Khepera IV experiment (config/khepera_iv.yaml: gains 3, 1, 4;
+# v = 0.5 m/s; the paper's radii; 100 Hz; 1 mm noise; wheel limits) around a target that
+# circles the origin at 0.1 m/s on a 0.5 m circle (counter-clockwise, from (0.5, 0)); the
+# controller is told the target's speed bound (max_target_speed). The robot starts 0.8 m
+# from the target's start, heading tangentially. `make demo DEMO_ARGS="--config
+# config/moving_target.yaml"`.
+controller:
+  ros__parameters:
+    linear_speed: 0.5
+    desired_radius: 0.75
+    safe_radius: 0.5
+    sensing_radius: 1.4
+    k1: 3.0
+    k2: 1.0
+    kappa: 4.0
+    design_function: linear
+    design_power: 3
+    law: range_only
+    z_init: steady
+    initial_z: 0.0
+    z_clock: adaptive
+    barrier_margin: 0.005
+    saturation: scale
+    wheel_base: 0.1054
+    max_wheel_speed: 0.814
+    max_turn_rate: 2.0
+    step_guard: 0.3
+    range_timeout: 0.5
+    damping_boost: 120.0
+    damping_boost_limit: 3000.0
+    damping_boost_filter: 0.5
+    max_target_speed: 0.1  # m/s: the target's speed; radial_gain acts
+    radial_gain: 10.0      # used only when max_target_speed > 0
+sim_robot:
+  ros__parameters:
+    initial_x: 1.3   # 0.8 m from the target's start (0.5, 0) ...
+    initial_y: 0.0
+    initial_yaw: 1.5707963267948966  # ... heading tangentially (90 deg)
+    target_x: 0.0    # the centre of the target's circle
+    target_y: 0.0
+    target_motion: circle
+    target_orbit_radius: 0.5
+    target_speed: 0.1
+    range_rate_hz: 100.0
+    noise_std: 0.001
+    dropout: 0.0
+    latency: 0.0
+    limit_wheels: true
+    wheel_base: 0.1054
+    max_wheel_speed: 0.814
+    seed: 0
