@@ -5,9 +5,10 @@ The simulated robot owns time (/clock) and steps in lockstep with the controller
 round trip per range sample: the machine's speed changes the wall time, not the run. The
 demo runs the params file at 100 Hz by default (6,001 round trips for the paper's 60 s);
 ``--rate 1000`` is ``config/paper_sim.yaml``'s own rate, the paper-exact run. It records
-range, cmd_vel, wheel_speeds, odom and /diagnostics to the bag ``OUT/<config>``, reads it
-back for a summary and the four-panel PNG ``OUT/<config>.png``, and prints the simulated
-time reached about once a second.
+range, cmd_vel, wheel_speeds, odom, target_pose and /diagnostics to the bag
+``OUT/<config>``, reads it back for a summary and the four-panel PNG ``OUT/<config>.png``
+(with the target's recorded path when it moves), and prints the simulated time reached
+about once a second.
 
 It fails (one line on stderr, exit 1) when a node process exits early, or when no new range
 is recorded for ``--stall-timeout`` wall seconds: a deadline on progress, never on the
@@ -38,9 +39,9 @@ if TYPE_CHECKING:  # the rest is imported where it is used: a Ctrl-C at once mee
 
     from circumnav_ros.sim.closed_loop import Trajectory
 
-TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', '/diagnostics')
+TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', 'target_pose', '/diagnostics')
 # the recorder hears a publisher on each of these before sim_robot may start stepping
-HEARD = ('/range', '/odom', '/clock', '/cmd_vel', '/wheel_speeds')
+HEARD = ('/range', '/odom', '/target_pose', '/clock', '/cmd_vel', '/wheel_speeds')
 DEFAULT_RATE_HZ = 100.0
 PROGRESS_PERIOD = 1.0  # wall s between progress lines
 QUIET = 0.25  # wall s without a new range or odom once every range is answered: recorded
@@ -230,7 +231,7 @@ def read_run(bag: Path) -> dict[str, Any]:
     from rosbags.typesys import get_typestore, Stores
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    odom, cmd, ranges, diag = [], [], [], []
+    odom, target, cmd, ranges, diag = [], [], [], [], []
     with Reader(bag) as reader:
         for conn, _, raw in reader.messages():
             msg = store.deserialize_cdr(raw, conn.msgtype)
@@ -239,6 +240,9 @@ def read_run(bag: Path) -> dict[str, Any]:
                 odom.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
                              msg.pose.pose.position.x, msg.pose.pose.position.y,
                              2.0 * math.atan2(q.z, q.w)))
+            elif conn.topic == '/target_pose':
+                target.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                               msg.pose.position.x, msg.pose.position.y))
             elif conn.topic == '/cmd_vel':
                 twist = msg.twist if hasattr(msg, 'twist') else msg
                 cmd.append((twist.linear.x, twist.angular.z))
@@ -246,8 +250,9 @@ def read_run(bag: Path) -> dict[str, Any]:
                 ranges.append(msg.range)
             elif conn.topic == '/diagnostics':
                 diag.extend({kv.key: kv.value for kv in s.values} for s in msg.status)
-    return {'odom': np.array(odom).reshape(-1, 4), 'cmd': np.array(cmd).reshape(-1, 2),
-            'range': np.array(ranges), 'diagnostics': diag}
+    return {'odom': np.array(odom).reshape(-1, 4), 'target': np.array(target).reshape(-1, 3),
+            'cmd': np.array(cmd).reshape(-1, 2), 'range': np.array(ranges),
+            'diagnostics': diag}
 
 
 def steps(args: argparse.Namespace) -> int:
@@ -255,16 +260,21 @@ def steps(args: argparse.Namespace) -> int:
     return int(round(args.duration * args.rate)) + 1
 
 
-def distinct_steps(odom: np.ndarray) -> np.ndarray:
-    """Return the odom rows of distinct stamps, in order (sim_robot re-sends an unheard step)."""
+def distinct_steps(rows: np.ndarray) -> np.ndarray:
+    """Return the rows (stamp first) of distinct stamps, in order (sim_robot re-sends a step)."""
     import numpy as np
 
-    _, first = np.unique(odom[:, 0], return_index=True)
-    return odom[np.sort(first)]
+    _, first = np.unique(rows[:, 0], return_index=True)
+    return rows[np.sort(first)]
 
 
-def trajectory(run: dict[str, Any], target: tuple[float, float]) -> Trajectory:
-    """Pair each odom sample with the command answering its range (lockstep order)."""
+def trajectory(run: dict[str, Any]) -> Trajectory:
+    """
+    Pair each odom sample with the command answering its range (lockstep order).
+
+    The target's position is its recorded pose of the same stamp (DemoError when one is
+    missing), and the range is the distance to it.
+    """
     import numpy as np
 
     from circumnav_ros.sim.closed_loop import Trajectory
@@ -272,11 +282,18 @@ def trajectory(run: dict[str, Any], target: tuple[float, float]) -> Trajectory:
     odom = distinct_steps(run['odom'])
     n = min(len(odom), len(run['cmd']))
     t, x, y, yaw = odom[:n].T
+    targets = distinct_steps(run['target'])
+    where = dict(zip(targets[:, 0], range(len(targets))))
+    missing = [stamp for stamp in t if stamp not in where]
+    if missing:
+        raise DemoError(f'the recording has no target_pose at {len(missing)} of its {n} steps '
+                        f'(the first at t = {missing[0]:.2f} s): the recorder missed messages')
+    tx, ty = targets[[where[stamp] for stamp in t], 1:].T
     v, w = run['cmd'][:n].T
-    r = np.hypot(x - target[0], y - target[1])
+    r = np.hypot(x - tx, y - ty)
     nan = np.full(n, math.nan)
     measured = run['range'][:n] if len(run['range']) >= n else r
-    return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan)
+    return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan, tx, ty)
 
 
 def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
@@ -294,12 +311,12 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
     # the recorder hears either
     stamped = True
     from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import Twist, TwistStamped
+    from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Range
     from std_msgs.msg import Float64MultiArray
     types = dict(zip(TOPICS, (Range, TwistStamped if stamped else Twist, Float64MultiArray,
-                              Odometry, DiagnosticArray)))
+                              Odometry, PoseStamped, DiagnosticArray)))
     # lockstep starts once the controller, the recorder and run_nodes' gate are subscribed; the
     # sim stops by itself at the duration and stays up until every message is recorded. Its
     # lockstep
@@ -468,6 +485,7 @@ def parser() -> argparse.ArgumentParser:
 def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bool]:
     """Record a run, write its summary's PNG, commit the outputs; return (summary, success)."""
     from circumnav_ros import config
+    from circumnav_ros.sim import target as target_motion
     from circumnav_ros.sim.closed_loop import summarize
 
     params, scenario = config.load(args.config)  # checked already: this cannot fail
@@ -475,27 +493,32 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     counts = record(args, outputs.staged(outputs.bag))
     wall = time.monotonic() - start
     run = read_run(outputs.staged(outputs.bag))
-    target = (scenario.target_x, scenario.target_y)
     recorded = len(distinct_steps(run['odom']))
     if recorded < steps(args):
         first = run['odom'][0, 0] if len(run['odom']) else math.nan
         raise DemoError(f'the recording has {recorded} of the run\'s {steps(args)} steps (the '
                         f'first at t = {first:.2f} s): the recorder missed messages')
-    traj = trajectory(run, target)
+    traj = trajectory(run)
     if len(traj.t) < 2:
         raise DemoError(f'too short to summarise: {len(traj.t)} step(s), {counts}')
     summary = summarize(traj, params)
     last = run['diagnostics'][-1] if run['diagnostics'] else {}
     low = float(last.get('certified_range_low', 'nan'))
     high = float(last.get('certified_range_high', 'nan'))
+    moving = target_motion.motion(scenario).speed > 0.0
     from circumnav_ros.figures import four_panels
     four_panels(outputs.staged(outputs.png), traj.t, traj.range, traj.angular, params,
-                xy=(traj.x, traj.y), target=target,
+                xy=(traj.x, traj.y),
+                target=(traj.target_x, traj.target_y) if moving
+                else (scenario.target_x, scenario.target_y),
                 e_r_bounds=(low - params.desired_radius, high - params.desired_radius)
                 if math.isfinite(low) else None,
                 title=f'{args.config.name}: DDS, lockstep, {args.rate:g} Hz')
     outputs.commit()
-    summary.update({'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
+    summary.update({'target_motion': scenario.target_motion,
+                    'target_end': [round(float(traj.target_x[-1]), 4),
+                                   round(float(traj.target_y[-1]), 4)],
+                    'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
                     'wall_s': round(wall, 2), 'messages': counts, 'bag': str(outputs.bag),
                     'plot': str(outputs.png)})
     complete = traj.t[-1] >= args.duration - 1.5 / args.rate

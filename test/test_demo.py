@@ -142,3 +142,79 @@ def test_a_step_sent_again_counts_once_and_keeps_its_place():
     odom = np.array([[0.0, 1.3, 0.25, 0.4], [0.0, 1.3, 0.25, 0.4], [0.01, 1.305, 0.252, 0.41],
                      [0.02, 1.31, 0.254, 0.42]])
     np.testing.assert_array_equal(distinct_steps(odom), odom[[0, 2, 3]])
+
+
+def summary_of(stdout: str) -> dict[str, str]:
+    """Return the demo's summary lines (``key: value``, after the progress lines) as text."""
+    return dict(line.strip().split(': ', 1) for line in stdout.splitlines()
+                if ': ' in line and not line.startswith(('demo: ', 't = ')))
+
+
+def test_the_moving_target_demo_records_the_targets_path(tmp_path):
+    """config/moving_target.yaml over DDS: target_pose in the bag (read by mcap), its circle."""
+    import ast
+    import math
+
+    import numpy as np
+
+    from bag_support import read_with_mcap
+    from circumnav_ros import config
+    from circumnav_ros.sim import target
+
+    out = tmp_path / 'out'
+    done = run_demo(out, '--duration', '3', domain_id=DOMAIN_ID,
+                    config=CONFIG / 'moving_target.yaml')
+    # 3 s cannot converge: exit 1 with the whole summary, and nothing on stderr
+    assert done.returncode in (0, 1) and done.stderr == '', done.stderr
+    summary = summary_of(done.stdout)
+    assert summary['target_motion'] == 'circle' and summary['simulated_s'] == '3'
+    assert summary['barrier_held'] in ('True', 'False')
+    assert summary['converged'] == 'False' and done.returncode == 1
+    counts = {f'/{topic.lstrip("/")}': n
+              for topic, n in ast.literal_eval(summary['messages']).items()}
+    schemas = {'/range': 'sensor_msgs/msg/Range', '/cmd_vel': 'geometry_msgs/msg/TwistStamped',
+               '/wheel_speeds': 'std_msgs/msg/Float64MultiArray',
+               '/odom': 'nav_msgs/msg/Odometry', '/target_pose': 'geometry_msgs/msg/PoseStamped',
+               '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+    messages = read_with_mcap(out / 'moving_target', counts, schemas)
+    poses = [m for _, m in messages['/target_pose']]
+    assert len(poses) >= 301 and {m.header.frame_id for m in poses} == {'odom'}
+    k = np.array([round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) * 100.0)
+                  for m in poses])
+    assert set(k) == set(range(301))
+    scenario = config.load(CONFIG / 'moving_target.yaml')[1]
+    xs, ys = target.path(target.motion(scenario), 301, 0.01)
+    np.testing.assert_allclose([m.pose.position.x for m in poses], xs[k], atol=1e-12)
+    np.testing.assert_allclose([m.pose.position.y for m in poses], ys[k], atol=1e-12)
+    assert np.hypot(xs[-1] - 0.5, ys[-1]) > 0.25  # 0.3 m along its circle
+    # the summary's ranges are to the moving target: odom and target_pose of each stamp
+    robot = {(m.header.stamp.sec, m.header.stamp.nanosec): m.pose.pose.position
+             for _, m in messages['/odom']}
+    r = [math.hypot(robot[key].x - p.pose.position.x, robot[key].y - p.pose.position.y)
+         for key, p in {(p.header.stamp.sec, p.header.stamp.nanosec): p
+                        for p in poses}.items()]
+    assert float(summary['min_range']) == pytest.approx(min(r), rel=1e-5)
+    assert float(summary['max_range']) == pytest.approx(max(r), rel=1e-5)
+    assert (out / 'moving_target.png').stat().st_size > 20_000
+
+
+def test_the_summary_pairs_each_step_with_the_target_pose_of_its_stamp():
+    """The range of a step is to the target where it was then; a missing pose is an error."""
+    import numpy as np
+
+    from circumnav_ros.demo import DemoError, trajectory
+    odom = np.array([[0.0, 1.0, 0.0, 0.0], [0.01, 1.0, 0.1, 0.0], [0.01, 1.0, 0.1, 0.0],
+                     [0.02, 1.0, 0.2, 0.0]])
+    target = np.array([[0.0, 0.0, 0.0], [0.01, 0.1, 0.0], [0.02, 0.2, 0.1],
+                       [0.01, 0.1, 0.0]])  # a step sent again, recorded late
+    run = {'odom': odom, 'target': target, 'cmd': np.array([[0.5, 1.0]] * 3),
+           'range': np.array([1.0, 0.9, 0.8])}
+    traj = trajectory(run)
+    np.testing.assert_array_equal(traj.target_x, [0.0, 0.1, 0.2])
+    np.testing.assert_array_equal(traj.target_y, [0.0, 0.0, 0.1])
+    np.testing.assert_allclose(traj.range, np.hypot(1.0 - traj.target_x,
+                                                    [0.0, 0.1, 0.1]))
+    run['target'] = target[[0, 2]]
+    with pytest.raises(DemoError, match=r'no target_pose at 1 of its 3 steps \(the first at '
+                                        r't = 0\.01 s\)'):
+        trajectory(run)
