@@ -521,8 +521,21 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
                     'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
                     'wall_s': round(wall, 2), 'messages': counts, 'bag': str(outputs.bag),
                     'plot': str(outputs.png)})
-    complete = traj.t[-1] >= args.duration - 1.5 / args.rate
+    complete = bool(traj.t[-1] >= args.duration - 1.5 / args.rate)
+    summary['outcome'] = outcome(summary, complete)
     return summary, bool(summary['barrier_held'] and summary['converged'] and complete)
+
+
+def outcome(summary: dict[str, Any], complete: bool) -> str:
+    """Say in one line what the exit status judges: the barrier, convergence, the duration."""
+    from circumnav_ros.sim.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE
+
+    return ', '.join([
+        'barrier held' if summary['barrier_held'] else 'a barrier reached',
+        'converged' if summary['converged'] else
+        f'not converged (|r - d| not below {CONVERGED_TOLERANCE:g} m for the last '
+        f'{CONVERGED_HOLD:g} s)',
+        'the run complete' if complete else f'stopped at {summary["simulated_s"]:g} s'])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -168,8 +168,10 @@ def test_the_moving_target_demo_records_the_targets_path(tmp_path):
     assert done.returncode in (0, 1) and done.stderr == '', done.stderr
     summary = summary_of(done.stdout)
     assert summary['target_motion'] == 'circle' and summary['simulated_s'] == '3'
-    assert summary['barrier_held'] in ('True', 'False')
     assert summary['converged'] == 'False' and done.returncode == 1
+    held = 'barrier held' if summary['barrier_held'] == 'True' else 'a barrier reached'
+    assert summary['outcome'] == (f'{held}, not converged (|r - d| not below 0.01 m for the '
+                                  'last 5 s), the run complete')
     counts = {f'/{topic.lstrip("/")}': n
               for topic, n in ast.literal_eval(summary['messages']).items()}
     schemas = {'/range': 'sensor_msgs/msg/Range', '/cmd_vel': 'geometry_msgs/msg/TwistStamped',
