@@ -91,8 +91,9 @@ def test_dds_loop_equals_the_offline_simulation(ros, rate, duration):
         r = np.hypot(rows[:, 1], rows[:, 2])
         t = rows[:, 0]
         omega = np.full_like(r, ctrl.supervisor.last.angular)
+        target = np.zeros_like(r)  # paper_sim.yaml: a static target at the origin
         s = summarize(Trajectory(t, rows[:, 1], rows[:, 2], rows[:, 3], r, r, omega, omega,
-                                 omega, omega, omega, omega), params)
+                                 omega, omega, omega, omega, target, target), params)
         # the paper's numbers (docs/design.md, reference values), tolerances of test_closed_loop
         assert s['final_range'] == pytest.approx(0.750, abs=0.001)
         assert ctrl.supervisor.last.angular == pytest.approx(0.6667, abs=0.001)
