@@ -15,7 +15,8 @@ is recorded for ``--stall-timeout`` wall seconds: a deadline on progress, never 
 length of the run. Existing outputs are refused unless ``--force``. Outputs are written
 beside their final paths and moved there only when the run finished; SIGINT or SIGTERM
 stops the nodes (the simulator first), removes the partial recording and exits 130 or 143.
-Exit status 0: the barrier held, the range converged and the run reached its duration.
+Exit status 0: the barrier held, the range converged (a moving target: not required) and
+the run reached its duration.
 """
 from __future__ import annotations
 
@@ -522,19 +523,33 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
                     'wall_s': round(wall, 2), 'messages': counts, 'bag': str(outputs.bag),
                     'plot': str(outputs.png)})
     complete = bool(traj.t[-1] >= args.duration - 1.5 / args.rate)
-    summary['outcome'] = outcome(summary, complete)
-    return summary, bool(summary['barrier_held'] and summary['converged'] and complete)
+    summary['outcome'] = outcome(summary, complete, moving)
+    return summary, bool(summary['barrier_held'] and (summary['converged'] or moving)
+                         and complete)
 
 
-def outcome(summary: dict[str, Any], complete: bool) -> str:
-    """Say in one line what the exit status judges: the barrier, convergence, the duration."""
-    from circumnav_ros.sim.closed_loop import CONVERGED_HOLD, CONVERGED_TOLERANCE
+def outcome(summary: dict[str, Any], complete: bool, moving: bool = False) -> str:
+    """
+    Say in one line what the exit status judges: the barrier, convergence, the duration.
 
+    A moving target is not converged to: its run is judged by the barrier and the duration,
+    and the line gives the steady radial error instead.
+    """
+    from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
+                                               RADIAL_ERROR_WINDOW)
+
+    if moving:
+        error = summary.get('radial_error_p95')
+        middle = 'steady radial error ' + (
+            'unknown' if error is None or not math.isfinite(error) else
+            f'{error * 100:.1f} cm (p95 of |r - d| over the last {RADIAL_ERROR_WINDOW:g} s)')
+    elif summary['converged']:
+        middle = 'converged'
+    else:
+        middle = (f'not converged (|r - d| not below {CONVERGED_TOLERANCE:g} m for the last '
+                  f'{CONVERGED_HOLD:g} s)')
     return ', '.join([
-        'barrier held' if summary['barrier_held'] else 'a barrier reached',
-        'converged' if summary['converged'] else
-        f'not converged (|r - d| not below {CONVERGED_TOLERANCE:g} m for the last '
-        f'{CONVERGED_HOLD:g} s)',
+        'barrier held' if summary['barrier_held'] else 'a barrier reached', middle,
         'the run complete' if complete else f'stopped at {summary["simulated_s"]:g} s'])
 
 

@@ -164,14 +164,14 @@ def test_the_moving_target_demo_records_the_targets_path(tmp_path):
     out = tmp_path / 'out'
     done = run_demo(out, '--duration', '3', domain_id=DOMAIN_ID,
                     config=CONFIG / 'moving_target.yaml')
-    # 3 s cannot converge: exit 1 with the whole summary, and nothing on stderr
-    assert done.returncode in (0, 1) and done.stderr == '', done.stderr
+    # a moving target is judged by the barrier and the duration (it is not converged to)
+    assert done.stderr == '', done.stderr
     summary = summary_of(done.stdout)
     assert summary['target_motion'] == 'circle' and summary['simulated_s'] == '3'
-    assert summary['converged'] == 'False' and done.returncode == 1
-    held = 'barrier held' if summary['barrier_held'] == 'True' else 'a barrier reached'
-    assert summary['outcome'] == (f'{held}, not converged (|r - d| not below 0.01 m for the '
-                                  'last 5 s), the run complete')
+    assert summary['barrier_held'] == 'True' and done.returncode == 0
+    error = float(summary['radial_error_p95'])
+    assert summary['outcome'] == (f'barrier held, steady radial error {error * 100:.1f} cm '
+                                  '(p95 of |r - d| over the last 20 s), the run complete')
     counts = {f'/{topic.lstrip("/")}': n
               for topic, n in ast.literal_eval(summary['messages']).items()}
     schemas = {'/range': 'sensor_msgs/msg/Range', '/cmd_vel': 'geometry_msgs/msg/TwistStamped',

@@ -41,7 +41,11 @@ def usable_cores() -> int:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``preflight`` options."""
     p.add_argument('--config', required=True, help='params file (config/*.yaml)')
-    p.add_argument('--ranges', type=int, default=12, help='start ranges over [r_i+2cm, r_o-2cm]')
+    p.add_argument('--ranges', type=int, default=12,
+                   help='start ranges over [r_i + m, r_o - m], m = --start-margin')
+    p.add_argument('--start-margin', type=float, default=preflight.START_MARGIN,
+                   help='the starts\' least distance to a barrier, m '
+                        f'({preflight.START_MARGIN:g})')
     p.add_argument('--headings', type=int, default=48, help='start headings in [0, 2 pi)')
     p.add_argument('--rate', type=float, default=100.0, help='range sample rate, Hz (100)')
     p.add_argument('--noise', type=float, default=0.001, help='range noise sigma, m (0.001)')
@@ -163,6 +167,9 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration or (60.0 if base.k1 >= 10.0 else 120.0)
     if not duration > 0.0:
         raise UsageError('--duration must be > 0')
+    half = 0.5 * (base.sensing_radius - base.safe_radius)
+    if not 0.0 <= args.start_margin < half:
+        raise UsageError(f'--start-margin must be in [0, {half:g}) m (got {args.start_margin})')
     if args.workers < 1:
         raise UsageError(f'--workers must be >= 1 (got {args.workers})')
     sensing = target_scenario(args, scenario, base, duration)
@@ -176,18 +183,19 @@ def run(args: argparse.Namespace) -> int:
     with outputs as staged:
         results = preflight.run(base, modes, args.ranges, args.headings, sensing,
                                 workers=min(args.workers, usable_cores()),
-                                directions=directions if directions > 1 else 0)
+                                directions=directions if directions > 1 else 0,
+                                margin=args.start_margin)
         if '--plot' in staged:
             plot_maps(staged['--plot'], results, args.ranges, args.headings)
     rows = [preflight.summarize(r) for r in results]
     default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
-    starts = preflight.start_grid(base, args.ranges, 1)
+    starts = preflight.start_grid(base, args.ranges, 1, margin=args.start_margin)
     env = preflight.envelopes(default_params, starts.x)
     report = {'config': str(args.config), 'rate': args.rate, 'noise': args.noise,
               'dropout': args.dropout, 'duration': duration, 'ranges': args.ranges,
               'headings': args.headings, 'default_mode': preflight.DEFAULT_MODE,
               'target_motion': sensing.target_motion, 'target_speed': _speed(sensing),
-              'target_directions': directions,
+              'target_directions': directions, 'start_margin': args.start_margin,
               'rows': rows, 'certified_envelope': env}
     if args.json:
         print(json.dumps(report))

@@ -15,6 +15,7 @@ from circumnav_ros.core.certificate import certificate, initial_v
 from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize, Trajectory
 from circumnav_ros.core.lyapunov import transformed_errors
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.sim import target
 
 NAME = 'sim'
 HELP = 'simulate controller + robot offline and print a summary'
@@ -78,7 +79,7 @@ def check_memory(scenario: Scenario, plot: bool) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the simulation; exit 1 when the barrier was crossed or it did not converge."""
+    """Run the simulation; exit 1: a barrier crossed, or a static target not converged."""
     overrides = dict(config.parse_assignment(s) for s in args.set)
     params, scenario = config.load(args.config, overrides)
     scenario = replace(scenario, duration=args.duration,
@@ -101,7 +102,10 @@ def run(args: argparse.Namespace) -> int:
         if '--plot' in staged:
             from circumnav_ros.figures import four_panels
             four_panels(staged['--plot'], traj.t, traj.range, traj.angular, params,
-                        xy=(traj.x, traj.y), target=(scenario.target_x, scenario.target_y),
+                        xy=(traj.x, traj.y),
+                        target=(traj.target_x, traj.target_y)
+                        if target.motion(scenario).speed > 0.0
+                        else (scenario.target_x, scenario.target_y),
                         e_r_bounds=(cert.e_r_low, cert.e_r_high),
                         title=f'{Path(args.config).name}: {scenario.range_rate_hz:g} Hz')
     if args.json:
@@ -111,5 +115,6 @@ def run(args: argparse.Namespace) -> int:
             if isinstance(value, float):
                 value = f'{value:.6g}'
             print(f'{key:>16}: {value}')
-    ok = summary['barrier_held'] and summary['converged']
+    moving = target.motion(scenario).speed > 0.0  # judged by the barrier alone
+    ok = summary['barrier_held'] and (summary['converged'] or moving)
     return 0 if ok and all(math.isfinite(v) for v in summary['certified_range']) else 1

@@ -26,6 +26,8 @@ E_R_CLAMP = 1.0 - 1e-6
 # step_guard: the smallest gap (m) it assumes, so a sample beyond a law barrier still creeps
 GAP_FLOOR = 1e-4
 _TINY = 1e-300  # added to |omega| in the turn cap: no division by zero
+# moving target: the barrier turn is dropped while the error shrinks where e^2 > this delta^2
+GATE_BAND = 0.25
 
 
 def output(r: Any) -> Any:
@@ -148,8 +150,11 @@ class Law:
         barrier = self.vk2 * ((e / r) / (delta_sq - e * e))
         if self.moving:
             # moving target: no barrier turn while the error shrinks (e s < 0: moving away
-            # from the nearer barrier), and the radial term k3 (docs/design.md, section 6)
-            barrier = xp.where(e * s < 0.0, 0.0, barrier) + self.vk3 * (e / r)
+            # from the nearer barrier) in the outer half of the band (inside it the term is
+            # small, and switching it with noise in s would make omega chatter), and the
+            # radial term k3 (docs/design.md, section 5)
+            away = (e * s < 0.0) & (e * e > GATE_BAND * delta_sq)
+            barrier = xp.where(away, 0.0, barrier) + self.vk3 * (e / r)
         return self.v_over_d + self.vk1 * (s if self.linear else self.omega(s, xp)) + barrier
 
     def boost(self, r_f: Any, xp: Any = SCALAR) -> Any:

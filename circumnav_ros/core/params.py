@@ -50,7 +50,7 @@ class Spec(NamedTuple):
     ros: bool
 
 
-# s: a moving target's extra law margin per m/s of max_target_speed (docs/design.md, section 6)
+# s: a moving target's extra law margin per m/s of max_target_speed (docs/design.md, section 5)
 TARGET_MARGIN_TIME = 0.25
 # the speed floor of a moving target, in units of max_target_speed / |v|
 SPEED_FLOOR_GAIN = 1.5
@@ -302,7 +302,7 @@ class ControllerParams(Parameters):
 
         ``barrier_margin``, plus ``max_target_speed * TARGET_MARGIN_TIME`` for a moving
         target: how far the target may carry the range while the robot turns its radial
-        motion around (docs/design.md, section 6).
+        motion around (docs/design.md, section 5).
         """
         return self.barrier_margin + self.max_target_speed * TARGET_MARGIN_TIME
 

@@ -126,7 +126,7 @@ class RangeController:
         r >= r_o) gives a stop command (zero twist, ``stopped``) and resets z; for a moving
         target (``max_target_speed`` > 0) the law runs on instead (``escape``): it turns the
         robot until the range moves back towards the circle, then drives out at least at
-        the floor speed (docs/design.md, section 6). A gap longer
+        the floor speed (docs/design.md, section 5). A gap longer
         than ``range_timeout`` since the last sample re-initialises z. ``source`` names the
         sensor (a Range's frame_id): the first accepted sample fixes it, and samples of any
         other source are rejected (``foreign_source``: two robots' ranges on one topic).

@@ -127,3 +127,25 @@ def test_make_setup_puts_the_executables_in_the_venv(exe):
     path = Path(sys.executable).parent / exe
     assert path.exists(), f'{path} missing: run make setup'
     assert path.resolve().parent.name == 'circumnav_ros'
+
+
+def test_sim_json_reports_the_moving_targets_speed_and_the_steady_error(capsys):
+    """The issue's command: a target at 0.1 m/s, the estimate and the p95 error in the JSON."""
+    code = main(['sim', '--config', str(CONFIG / 'khepera_iv.yaml'), '--set',
+                 'target_motion=constant', '--set', 'target_vx=0.1', '--set',
+                 'max_target_speed=0.1', '--json'])
+    s = json.loads(capsys.readouterr().out)
+    assert s['barrier_held'] and code == 0  # a moving target is not converged to
+    assert s['target_speed_estimate'] == pytest.approx(0.1, abs=0.005)
+    assert 0.0 < s['radial_error_p95'] <= 0.06
+    # the static design loses some of it: the same run, max_target_speed 0
+    main(['sim', '--config', str(CONFIG / 'khepera_iv.yaml'), '--set',
+          'target_motion=constant', '--set', 'target_vx=0.1', '--json'])
+    assert json.loads(capsys.readouterr().out)['radial_error_p95'] > 2 * s['radial_error_p95']
+
+
+def test_sim_set_refuses_an_unknown_name_with_a_suggestion(capsys):
+    assert main(['sim', '--config', str(CONFIG / 'khepera_iv.yaml'), '--set',
+                 'target_moton=circle']) == 2
+    assert 'unknown parameter \'target_moton\' (did you mean target_motion?)' \
+        in capsys.readouterr().err

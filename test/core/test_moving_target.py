@@ -44,9 +44,10 @@ def test_the_law_margin_grows_with_the_target_speed():
         ControllerParams(max_target_speed=0.2, barrier_margin=0.2)
 
 
-@pytest.mark.parametrize('r, s', [(0.6, 0.3), (0.6, -0.3), (1.2, -0.3), (1.2, 0.3)])
+@pytest.mark.parametrize('r, s', [(0.6, 0.3), (0.6, -0.3), (1.2, -0.3), (1.2, 0.3),
+                                  (0.8, -0.3), (0.7, 0.3)])
 def test_the_barrier_turns_only_while_the_error_grows(r, s):
-    """Eq. control_2a plus v k3 (r - d)/r; its barrier term is off when e s < 0."""
+    """Eq. control_2a plus v k3 (r - d)/r; its barrier term is off when e s < 0 near it."""
     p = MOVING
     lw = law.Law(p)
     e = r - p.desired_radius
@@ -54,7 +55,7 @@ def test_the_barrier_turns_only_while_the_error_grows(r, s):
     v = p.linear_speed
     barrier = v * p.k2 * (e / r) / (delta * delta - e * e)
     expected = v / p.desired_radius + v * p.k1 * s + v * p.radial_gain * e / r
-    if e * s >= 0.0:
+    if e * s >= 0.0 or e * e <= law.GATE_BAND * delta * delta:  # near the circle: kept
         expected += barrier
     assert lw.turn_rate(r, s) == pytest.approx(expected, rel=1e-12)
 

@@ -345,7 +345,7 @@ def test_the_moving_target_design_keeps_the_barrier_and_a_small_error(
         motion, speed, worst_error):
     """A small grid of the README's moving-target table: every start safe, error bounded."""
     base = ControllerParams(**EXPERIMENT_GAINS, max_target_speed=0.1)
-    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=60.0,
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=120.0,
                        target_motion=motion, target_vx=speed, target_speed=speed,
                        target_orbit_radius=0.5)
     res = preflight.run(base, ('config',), 3, 16, sensing, workers=1, directions=4,
