@@ -51,9 +51,10 @@ class MocapRange(Node):
         self.dropped: Counter[str] = Counter({reason: 0 for reason in REASONS})
         self.range_pub = self.create_publisher(Range, 'range', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(PoseStamped, 'robot_pose', self.on_robot_pose, 10)
-        if not options.fixed_target:
+        if not options.fixed_target:  # first: a target pose that came with a robot pose is
+            # taken before it (the executor serves ready subscriptions in creation order)
             self.create_subscription(PoseStamped, 'target_pose', self.on_target_pose, 10)
+        self.create_subscription(PoseStamped, 'robot_pose', self.on_robot_pose, 10)
         self.create_timer(1.0, self.publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 

@@ -5,9 +5,10 @@ Integrates the unicycle exactly (``sim.plant.step``) with the held command, clip
 each wheel as motor hardware does (``wheel_limit``), stops after ``cmd_timeout`` without a
 command, and moves the target by ``sim.target`` (static, constant, circle, random: the
 same path as ``sim.closed_loop.simulate`` for the same scenario and seed). Every step it
-publishes odometry, the target's true pose (``target_pose``), the range to the target
-(noise, dropout, latency as in ``sim.closed_loop``), the true range rate and, when
-``tf2_msgs`` is importable, the odom -> base_link TF. It can own simulated time
+publishes odometry, the target's and its own true pose (``target_pose``, ``robot_pose``:
+simulated MoCap for ``mocap_range``), the range to the target (noise, dropout, latency as
+in ``sim.closed_loop``), the true range rate and, when ``tf2_msgs`` is importable, the
+odom -> base_link TF. It can own simulated time
 (``publish_clock``) and step in lockstep with the controller.
 """
 from __future__ import annotations
@@ -105,6 +106,8 @@ class SimRobot(Node):
         self.rate_pub = self.create_publisher(Float64, 'range_rate', 10)
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.target_pub = self.create_publisher(PoseStamped, 'target_pose', 10)
+        # the robot's true pose as a MoCap system gives it: mocap_range runs on the sim
+        self.robot_pub = self.create_publisher(PoseStamped, 'robot_pose', 10)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
             if self.publish_clock else None
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 10) if TFMessage else None
@@ -261,12 +264,18 @@ class SimRobot(Node):
             self.tf_pub.publish(TFMessage(transforms=[tf]))
 
     def publish_target(self, stamp) -> None:
-        """Publish the target's true pose (its heading as the orientation) in the odom frame."""
-        msg = PoseStamped()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.odom_frame
-        set_planar_pose(msg.pose, *self.target_pose)
-        self.target_pub.publish(msg)
+        """
+        Publish the target's and then the robot's true pose (PoseStamped, odom frame).
+
+        Simulated MoCap: ``target_pose`` (its heading as the orientation) first, so that a
+        ``mocap_range`` node has the step's target when the step's ``robot_pose`` comes.
+        """
+        for pose, pub in ((self.target_pose, self.target_pub), (self.pose, self.robot_pub)):
+            msg = PoseStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = self.odom_frame
+            set_planar_pose(msg.pose, *pose)
+            pub.publish(msg)
 
 
 def main(args: Sequence[str] | None = None) -> int:

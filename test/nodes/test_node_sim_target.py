@@ -171,3 +171,29 @@ def test_moving_target_file_is_the_experiment_around_a_circling_target():
     heading = (math.cos(scenario.initial_yaw), math.sin(scenario.initial_yaw))
     assert abs(radial[0] * heading[0] + radial[1] * heading[1]) < 1e-9  # tangential
     assert params.max_target_speed == scenario.target_speed
+
+
+def test_mocap_range_runs_on_the_simulated_mocap(ros):
+    """sim_robot's robot_pose and target_pose through mocap_range: the range to the target."""
+    from circumnav_ros.nodes.mocap_range import MocapRange
+
+    m = MOTIONS['constant']
+    driver = Driver(ros)
+    mocap: list[Range] = []
+    ros.add(MocapRange, cli_args=['--ros-args', '-r', 'range:=mocap/range'])
+    driver.node.create_subscription(Range, 'mocap/range', mocap.append, 1000)
+    ros.add(SimRobot, dict(START, **m, lockstep=True, publish_clock=True, cmd_vel_stamped=True,
+                           lockstep_timeout=60.0, stop_after=DURATION))
+    # the very first robot_pose may come before mocap_range has heard a target_pose (no
+    # order between topics): every later step gives a range
+    assert ros.spin_until(lambda: driver.complete() and len(mocap) >= STEPS - 1,
+                          timeout=120.0)
+    sim = {stamp(msg): msg.range for msg in driver.ranges}
+    got = {stamp(msg): msg.range for msg in mocap}
+    assert set(got) <= set(sim) and len(got) >= STEPS - 1  # stamped as the step
+    # the same distance, to the step's target or (a target pose taken after the robot's, as
+    # with real MoCap) the previous step's: at most one step of the target apart
+    step = math.hypot(m['target_vx'], m['target_vy']) / RATE
+    error = np.abs(np.array([got[t] for t in sorted(got)]) - [sim[t] for t in sorted(got)])
+    assert error.max() <= step + 1e-6
+    assert np.mean(error < 1e-6) > 0.5  # mostly the same step's (float32 ranges)
