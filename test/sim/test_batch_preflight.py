@@ -357,3 +357,58 @@ def test_the_moving_target_design_keeps_the_barrier_and_a_small_error(
     static = preflight.run(base.with_changes(max_target_speed=0.0), ('config',), 3, 16,
                            sensing, workers=1, directions=4, margin=0.05)[0]
     assert preflight.summarize(static)['safe_fraction'] < 1.0  # the static design does not
+
+
+def _independent_run(params, r0, yaw, direction, speed, duration, seed):
+    """Run a closed loop written outside the package: a sub-stepped unicycle, own noise."""
+    from circumnav_ros.core.range_controller import Command, RangeController
+
+    rate, sub = 100.0, 20
+    dt = 1.0 / rate
+    rng = np.random.default_rng(seed)
+    ctrl = RangeController(params)
+    x, y, th = r0, 0.0, yaw
+    ux, uy = speed * np.cos(direction), speed * np.sin(direction)
+    held = (0.0, 0.0)
+    ranges = []
+    half = 0.5 * params.wheel_base
+    for k in range(int(duration * rate) + 1):
+        t = k * dt
+        tx, ty = ux * t, uy * t
+        r = float(np.hypot(x - tx, y - ty))
+        ranges.append(r)
+        cmd = ctrl.update(t, r + 0.001 * float(rng.standard_normal()))
+        v, w = (cmd.linear, cmd.angular) if isinstance(cmd, Command) else held
+        left = min(max(v - half * w, -params.max_wheel_speed), params.max_wheel_speed)
+        right = min(max(v + half * w, -params.max_wheel_speed), params.max_wheel_speed)
+        v, w = 0.5 * (left + right), (right - left) / params.wheel_base
+        for _ in range(sub):  # midpoint steps: 0.5 ms
+            h = dt / sub
+            mid = th + 0.5 * w * h
+            x, y, th = x + v * h * np.cos(mid), y + v * h * np.sin(mid), th + w * h
+        held = (v, w)
+    return np.array(ranges)
+
+
+def test_an_independent_closed_loop_agrees_with_the_moving_target_preflight():
+    """The preflight's outcomes against a loop whose plant and noise are the test's own."""
+    base = ControllerParams(**EXPERIMENT_GAINS, max_target_speed=0.1)
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=40.0,
+                       target_motion='constant', target_vx=0.1)
+    res = preflight.run(base, ('config',), 2, 4, sensing, workers=1, directions=2,
+                        margin=0.05)[0]
+    s, o = res.starts, res.outcomes
+    compared = 0
+    for i in range(len(s.x)):
+        if o.margin[i] < 0.005:
+            # near the edge of the failing family (docs/design.md, section 5) the outcome
+            # depends on the noise draws; compare the clear cases
+            continue
+        compared += 1
+        r = _independent_run(base, s.x[i], s.yaw[i], s.target_heading[i], 0.1, 40.0, i)
+        margin = min(r.min() - base.safe_radius, base.sensing_radius - r.max())
+        # other noise draws and another integrator: the same run within a few mm
+        assert margin == pytest.approx(o.margin[i], abs=5e-3)
+        tail = np.abs(r[-2000:] - base.desired_radius)
+        assert np.percentile(tail, 95) == pytest.approx(o.radial_error_p95[i], abs=5e-3)
+    assert compared >= 8
