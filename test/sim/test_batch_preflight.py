@@ -398,7 +398,7 @@ def test_an_independent_closed_loop_agrees_with_the_moving_target_preflight():
     res = preflight.run(base, ('config',), 2, 4, sensing, workers=1, directions=2,
                         margin=0.05)[0]
     s, o = res.starts, res.outcomes
-    compared = 0
+    compared = settled = 0
     for i in range(len(s.x)):
         if o.margin[i] < 0.005:
             # near the edge of the failing family (docs/design.md, section 5) the outcome
@@ -409,6 +409,8 @@ def test_an_independent_closed_loop_agrees_with_the_moving_target_preflight():
         margin = min(r.min() - base.safe_radius, base.sensing_radius - r.max())
         # other noise draws and another integrator: the same run within a few mm
         assert margin == pytest.approx(o.margin[i], abs=5e-3)
-        tail = np.abs(r[-2000:] - base.desired_radius)
-        assert np.percentile(tail, 95) == pytest.approx(o.radial_error_p95[i], abs=5e-3)
-    assert compared >= 8
+        if o.radial_error_p95[i] < 0.1:  # settled by 20 s (starts near r_o take longer)
+            tail = np.abs(r[-2000:] - base.desired_radius)
+            assert np.percentile(tail, 95) == pytest.approx(o.radial_error_p95[i], abs=5e-3)
+            settled += 1
+    assert compared >= 12 and settled >= 6
