@@ -45,6 +45,6 @@ def _clip(a: float, low: float, high: float) -> float:
 SCALAR = ModuleType('circumnav_ros.core.xp.SCALAR', 'math under numpy\'s names, for floats')
 SCALAR.__dict__.update(
     exp=math.exp, expm1=math.expm1, sqrt=math.sqrt, sin=math.sin, cos=math.cos,
-    tanh=math.tanh, arctan=math.atan, arctan2=math.atan2, copysign=math.copysign,
+    tanh=math.tanh, arctan=math.atan, arccos=math.acos, arctan2=math.atan2, copysign=math.copysign,
     isfinite=math.isfinite, isinf=math.isinf, isnan=math.isnan, power=_power,
     minimum=_minimum, maximum=_maximum, clip=_clip, all=bool, any=bool, where=_where)
