@@ -22,6 +22,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from circumnav_ros.sim.closed_loop import Scenario
+from circumnav_ros.sim.fleet import Fleet
 from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, specs, suggestion,
                                        value_error)
 from circumnav_ros.ros.options import ControllerOptions, MocapRangeOptions, SimRobotOptions
@@ -33,6 +34,7 @@ NODES: dict[str, tuple[type, ...]] = {
     'controller': (ControllerParams, ControllerOptions),
     'sim_robot': (Scenario, SimRobotOptions),
     'mocap_range': (MocapRangeOptions,),
+    'fleet_sim': (Fleet,),  # the offline fleet simulation (circumnav sim)
 }
 MAX_FILE_BYTES = 1 << 20  # a params file is a few kB; refuse more than 1 MiB unread
 
@@ -214,6 +216,17 @@ def load(path: str | Path, overrides: Mapping[str, Any] | None = None
     to_scenario = {k: overrides.pop(k) for k in list(overrides) if k in theirs}
     return (controller_params(sections, path, overrides),
             scenario(sections, path, **to_scenario))
+
+
+def load_fleet(path: str | Path) -> Fleet | None:
+    """Return the ``fleet_sim`` section of a params file as a ``Fleet`` (None without one)."""
+    sections = read_sections(path)
+    if 'fleet_sim' not in sections:
+        return None
+    try:
+        return build(Fleet, _strip_common(sections['fleet_sim']))
+    except ValueError as exc:
+        raise ConfigError(f'{path}: fleet_sim: {exc}') from None
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

@@ -27,6 +27,7 @@ BYTES_PER_SAMPLE = 12 * 8 + 3 * 8 + 1
 PLOT_BYTES_PER_SAMPLE = 140
 """What ``--plot`` adds per sample (matplotlib's copies of the lines; 134 measured)."""
 CSV_BLOCK = 65536  # rows converted to text at once
+SPACED_DEG = 5.0  # a fleet is spaced when every gap is within this of 360/N
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -78,12 +79,61 @@ def check_memory(scenario: Scenario, plot: bool) -> None:
                          f'{MEMORY_LIMIT / 2**30:g} GiB')
 
 
+def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scenario,
+              fleet) -> int:
+    """
+    Run a params file's fleet (its ``fleet_sim`` section); exit 1 unless safe and spaced.
+
+    Safe: every robot stayed inside (r_i, r_o); spaced: every gap within SPACED_DEG of
+    360/N over the last ``fleet.SPACED_WINDOW`` s.
+    """
+    from circumnav_ros.sim import fleet as fleet_sim
+
+    if args.plot:
+        raise UsageError('--plot: not available for a fleet yet (use --csv)')
+    n = sample_count(scenario.duration, scenario.range_rate_hz) * fleet.robots
+    if n * BYTES_PER_SAMPLE > MEMORY_LIMIT:
+        raise UsageError(f'--duration {scenario.duration:g} s at --rate '
+                         f'{scenario.range_rate_hz:g} Hz for {fleet.robots} robots: too many '
+                         f'samples ({n:.3g}); the limit is {MEMORY_LIMIT / 2**30:g} GiB')
+    outputs = Outputs([Output('--csv', args.csv)], [('--config', args.config)], args.force)
+    with outputs as staged:
+        try:
+            result = fleet_sim.simulate_fleet(params, scenario, fleet)
+        except ValueError as exc:
+            raise UsageError(f'{args.config}: fleet_sim: {exc}') from None
+        summary = fleet_sim.summarize_fleet(result, params)
+        summary.update(rate=scenario.range_rate_hz, duration=scenario.duration)
+        if '--csv' in staged:
+            with open(staged['--csv'], 'w', newline='') as fh:
+                w = csv.writer(fh)
+                w.writerow(fleet_sim.CSV_HEADER)
+                w.writerows(fleet_sim.csv_rows(result))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for key, value in summary.items():
+            if key == 'robots':
+                for i, robot in enumerate(value):
+                    print(f'{"robot " + str(i):>18}: final range {robot["final_range"]:.4f} m,'
+                          f' min {robot["min_range"]:.4f}, max {robot["max_range"]:.4f}, '
+                          f'barrier held {robot["barrier_held"]}')
+                continue
+            print(f'{key:>18}: {value:.6g}' if isinstance(value, float)
+                  else f'{key:>18}: {value}')
+    spaced = summary['spacing_error_deg'] <= SPACED_DEG
+    return 0 if summary['barrier_held'] and spaced else 1
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit 1: a barrier crossed, or a static target not converged."""
     overrides = dict(config.parse_assignment(s) for s in args.set)
     params, scenario = config.load(args.config, overrides)
     scenario = replace(scenario, duration=args.duration,
                        range_rate_hz=args.rate or scenario.range_rate_hz)
+    fleet = config.load_fleet(args.config)
+    if fleet is not None:
+        return run_fleet(args, params, scenario, fleet)
     check_memory(scenario, args.plot is not None)
     outputs = Outputs([Output('--csv', args.csv), Output('--plot', args.plot)],
                       [('--config', args.config)], args.force)

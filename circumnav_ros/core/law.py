@@ -183,7 +183,7 @@ class Law:
         gap = delta_sq - e * e
         return self.boost_scale * 2.0 * e * delta_sq / (gap * gap)
 
-    def saturate(self, omega: Any, r: Any, period: Any, xp: Any = SCALAR
+    def saturate(self, omega: Any, r: Any, period: Any, xp: Any = SCALAR, speed: Any = 1.0
                  ) -> tuple[Any, Any, Any]:
         """
         Fit the nominal command (v, omega) to the robot; return (v, omega, factor).
@@ -195,6 +195,8 @@ class Law:
         non-increasing (docs/design.md, section 1). An infinite omega turns in place at the
         wheel limit or the cap (factor 0). ``clip`` clips omega to what the wheels allow at
         speed v; ``none`` passes the law as written. No omega exceeds TURN_RATE_CEILING.
+        ``speed`` (> 0) replaces 1 in the smallest-of (``scale`` only): a fleet's spacing
+        factor (``core.ring``), one more time rescaling, which may also speed the robot up.
         """
         v = self.v
         if not self.scale:
@@ -205,7 +207,7 @@ class Law:
         if self.guard > 0.0:
             gap = xp.maximum(xp.minimum(r - self.lo, self.hi - r), GAP_FLOOR)
             factor = xp.minimum(factor, gap * self.guard / period)
-        factor = xp.minimum(factor, 1.0)
+        factor = xp.minimum(factor, speed)
         if self.moving:
             return self._floored(omega, factor, size, xp)
         lin, ang = v * factor, omega * factor
@@ -235,14 +237,15 @@ class Law:
             ang = xp.where(size == math.inf, xp.copysign(self.floor_spin, omega), ang)
         return lin, xp.clip(ang, -TURN_RATE_CEILING, TURN_RATE_CEILING), factor
 
-    def command(self, r: Any, s: Any, period: Any, xp: Any = SCALAR
+    def command(self, r: Any, s: Any, period: Any, xp: Any = SCALAR, speed: Any = 1.0
                 ) -> tuple[Any, Any, Any, Any, Any]:
         """
         Return (v, omega, factor, omega_nominal, rho) for range ``r`` and Omega's argument ``s``.
 
-        ``turn_rate`` then ``saturate``; ``period`` is the sample period the step guard
-        assumes (s). A NaN nominal turn rate counts as +inf (never sent). rho is the z clock
-        this command sets for the next hold (``z_clock``): ``time``, 1 (the paper);
+        ``turn_rate`` then ``saturate`` (``speed``: the spacing factor, 1 alone); ``period``
+        is the sample period the step guard assumes (s). A NaN nominal turn rate counts as
+        +inf (never sent). rho is the z clock this command sets for the next hold
+        (``z_clock``): ``time``, 1 (the paper);
         ``arc_length``, the saturation factor (z follows the time-rescaled law);
         ``adaptive``, max(factor, |omega| / kappa), so z keeps up with fast turns
         (docs/design.md, section 1).
@@ -251,7 +254,7 @@ class Law:
         undefined = nominal != nominal
         if xp.any(undefined):
             nominal = xp.where(undefined, math.inf, nominal)
-        lin, ang, factor = self.saturate(nominal, r, period, xp)
+        lin, ang, factor = self.saturate(nominal, r, period, xp, speed)
         clock = self.clock
         if clock == 'adaptive':
             rho = xp.maximum(factor, abs(ang) / self.kappa)

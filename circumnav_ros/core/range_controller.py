@@ -118,7 +118,7 @@ class RangeController:
 
     def update(self, stamp: float, r: float, range_rate: float | None = None,
                min_range: float = 0.0, max_range: float = 0.0,
-               source: str = '') -> Command | Rejection:
+               source: str = '', speed: float = 1.0) -> Command | Rejection:
         """
         Take one range sample (stamp in s, r in m) and return the command to hold until the next.
 
@@ -130,6 +130,7 @@ class RangeController:
         than ``range_timeout`` since the last sample re-initialises z. ``source`` names the
         sensor (a Range's frame_id): the first accepted sample fixes it, and samples of any
         other source are rejected (``foreign_source``: two robots' ranges on one topic).
+        ``speed`` is a fleet's spacing factor (``core.ring``; 1 for a single robot).
         """
         reason = None
         if not 0.0 <= r < _INF or min_range != 0.0 or max_range != 0.0:
@@ -184,7 +185,7 @@ class RangeController:
                 self._lam = lam
             s = lam * b
         lin, ang, factor, nominal, self._last_clock = lw.command(
-            r, s, p.range_timeout if fresh else dt)
+            r, s, p.range_timeout if fresh else dt, speed=speed)
         left, right = wheel_speeds(lin, ang, p.wheel_base)
         self.z = z
         self.last_stamp = stamp

@@ -19,6 +19,7 @@ numpy arrays (``xp``).
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from circumnav_ros.core.xp import SCALAR
@@ -46,3 +47,51 @@ def spacing_factor(gap_ahead: Any, gap_behind: Any, gain: float, low: float, hig
     every robot moving (the time rescaling needs a positive factor).
     """
     return xp.clip(1.0 + gain * (gap_ahead - gap_behind), low, high)
+
+
+class Spacing:
+    """
+    One robot's spacing factor from its neighbours' data, with a timeout (scalar).
+
+    Feed ``neighbours`` with each fresh measurement (stamp s; the neighbour's target range,
+    m; the range to it, m); ``factor`` returns the speed factor at a time: 1 when either
+    neighbour's data is older than ``spacing_timeout`` (the robot circles alone), else
+    ``spacing_factor`` of the two gaps, and at most ``min_speed_factor`` while the robot
+    ahead is closer than ``clearance`` (m): it does not run into it (docs/design.md,
+    section 6).
+    """
+
+    def __init__(self, params: Any, clearance: float = 0.0) -> None:
+        self.params = params
+        self.clearance = clearance
+        self.ahead = (math.nan, math.nan, math.nan)   # (stamp, target range, range to it)
+        self.behind = (math.nan, math.nan, math.nan)
+
+    def neighbour(self, which: str, stamp: float, target_range: float,
+                  distance: float) -> None:
+        """Take a fresh measurement of the neighbour ``ahead`` or ``behind``."""
+        if which == 'ahead':
+            self.ahead = (stamp, target_range, distance)
+        else:
+            self.behind = (stamp, target_range, distance)
+
+    def gaps(self, r: float, now: float) -> tuple[float, float]:
+        """Return (gap ahead, gap behind) in rad for own range ``r``; NaN where stale."""
+        timeout = self.params.spacing_timeout
+        out = []
+        for stamp, r_j, d_ij in (self.ahead, self.behind):
+            fresh = now - stamp <= timeout  # False for NaN
+            out.append(gap(r, r_j, d_ij) if fresh else math.nan)
+        return out[0], out[1]
+
+    def factor(self, r: float, now: float) -> float:
+        """Return the speed factor for own range ``r`` at ``now``."""
+        p = self.params
+        ahead, behind = self.gaps(r, now)
+        if ahead != ahead or behind != behind or p.spacing_gain == 0.0:
+            return 1.0
+        f = spacing_factor(ahead, behind, p.spacing_gain, p.min_speed_factor,
+                           p.max_speed_factor)
+        if self.ahead[2] < self.clearance:
+            f = min(f, p.min_speed_factor)
+        return f

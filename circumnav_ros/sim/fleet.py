@@ -1,0 +1,193 @@
+"""
+A fleet on one circle, offline: N robots, each the single robot's controller, spaced by speed.
+
+Robot i (ids 0..N-1, counter-clockwise in that order around the target at the start, all
+circling counter-clockwise) measures its range to the target and its ranges to its ring
+neighbours i + 1 (ahead) and i - 1 (behind), as UWB radios do, and hears the neighbours'
+own target ranges (over ROS in a real fleet). ``core.ring`` turns those into the two gaps
+and a speed factor; the controller is ``RangeController`` with that factor as a time
+rescaling. The ring order is fixed by id: the robots must start in that angular order
+(``starts`` draws them so).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from circumnav_ros.core import law
+from circumnav_ros.core.params import ControllerParams, parameter, Parameters
+from circumnav_ros.core.range_controller import Command, RangeController
+from circumnav_ros.core.ring import Spacing
+from circumnav_ros.sim import plant, target
+from circumnav_ros.sim.closed_loop import summarize, Trajectory
+from circumnav_ros.sim.scenario import Scenario
+
+SPACED_WINDOW = 10.0  # s: spacing_error_deg is the largest gap error over the last this long
+
+
+@dataclass(frozen=True)
+class Fleet(Parameters):
+    """The fleet of an offline run (the ``fleet_sim`` section of a params file)."""
+
+    robots: int = parameter(3, 'robots on the circle', '', 2, 12)
+    fleet_seed: int = parameter(0, 'seed of the start poses and the inter-robot ranges', '',
+                                0, 2 ** 31 - 1)
+    start_margin: float = parameter(0.05, 'starts at least this far inside both barriers',
+                                    'm', 0.0, 1.0)
+    min_start_distance: float = parameter(0.3, 'starts at least this far from each other',
+                                          'm', 0.0, 10.0)
+    clearance: float = parameter(0.3, 'a robot slows to min_speed_factor while the robot '
+                                 'ahead is closer than this', 'm', 0.0, 10.0)
+    inter_noise_std: float = parameter(0.001, 'Gaussian noise of the inter-robot ranges', 'm',
+                                       0.0, 10.0)
+    inter_dropout: float = parameter(0.1, 'probability that an inter-robot range is lost',
+                                     '', 0.0, 0.99)
+
+
+class Start(NamedTuple):
+    """Start poses of the fleet relative to the target's start (m, rad), ring order."""
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+
+
+def starts(params: ControllerParams, fleet: Fleet, seed: int | None = None) -> Start:
+    """
+    Draw start poses anywhere in [r_i + margin, r_o - margin], pairwise apart, in ring order.
+
+    Positions are uniform over the annulus' area, headings uniform; a draw closer than
+    ``min_start_distance`` to an earlier robot is redrawn. Ids follow the polar angle
+    (counter-clockwise), so robot i + 1 is ahead of robot i.
+    """
+    rng = np.random.default_rng(fleet.fleet_seed if seed is None else seed)
+    low = params.safe_radius + fleet.start_margin
+    high = params.sensing_radius - fleet.start_margin
+    xs: list[float] = []
+    ys: list[float] = []
+    for _ in range(100_000):
+        if len(xs) == fleet.robots:
+            break
+        r = math.sqrt(rng.uniform(low * low, high * high))
+        a = rng.uniform(0.0, 2.0 * math.pi)
+        x, y = r * math.cos(a), r * math.sin(a)
+        if all(math.hypot(x - u, y - w) >= fleet.min_start_distance for u, w in zip(xs, ys)):
+            xs.append(x)
+            ys.append(y)
+    else:
+        raise ValueError(f'robots: {fleet.robots} starts {fleet.min_start_distance:g} m apart '
+                         f'do not fit in the annulus')
+    order = np.argsort(np.arctan2(ys, xs))
+    yaw = rng.uniform(0.0, 2.0 * math.pi, fleet.robots)
+    return Start(np.asarray(xs)[order], np.asarray(ys)[order], yaw)
+
+
+class FleetRun(NamedTuple):
+    """Samples of a fleet run: one ``Trajectory`` per robot (same times, same target)."""
+
+    robots: list[Trajectory]
+    gap_error: np.ndarray       # (samples,) largest |gap - 2 pi / N| over the ring (rad)
+    min_distance: np.ndarray    # (samples,) closest pair of robots (m)
+
+
+def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
+                   start: Start | None = None) -> FleetRun:
+    """
+    Run the fleet's sampled-data closed loop (each robot as ``closed_loop.simulate``).
+
+    Each robot's target range has the scenario's noise and dropout (its own streams); each
+    inter-robot range its own noise (``inter_noise_std``) and loss (``inter_dropout``),
+    drawn per robot and neighbour. The target moves as ``sim.target`` says.
+    """
+    start = start if start is not None else starts(params, fleet)
+    n_rob = fleet.robots
+    n = int(round(scenario.duration * scenario.range_rate_hz)) + 1
+    dt = 1.0 / scenario.range_rate_hz
+    mover = target.motion(scenario)
+    turns = target.target_stream(scenario.seed).standard_normal(n) \
+        if mover.kind == 'random' else None
+    goal = mover.pose
+    streams = [plant.noise_streams(scenario.seed + i) for i in range(n_rob)]
+    noise = np.array([s[0].standard_normal(n) for s in streams]) * scenario.noise_std
+    lost = np.array([s[1].random(n) for s in streams]) < scenario.dropout
+    inter = np.random.default_rng(np.random.SeedSequence([fleet.fleet_seed, 1]))
+    inter_noise = inter.standard_normal((n, n_rob, 2)) * fleet.inter_noise_std
+    inter_lost = inter.random((n, n_rob, 2)) < fleet.inter_dropout
+    ctrls = [RangeController(params) for _ in range(n_rob)]
+    spacing = [Spacing(params, fleet.clearance) for _ in range(n_rob)]
+    poses = [plant.pose(goal[0] + start.x[i], goal[1] + start.y[i], start.yaw[i])
+             for i in range(n_rob)]
+    held = [(0.0, 0.0)] * n_rob
+    last_ok = [0.0] * n_rob
+    out = np.empty((n_rob, n, 14))
+    gap_error = np.empty(n)
+    min_distance = np.empty(n)
+    for k in range(n):
+        t = k * dt
+        tx, ty = goal[0], goal[1]
+        xy = np.array([p[:2] for p in poses])
+        r = plant.sensed_range(xy[:, 0], xy[:, 1], tx, ty, np)
+        meas = r + noise[:, k]
+        angle = np.arctan2(xy[:, 1] - ty, xy[:, 0] - tx)
+        gaps = (np.roll(angle, -1) - angle) % (2.0 * math.pi)
+        gap_error[k] = np.max(np.abs(gaps - 2.0 * math.pi / n_rob))
+        pair = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+        min_distance[k] = pair[np.triu_indices(n_rob, 1)].min()
+        for i in range(n_rob):
+            for side, (j, which) in enumerate((((i + 1) % n_rob, 'ahead'),
+                                               ((i - 1) % n_rob, 'behind'))):
+                if not inter_lost[k, i, side] and not lost[j, k]:
+                    spacing[i].neighbour(which, t, float(meas[j]),
+                                         float(pair[i, j] + inter_noise[k, i, side]))
+        for i in range(n_rob):
+            cmd = None
+            if not lost[i, k]:
+                result = ctrls[i].update(t, float(meas[i]),
+                                         speed=spacing[i].factor(float(meas[i]), t))
+                if isinstance(result, Command):
+                    cmd, last_ok[i] = result, t
+            new = (cmd.linear, cmd.angular) if cmd is not None else tuple(
+                law.hold(False, 0.0, h, t - last_ok[i], params.range_timeout)
+                for h in held[i])
+            new = plant.executed(*new, scenario.limit_wheels, scenario.wheel_base,
+                                 scenario.max_wheel_speed)
+            x, y, c, s = poses[i]
+            out[i, k] = (t, x, y, plant.heading(c, s), r[i], meas[i], *new,
+                         ctrls[i].z if cmd is None else cmd.z,
+                         math.nan if cmd is None else cmd.beta,
+                         math.nan if cmd is None else cmd.factor,
+                         math.nan if cmd is None else cmd.boost, tx, ty)
+            poses[i] = plant.step(poses[i], held[i], new, dt, scenario.latency)
+            held[i] = new
+        goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))
+    return FleetRun([Trajectory(*out[i].T) for i in range(n_rob)], gap_error, min_distance)
+
+
+def summarize_fleet(run: FleetRun, params: ControllerParams) -> dict[str, Any]:
+    """Summary of a fleet run: per-robot summaries and the fleet's keys (``sim --json``)."""
+    t = run.robots[0].t
+    tail = t >= t[-1] - SPACED_WINDOW
+    robots = [summarize(traj, params) for traj in run.robots]
+    return {
+        'robots': robots,
+        'spacing_error_deg': float(np.degrees(run.gap_error[tail].max())),
+        'min_robot_distance': float(run.min_distance.min()),
+        'barrier_held': all(r['barrier_held'] for r in robots),
+        'samples': int(len(t)),
+    }
+
+
+def csv_rows(run: FleetRun):
+    """Yield the ``--csv`` rows: t, robot, x, y, theta, target_x, target_y, range, v, omega."""
+    for k in range(len(run.robots[0].t)):
+        for i, traj in enumerate(run.robots):
+            yield (float(traj.t[k]), i, float(traj.x[k]), float(traj.y[k]),
+                   float(traj.yaw[k]), float(traj.target_x[k]), float(traj.target_y[k]),
+                   float(traj.range[k]), float(traj.linear[k]), float(traj.angular[k]))
+
+
+CSV_HEADER = ('t', 'robot', 'x', 'y', 'theta', 'target_x', 'target_y', 'range', 'linear',
+              'angular')
