@@ -32,6 +32,7 @@ controller:
     min_speed_factor: 0.5
     max_speed_factor: 1.5
     spacing_timeout: 1.0
+    clearance: 0.3
 sim_robot:
   ros__parameters:
     target_x: 0.0
@@ -50,6 +51,5 @@ fleet_sim:
     fleet_seed: 0
     start_margin: 0.05
     min_start_distance: 0.3
-    clearance: 0.3
     inter_noise_std: 0.001
     inter_dropout: 0.1

@@ -31,6 +31,7 @@ controller:
     min_speed_factor: 0.5
     max_speed_factor: 1.5
     spacing_timeout: 1.0
+    clearance: 0.3
 sim_robot:
   ros__parameters:
     initial_x: 1.05

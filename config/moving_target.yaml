@@ -35,6 +35,7 @@ controller:
     min_speed_factor: 0.5
     max_speed_factor: 1.5
     spacing_timeout: 1.0
+    clearance: 0.3
 sim_robot:
   ros__parameters:
     initial_x: 1.3   # 0.8 m from the target's start (0.5, 0) ...

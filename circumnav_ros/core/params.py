@@ -275,6 +275,8 @@ class ControllerParams(Parameters):
                                         'still bound it)', '', 1.0, 10.0)
     spacing_timeout: float = parameter(1.0, 'fleet: without fresh neighbour data for this '
                                        'long, circle at v alone', 's', 0.01, 60.0)
+    clearance: float = parameter(0.3, 'fleet: slow to min_speed_factor while the robot ahead '
+                                 'is closer than this (0: off)', 'm', 0.0, 10.0)
 
     def rules(self) -> list[str]:
         """Return the cross-field rules this set breaks."""

@@ -53,45 +53,50 @@ class Spacing:
     """
     One robot's spacing factor from its neighbours' data, with a timeout (scalar).
 
-    Feed ``neighbours`` with each fresh measurement (stamp s; the neighbour's target range,
-    m; the range to it, m); ``factor`` returns the speed factor at a time: 1 when either
-    neighbour's data is older than ``spacing_timeout`` (the robot circles alone), else
-    ``spacing_factor`` of the two gaps, and at most ``min_speed_factor`` while the robot
-    ahead is closer than ``clearance`` (m): it does not run into it (docs/design.md,
-    section 6).
+    Four inputs, each with its stamp (s): the neighbours' target ranges
+    (``neighbour_range``: ahead, behind; m) and the ranges to them (``inter_range``; m).
+    ``factor`` returns the speed factor at a time: 1 while any of the four is older than
+    ``spacing_timeout`` (the robot circles alone), else ``spacing_factor`` of the two
+    gaps, and at most ``min_speed_factor`` while the robot ahead is closer than the
+    parameter ``clearance`` (m): it does not run into it (docs/design.md, section 6).
     """
 
-    def __init__(self, params: Any, clearance: float = 0.0) -> None:
-        self.params = params
-        self.clearance = clearance
-        self.ahead = (math.nan, math.nan, math.nan)   # (stamp, target range, range to it)
-        self.behind = (math.nan, math.nan, math.nan)
+    SIDES = ('ahead', 'behind')
 
-    def neighbour(self, which: str, stamp: float, target_range: float,
-                  distance: float) -> None:
-        """Take a fresh measurement of the neighbour ``ahead`` or ``behind``."""
-        if which == 'ahead':
-            self.ahead = (stamp, target_range, distance)
-        else:
-            self.behind = (stamp, target_range, distance)
+    def __init__(self, params: Any) -> None:
+        self.params = params
+        nothing = (math.nan, math.nan)  # (stamp, value)
+        self.target_ranges = {side: nothing for side in self.SIDES}
+        self.distances = {side: nothing for side in self.SIDES}
+
+    def neighbour_range(self, side: str, stamp: float, r: float) -> None:
+        """Take the target range of the neighbour ``ahead`` or ``behind`` (m)."""
+        self.target_ranges[side] = (stamp, r)
+
+    def inter_range(self, side: str, stamp: float, d: float) -> None:
+        """Take the range to the neighbour ``ahead`` or ``behind`` (m)."""
+        self.distances[side] = (stamp, d)
 
     def gaps(self, r: float, now: float) -> tuple[float, float]:
         """Return (gap ahead, gap behind) in rad for own range ``r``; NaN where stale."""
         timeout = self.params.spacing_timeout
         out = []
-        for stamp, r_j, d_ij in (self.ahead, self.behind):
-            fresh = now - stamp <= timeout  # False for NaN
+        for side in self.SIDES:
+            (t_r, r_j), (t_d, d_ij) = self.target_ranges[side], self.distances[side]
+            fresh = now - t_r <= timeout and now - t_d <= timeout  # False for NaN
             out.append(gap(r, r_j, d_ij) if fresh else math.nan)
         return out[0], out[1]
 
     def factor(self, r: float, now: float) -> float:
         """Return the speed factor for own range ``r`` at ``now``."""
         p = self.params
+        if p.spacing_gain == 0.0:
+            return 1.0
         ahead, behind = self.gaps(r, now)
-        if ahead != ahead or behind != behind or p.spacing_gain == 0.0:
+        if ahead != ahead or behind != behind:
             return 1.0
         f = spacing_factor(ahead, behind, p.spacing_gain, p.min_speed_factor,
                            p.max_speed_factor)
-        if self.ahead[2] < self.clearance:
+        if self.distances['ahead'][1] < p.clearance:
             f = min(f, p.min_speed_factor)
         return f

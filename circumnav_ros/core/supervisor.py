@@ -17,6 +17,7 @@ from typing import Any, Protocol
 from circumnav_ros.core.certificate import Certificate, worst_case
 from circumnav_ros.core.range_controller import Command, RangeController, REASONS, Rejection
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.ring import Spacing
 from circumnav_ros.core.status import ControllerState
 from circumnav_ros.core.target_speed import TargetSpeedEstimator
 
@@ -60,7 +61,7 @@ class Supervisor:
         self.core = RangeController(params)
         self.monitor = monitor
         self.sim_time = sim_time
-        self.rejected: Counter[str] = Counter({reason: 0 for reason in REASONS})
+        self.rejected: Counter[str] = Counter({reason: 0 for reason in (*REASONS, 'neighbour')})
         self.accepted = self.timeouts = self.retunes = self.unsafe_outputs = 0
         self.last: Command | None = None
         self.certificate: Certificate | None = None
@@ -72,6 +73,8 @@ class Supervisor:
         self._input = (0.0, 0.0)  # (node clock, wall clock) of the last accepted range
         self.range_rate = (math.nan, -math.inf)  # the last range rate (m/s), its arrival (s)
         self.estimator = TargetSpeedEstimator()
+        self.spacing = Spacing(params)  # a fleet's neighbours (no data: the robot alone)
+        self.speed_factor = 1.0
         self.target_speed = math.nan  # the latest estimate (m/s)
         self._estimated_at = -math.inf
 
@@ -83,12 +86,29 @@ class Supervisor:
         """Use ``params`` from the next range on (z is kept); renew the certificate."""
         self.params = params
         self.core.retune(params)
+        self.spacing.params = params
         self.retunes += 1
         self._certify()
 
     def _certify(self) -> None:
         if self.core.started and math.isfinite(self.first_range):
             self.certificate = worst_case(self.first_range, self.core.z, self.params)
+
+    def on_neighbour(self, kind: str, side: str, stamp: float, value: float,
+                     now: float) -> bool:
+        """
+        Take a fleet neighbour's datum; return whether it was usable.
+
+        ``kind``: ``range`` (the neighbour's own target range) or ``distance`` (the range
+        to it); ``side``: ``ahead`` or ``behind``; ``stamp`` 0 means ``now``. A non-finite
+        or negative value is ignored (and counted as ``rejected_neighbour``).
+        """
+        if not 0.0 <= value < math.inf:
+            self.rejected['neighbour'] += 1
+            return False
+        take = self.spacing.neighbour_range if kind == 'range' else self.spacing.inter_range
+        take(side, stamp if stamp != 0.0 else now, value)
+        return True
 
     def on_range_rate(self, value: float, now: float) -> None:
         """Keep the latest range rate (m/s) and its arrival time (law range_rate)."""
@@ -107,8 +127,10 @@ class Supervisor:
             return Rejection(stamp, r, 'halted')
         value, at = self.range_rate
         rate = value if now - at <= self.params.range_timeout else None
-        result = self.core.update(stamp if stamp != 0.0 else now, r, rate, min_range,
-                                  max_range, source)
+        at = stamp if stamp != 0.0 else now
+        self.speed_factor = self.spacing.factor(r, at) if 0.0 < r < math.inf else 1.0
+        result = self.core.update(at, r, rate, min_range, max_range, source,
+                                  self.speed_factor)
         if isinstance(result, Rejection):
             self.rejected[result.reason] += 1
             self.last_rejection = result.reason
@@ -220,6 +242,8 @@ class Supervisor:
         last = self.last
         cert = self.certificate
         moving = last is not None and not self.halted and not self.timed_out
+        now = last.stamp if last is not None else math.nan
+        gaps = self.spacing.gaps(last.range, now) if last is not None else (math.nan,) * 2
         values: dict[str, Any] = {
             'z': last.z if last else math.nan,
             'beta': last.beta if last else math.nan,
@@ -229,6 +253,9 @@ class Supervisor:
             'linear': last.linear if moving else 0.0,
             'angular': last.angular if moving else 0.0,
             'escaping': self._escaping(),
+            'speed_factor': self.speed_factor,
+            'gap_ahead': gaps[0],
+            'gap_behind': gaps[1],
             'target_speed_estimate': self.target_speed,
             'certified_range_low': cert.range_low if cert else math.nan,
             'certified_range_high': cert.range_high if cert else math.nan,

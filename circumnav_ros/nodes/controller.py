@@ -102,6 +102,12 @@ class Controller(Node):
         # range_rate first: of a rate and a range waiting together, the rate is taken first
         self.create_subscription(Float64, 'range_rate', self.on_range_rate, SENSOR_QOS)
         self.range_sub = self.create_subscription(Range, 'range', self.on_range, SENSOR_QOS)
+        # a fleet's ring neighbours (relative names: a namespace per robot composes); with
+        # none of them publishing, the controller is the single robot's
+        for kind, topic in (('range', 'neighbor_{}/range'), ('distance', 'range_{}')):
+            for side in ('ahead', 'behind'):
+                self.create_subscription(Range, topic.format(side),
+                                         self._neighbour_callback(kind, side), SENSOR_QOS)
         self.create_timer(WATCHDOG_PERIOD, self.on_tick, clock=self._steady)
 
         self._twist = Twist()
@@ -156,6 +162,15 @@ class Controller(Node):
     def on_range_rate(self, msg: Float64) -> None:
         """Keep the latest range rate (m/s) for law range_rate."""
         self.supervisor.on_range_rate(msg.data, self._now()[0])
+
+    def _neighbour_callback(self, kind: str, side: str):
+        def on_neighbour(msg: Range) -> None:
+            """Convert a fleet neighbour's Range and hand it to the supervisor."""
+            if not self.supervisor.on_neighbour(kind, side, seconds(msg.header.stamp),
+                                                msg.range, self._now()[0]):
+                self.get_logger().warn(f'{kind} of the neighbour {side} ignored: '
+                                       f'{msg.range!r}', throttle_duration_sec=1.0)
+        return on_neighbour
 
     def on_range(self, msg: Range) -> None:
         """Convert, hand to the supervisor, publish the command (or nothing if rejected)."""

@@ -39,8 +39,6 @@ class Fleet(Parameters):
                                     'm', 0.0, 1.0)
     min_start_distance: float = parameter(0.3, 'starts at least this far from each other',
                                           'm', 0.0, 10.0)
-    clearance: float = parameter(0.3, 'a robot slows to min_speed_factor while the robot '
-                                 'ahead is closer than this', 'm', 0.0, 10.0)
     inter_noise_std: float = parameter(0.001, 'Gaussian noise of the inter-robot ranges', 'm',
                                        0.0, 10.0)
     inter_dropout: float = parameter(0.1, 'probability that an inter-robot range is lost',
@@ -117,7 +115,7 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     inter_noise = inter.standard_normal((n, n_rob, 2)) * fleet.inter_noise_std
     inter_lost = inter.random((n, n_rob, 2)) < fleet.inter_dropout
     ctrls = [RangeController(params) for _ in range(n_rob)]
-    spacing = [Spacing(params, fleet.clearance) for _ in range(n_rob)]
+    spacing = [Spacing(params) for _ in range(n_rob)]
     poses = [plant.pose(goal[0] + start.x[i], goal[1] + start.y[i], start.yaw[i])
              for i in range(n_rob)]
     held = [(0.0, 0.0)] * n_rob
@@ -139,9 +137,10 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
         for i in range(n_rob):
             for side, (j, which) in enumerate((((i + 1) % n_rob, 'ahead'),
                                                ((i - 1) % n_rob, 'behind'))):
-                if not inter_lost[k, i, side] and not lost[j, k]:
-                    spacing[i].neighbour(which, t, float(meas[j]),
-                                         float(pair[i, j] + inter_noise[k, i, side]))
+                if not lost[j, k]:  # heard: the neighbour's own target range
+                    spacing[i].neighbour_range(which, t, float(meas[j]))
+                if not inter_lost[k, i, side]:
+                    spacing[i].inter_range(which, t, float(pair[i, j] + inter_noise[k, i, side]))
         for i in range(n_rob):
             cmd = None
             if not lost[i, k]:

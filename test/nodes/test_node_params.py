@@ -12,6 +12,7 @@ from circumnav_ros.core.params import ControllerParams, describe, names, specs
 from circumnav_ros.nodes.mocap_range import MocapRange
 from circumnav_ros.ros.options import ControllerOptions, SimRobotOptions
 from circumnav_ros.nodes.sim_robot import SimRobot
+from circumnav_ros.sim.fleet import Fleet
 from conftest import CONFIG
 
 # (changes, message): each rule of core.params that a well-typed, in-range value can break
@@ -75,6 +76,9 @@ def test_params_file_keys_equal_declared_parameters(ros):
     declared = {'controller': declared_names(ctrl), 'sim_robot': declared_names(sim)}
     for path in sorted(CONFIG.glob('*.yaml')):
         for node, params in config.read_sections(path).items():
+            if node == 'fleet_sim':  # the offline fleet simulation: no node yet
+                assert set(params) <= set(specs(Fleet)), path.name
+                continue
             assert set(params) <= declared[node], (path.name, node)
     assert set(names()) | set(specs(ControllerOptions)) <= declared['controller']
 
