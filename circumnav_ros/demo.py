@@ -506,6 +506,9 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     last = run['diagnostics'][-1] if run['diagnostics'] else {}
     low = float(last.get('certified_range_low', 'nan'))
     high = float(last.get('certified_range_high', 'nan'))
+    # the controller's own estimate, as its last diagnostics said it
+    estimate = float(last.get('target_speed_estimate', 'nan'))
+    summary['target_speed_estimate'] = estimate if math.isfinite(estimate) else None
     moving = target_motion.motion(scenario).speed > 0.0
     from circumnav_ros.figures import four_panels
     four_panels(outputs.staged(outputs.png), traj.t, traj.range, traj.angular, params,

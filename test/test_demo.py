@@ -170,6 +170,7 @@ def test_the_moving_target_demo_records_the_targets_path(tmp_path):
     assert summary['target_motion'] == 'circle' and summary['simulated_s'] == '3'
     assert summary['barrier_held'] == 'True' and done.returncode == 0
     error = float(summary['radial_error_p95'])
+    assert summary['target_speed_estimate'] == 'None'  # the node's: no full turn in 3 s
     assert summary['outcome'] == (f'barrier held, steady radial error {error * 100:.1f} cm '
                                   '(p95 of |r - d| over the last 20 s), the run complete')
     counts = {f'/{topic.lstrip("/")}': n
