@@ -515,8 +515,9 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
                 xy=(traj.x, traj.y),
                 target=(traj.target_x, traj.target_y) if moving
                 else (scenario.target_x, scenario.target_y),
+                # the certificate (Theorem 4) is a static target's
                 e_r_bounds=(low - params.desired_radius, high - params.desired_radius)
-                if math.isfinite(low) else None,
+                if math.isfinite(low) and not moving else None,
                 title=f'{args.config.name}: DDS, lockstep, {args.rate:g} Hz')
     outputs.commit()
     summary.update({'target_motion': scenario.target_motion,

@@ -156,7 +156,8 @@ def run(args: argparse.Namespace) -> int:
                         target=(traj.target_x, traj.target_y)
                         if target.motion(scenario).speed > 0.0
                         else (scenario.target_x, scenario.target_y),
-                        e_r_bounds=(cert.e_r_low, cert.e_r_high),
+                        e_r_bounds=None if target.motion(scenario).speed > 0.0
+                        else (cert.e_r_low, cert.e_r_high),
                         title=f'{Path(args.config).name}: {scenario.range_rate_hz:g} Hz')
     if args.json:
         print(json.dumps(summary))
