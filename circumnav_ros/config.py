@@ -218,15 +218,29 @@ def load(path: str | Path, overrides: Mapping[str, Any] | None = None
             scenario(sections, path, **to_scenario))
 
 
-def load_fleet(path: str | Path) -> Fleet | None:
-    """Return the ``fleet_sim`` section of a params file as a ``Fleet`` (None without one)."""
+def load_fleet(path: str | Path, overrides: Mapping[str, Any] | None = None
+               ) -> Fleet | None:
+    """
+    Return the ``fleet_sim`` section of a params file as a ``Fleet`` (None without one).
+
+    ``overrides`` (``--set``) may name its fields (e.g. ``fleet_seed``).
+    """
     sections = read_sections(path)
     if 'fleet_sim' not in sections:
+        if overrides:
+            raise ConfigError(f'--set {", ".join(overrides)}: {path} has no fleet_sim section')
         return None
     try:
-        return build(Fleet, _strip_common(sections['fleet_sim']))
+        return build(Fleet, {**_strip_common(sections['fleet_sim']), **(overrides or {})})
     except ValueError as exc:
         raise ConfigError(f'{path}: fleet_sim: {exc}') from None
+
+
+def split_fleet(overrides: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split ``--set`` overrides into (the fleet's fields, the rest)."""
+    fleet = set(specs(Fleet))
+    return ({k: v for k, v in overrides.items() if k in fleet},
+            {k: v for k, v in overrides.items() if k not in fleet})
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

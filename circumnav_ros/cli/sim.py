@@ -127,11 +127,12 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit 1: a barrier crossed, or a static target not converged."""
-    overrides = dict(config.parse_assignment(s) for s in args.set)
+    fleet_overrides, overrides = config.split_fleet(
+        dict(config.parse_assignment(s) for s in args.set))
     params, scenario = config.load(args.config, overrides)
     scenario = replace(scenario, duration=args.duration,
                        range_rate_hz=args.rate or scenario.range_rate_hz)
-    fleet = config.load_fleet(args.config)
+    fleet = config.load_fleet(args.config, fleet_overrides)
     if fleet is not None:
         return run_fleet(args, params, scenario, fleet)
     check_memory(scenario, args.plot is not None)

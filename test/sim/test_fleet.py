@@ -97,3 +97,16 @@ def test_fleet_files_are_the_experiment_and_valid():
         assert sections['controller'] == khepera
         assert config.load_fleet(CONFIG / name).robots == robots
     assert config.load_fleet(CONFIG / 'khepera_iv.yaml') is None
+
+
+def test_sim_cli_set_reaches_the_fleet(capsys):
+    assert main(['sim', '--config', str(CONFIG / 'fleet_3.yaml'), '--duration', '5',
+                 '--set', 'fleet_seed=12', '--json']) in (0, 1)
+    s = json.loads(capsys.readouterr().out)
+    fleet = Fleet(robots=3, fleet_seed=12)
+    params, scenario = config.load(CONFIG / 'fleet_3.yaml')
+    run = simulate_fleet(params, replace(scenario, duration=5.0), fleet)
+    assert s['min_robot_distance'] == summarize_fleet(run, params)['min_robot_distance']
+    assert main(['sim', '--config', str(CONFIG / 'khepera_iv.yaml'), '--set',
+                 'fleet_seed=1']) == 2
+    assert 'has no fleet_sim section' in capsys.readouterr().err
