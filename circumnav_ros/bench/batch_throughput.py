@@ -46,7 +46,7 @@ def rows(quick: bool) -> list[Row]:
     cpus = os.cpu_count() or 1
     many = _throughput(params, starts, duration, cpus) if cpus > 1 else one
     pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
-    sub = type(starts)(*(a[pick] for a in starts))
+    sub = type(starts)(*(None if a is None else a[pick] for a in starts))
     paper = params.with_changes(saturation='none', z_clock='time', z_init='value',
                                 initial_z=0.0, barrier_margin=0.0, max_turn_rate=0.0,
                                 step_guard=0.0, damping_boost=0.0)
