@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from circumnav_ros.bench import Row
-from circumnav_ros.sim.batch import grid_starts, simulate_batch
+from circumnav_ros.sim.batch import grid_starts, simulate_batch, Starts
 from circumnav_ros.sim.continuous import model
 from circumnav_ros.sim.scenario import Scenario
 from circumnav_ros.core.params import ControllerParams
@@ -36,6 +36,11 @@ def _throughput(params: ControllerParams, starts, duration: float, workers: int)
     return out.steps * len(starts.x) / (time.perf_counter() - start)
 
 
+def subset(starts: Starts, pick: np.ndarray) -> Starts:
+    """Return the starts at the indices ``pick`` (a field that is None stays None)."""
+    return Starts(*(None if a is None else a[pick] for a in starts))
+
+
 def rows(quick: bool) -> list[Row]:
     """10,000 starts x 60 s at 100 Hz (quick: 1,000 x 10 s), beside solve_ivp on 10 of them."""
     n_r, n_h, duration = (10, 100, 10.0) if quick else (100, 100, 60.0)
@@ -46,7 +51,7 @@ def rows(quick: bool) -> list[Row]:
     cpus = os.cpu_count() or 1
     many = _throughput(params, starts, duration, cpus) if cpus > 1 else one
     pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
-    sub = type(starts)(*(None if a is None else a[pick] for a in starts))
+    sub = subset(starts, pick)
     paper = params.with_changes(saturation='none', z_clock='time', z_init='value',
                                 initial_z=0.0, barrier_margin=0.0, max_turn_rate=0.0,
                                 step_guard=0.0, damping_boost=0.0)
