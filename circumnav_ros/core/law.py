@@ -233,8 +233,9 @@ class Law:
         if xp.any(lifted):
             spin = self.floor_spin
             ang = xp.where(lifted, xp.clip(ang, -spin, spin), ang)
-        if xp.any(size == math.inf):
-            ang = xp.where(size == math.inf, xp.copysign(self.floor_spin, omega), ang)
+        infinite = size == math.inf
+        if xp.any(infinite):
+            ang = xp.where(infinite, xp.copysign(self.floor_spin, omega), ang)
         return lin, xp.clip(ang, -TURN_RATE_CEILING, TURN_RATE_CEILING), factor
 
     def command(self, r: Any, s: Any, period: Any, xp: Any = SCALAR, speed: Any = 1.0

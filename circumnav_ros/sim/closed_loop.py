@@ -84,22 +84,40 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
             if isinstance(result, Command):
                 cmd = result
                 last_ok = t
-        if cmd is not None:
-            new = (cmd.linear, cmd.angular)
-        else:
-            new = tuple(law.hold(False, 0.0, h, t - last_ok, params.range_timeout)
-                        for h in held)
-        new = plant.executed(*new, scenario.limit_wheels, scenario.wheel_base,
-                             scenario.max_wheel_speed)
-        out[k] = (t, x, y, plant.heading(c, s), r, meas, *new,
-                  ctrl.z if cmd is None else cmd.z,
-                  math.nan if cmd is None else cmd.beta,
-                  math.nan if cmd is None else cmd.factor,
-                  math.nan if cmd is None else cmd.boost, tx, ty)
+        new = in_force(cmd, held, t - last_ok, params, scenario)
+        out[k] = sample_row(t, pose, r, meas, new, ctrl, cmd, tx, ty)
         pose = plant.step(pose, held, new, dt, scenario.latency)
         goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))
         held = new
     return Trajectory(*out.T)
+
+
+def in_force(cmd: Command | None, held: tuple[float, float], silent: float,
+             params: ControllerParams, scenario: Scenario) -> tuple[float, float]:
+    """
+    Return the (v, omega) the robot executes over the next period (m/s, rad/s).
+
+    The new command, or the held one until the watchdog (``law.hold``) zeroes it ``silent``
+    s after the last accepted range; then the hardware's wheel limit (``plant.executed``).
+    """
+    if cmd is not None:
+        new = (cmd.linear, cmd.angular)
+    else:
+        new = tuple(law.hold(False, 0.0, h, silent, params.range_timeout) for h in held)
+    return plant.executed(*new, scenario.limit_wheels, scenario.wheel_base,
+                          scenario.max_wheel_speed)
+
+
+def sample_row(t: float, pose: tuple[float, float, float, float], r: float, meas: float,
+               new: tuple[float, float], ctrl: RangeController, cmd: Command | None,
+               tx: float, ty: float) -> tuple[float, ...]:
+    """Return one ``Trajectory`` row: the state at t, the range, the command in force."""
+    x, y, c, s = pose
+    return (t, x, y, plant.heading(c, s), r, meas, *new,
+            ctrl.z if cmd is None else cmd.z,
+            math.nan if cmd is None else cmd.beta,
+            math.nan if cmd is None else cmd.factor,
+            math.nan if cmd is None else cmd.boost, tx, ty)
 
 
 def converged_time(t: np.ndarray, r: np.ndarray, d: float,

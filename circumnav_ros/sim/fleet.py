@@ -17,12 +17,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core import law
 from circumnav_ros.core.params import ControllerParams, parameter, Parameters
 from circumnav_ros.core.range_controller import Command, RangeController
 from circumnav_ros.core.ring import Spacing
 from circumnav_ros.sim import plant, target
-from circumnav_ros.sim.closed_loop import summarize, Trajectory
+from circumnav_ros.sim.closed_loop import in_force, sample_row, summarize, Trajectory
 from circumnav_ros.sim.scenario import Scenario
 
 SPACED_WINDOW = 10.0  # s: spacing_error_deg is the largest gap error over the last this long
@@ -148,17 +147,8 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
                                          speed=spacing[i].factor(float(meas[i]), t))
                 if isinstance(result, Command):
                     cmd, last_ok[i] = result, t
-            new = (cmd.linear, cmd.angular) if cmd is not None else tuple(
-                law.hold(False, 0.0, h, t - last_ok[i], params.range_timeout)
-                for h in held[i])
-            new = plant.executed(*new, scenario.limit_wheels, scenario.wheel_base,
-                                 scenario.max_wheel_speed)
-            x, y, c, s = poses[i]
-            out[i, k] = (t, x, y, plant.heading(c, s), r[i], meas[i], *new,
-                         ctrls[i].z if cmd is None else cmd.z,
-                         math.nan if cmd is None else cmd.beta,
-                         math.nan if cmd is None else cmd.factor,
-                         math.nan if cmd is None else cmd.boost, tx, ty)
+            new = in_force(cmd, held[i], t - last_ok[i], params, scenario)
+            out[i, k] = sample_row(t, poses[i], r[i], meas[i], new, ctrls[i], cmd, tx, ty)
             poses[i] = plant.step(poses[i], held[i], new, dt, scenario.latency)
             held[i] = new
         goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))

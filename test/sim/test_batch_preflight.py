@@ -318,12 +318,14 @@ def test_preflight_cli_spreads_a_constant_target_over_directions(capsys):
     code = main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), '--ranges', '2',
                  '--headings', '3', '--duration', '5', '--modes', 'config', '--workers', '1',
                  '--target-motion', 'constant', '--target-speed', '0.05',
-                 '--target-directions', '4', '--json'])
+                 '--target-directions', '4', '--start-margin', '0.05', '--json'])
     report = json.loads(capsys.readouterr().out)
     row = report['rows'][0]
     assert (report['target_motion'], report['target_speed'], report['target_directions']) \
         == ('constant', 0.05, 4)
-    assert row['runs'] == 2 * 3 * 4
+    assert row['runs'] == 2 * 3 * 4 and report['start_margin'] == 0.05
+    worst = row['worst_start']['range']  # the grid's two ranges: r_i + 5 cm, r_o - 5 cm
+    assert min(abs(worst - 0.55), abs(worst - 1.35)) < 1e-9
     assert code == (0 if row['safe_fraction'] == 1.0 else 1)
     assert 0.0 <= row['worst_start']['target_direction'] < 2.0 * np.pi
     assert row['radial_error_p95'] > 0.0
@@ -332,7 +334,8 @@ def test_preflight_cli_spreads_a_constant_target_over_directions(capsys):
 @pytest.mark.parametrize('args, message', [
     (['--target-motion', 'constant'], 'needs --target-speed'),
     (['--target-speed', '-1'], '--target-speed must be in'),
-    (['--target-directions', '0'], '--target-directions must be >= 1')])
+    (['--target-directions', '0'], '--target-directions must be >= 1'),
+    (['--start-margin', '0.5'], '--start-margin must be in [0, 0.45) m')])
 def test_preflight_cli_target_errors(capsys, args, message):
     code = main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), *args])
     assert code == 2
