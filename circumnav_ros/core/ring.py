@@ -78,13 +78,15 @@ class Spacing:
         self.distances[side] = (stamp, d)
 
     def gaps(self, r: float, now: float) -> tuple[float, float]:
-        """Return (gap ahead, gap behind) in rad for own range ``r``; NaN where stale."""
+        """Return (gap ahead, gap behind) in rad for own range ``r``; NaN where stale or 0."""
         timeout = self.params.spacing_timeout
         out = []
         for side in self.SIDES:
             (t_r, r_j), (t_d, d_ij) = self.target_ranges[side], self.distances[side]
             fresh = now - t_r <= timeout and now - t_d <= timeout  # False for NaN
-            out.append(gap(r, r_j, d_ij) if fresh else math.nan)
+            # a target range of 0 is no triangle (the law of cosines divides by it)
+            usable = fresh and r > 0.0 and r_j > 0.0
+            out.append(gap(r, r_j, d_ij) if usable else math.nan)
         return out[0], out[1]
 
     def factor(self, r: float, now: float) -> float:

@@ -101,9 +101,10 @@ class Supervisor:
 
         ``kind``: ``range`` (the neighbour's own target range) or ``distance`` (the range
         to it); ``side``: ``ahead`` or ``behind``; ``stamp`` 0 means ``now``. A non-finite
-        or negative value is ignored (and counted as ``rejected_neighbour``).
+        or negative value, or a target range of 0, is ignored (and counted as
+        ``rejected_neighbour``).
         """
-        if not 0.0 <= value < math.inf:
+        if not (0.0 < value < math.inf or (value == 0.0 and kind == 'distance')):
             self.rejected['neighbour'] += 1
             return False
         take = self.spacing.neighbour_range if kind == 'range' else self.spacing.inter_range

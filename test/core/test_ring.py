@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from circumnav_ros.core.ring import gap, spacing_factor
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.ring import gap, Spacing, spacing_factor
 
 
 @pytest.mark.parametrize('a, b, r_a, r_b', [(0.0, 2.0944, 0.75, 0.75), (0.3, 1.2, 0.6, 1.1),
@@ -54,3 +55,15 @@ def test_speed_spacing_equalises_the_gaps_of_a_ring():
         angles = angles + v / d * spacing_factor(ahead, behind, 0.5, 0.5, 1.5, np) * dt
     gaps = (np.roll(angles, -1) - angles) % (2 * math.pi)
     np.testing.assert_allclose(gaps, 2 * math.pi / 3, atol=1e-3)
+
+
+def test_a_neighbour_target_range_of_zero_is_no_gap_and_no_crash():
+    """The law of cosines divides by both target ranges: 0 is no triangle, the robot alone."""
+    p = ControllerParams()
+    spacing = Spacing(p)
+    for side, r_j in (('ahead', 0.0), ('behind', 0.75)):
+        spacing.neighbour_range(side, 1.0, r_j)
+        spacing.inter_range(side, 1.0, 0.3)
+    ahead, behind = spacing.gaps(0.75, 1.0)
+    assert math.isnan(ahead) and behind == pytest.approx(gap(0.75, 0.75, 0.3))
+    assert spacing.factor(0.75, 1.0) == 1.0

@@ -61,6 +61,19 @@ def test_a_zero_stamp_takes_the_receive_time():
     assert s.on_range(0.0, 0.9, 0.0, 0.0, '', 12.5, 100.0).stamp == 12.5
 
 
+@pytest.mark.parametrize('kind, value', [('range', 0.0), ('range', -0.1), ('range', math.nan),
+                                         ('distance', math.inf), ('distance', -1e-3)])
+def test_a_bad_neighbour_datum_is_counted_and_the_robot_keeps_its_speed(kind, value):
+    s = started()
+    for k in ('range', 'distance'):
+        for side in ('ahead', 'behind'):
+            assert s.on_neighbour(k, side, 1.0, 0.75 if k == 'range' else 0.9, 1.0)
+    assert not s.on_neighbour(kind, 'ahead', 1.0, value, 1.0)
+    assert s.rejected['neighbour'] == 1
+    assert isinstance(s.on_range(1.0, 0.75, 0.0, 0.0, '', 1.0, 101.0), Command)
+    assert s.speed_factor == 1.0  # even gaps (chord 0.9 both sides): the good data still used
+
+
 def test_a_second_source_is_refused_and_named():
     s = started()
     s.on_range(1.0, 0.9, 0.0, 0.0, 'robot1', 1.0, 101.0)
