@@ -21,7 +21,7 @@ $(STAMP): requirements.txt setup.py package.xml
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	# setup.cfg puts the executables where `ros2 run` looks (lib/circumnav_ros); link them
 	# into .venv/bin too, for the no-ROS world
-	for exe in circumnav controller sim_robot mocap_range; do \
+	for exe in circumnav controller sim_robot mocap_range fleet_sim; do \
 		ln -sf ../lib/circumnav_ros/$$exe $(VENV)/bin/$$exe; done
 	touch $(STAMP)
 

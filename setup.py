@@ -28,6 +28,7 @@ setup(
             'controller = circumnav_ros.nodes.controller:main',
             'sim_robot = circumnav_ros.nodes.sim_robot:main',
             'mocap_range = circumnav_ros.nodes.mocap_range:main',
+            'fleet_sim = circumnav_ros.nodes.fleet_sim:main',
         ],
     },
 )

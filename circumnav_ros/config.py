@@ -25,7 +25,8 @@ from circumnav_ros.sim.closed_loop import Scenario
 from circumnav_ros.sim.fleet import Fleet
 from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, specs, suggestion,
                                        value_error)
-from circumnav_ros.ros.options import ControllerOptions, MocapRangeOptions, SimRobotOptions
+from circumnav_ros.ros.options import (ControllerOptions, FleetSimOptions, MocapRangeOptions,
+                                       SimRobotOptions)
 
 # Parameters every node has under ROS; accepted in any section and ignored offline.
 ROS_COMMON = ('use_sim_time', 'start_type_description_service')
@@ -34,7 +35,9 @@ NODES: dict[str, tuple[type, ...]] = {
     'controller': (ControllerParams, ControllerOptions),
     'sim_robot': (Scenario, SimRobotOptions),
     'mocap_range': (MocapRangeOptions,),
-    'fleet_sim': (Fleet,),  # the offline fleet simulation (circumnav sim)
+    # the fleet (circumnav sim, the fleet_sim node); the node also takes sim_robot's groups
+    # and the controllers' barriers, which a params file gives in those sections
+    'fleet_sim': (Fleet, Scenario, SimRobotOptions, FleetSimOptions),
 }
 MAX_FILE_BYTES = 1 << 20  # a params file is a few kB; refuse more than 1 MiB unread
 
@@ -230,8 +233,13 @@ def load_fleet(path: str | Path, overrides: Mapping[str, Any] | None = None
         if overrides:
             raise ConfigError(f'--set {", ".join(overrides)}: {path} has no fleet_sim section')
         return None
+    values = _strip_common(sections['fleet_sim'])
+    elsewhere = [k for k in values if k not in specs(Fleet)]
+    if elsewhere:  # one place for each value: the offline run reads them there
+        raise ConfigError(f'{path}: fleet_sim: {", ".join(elsewhere)}: set in the sim_robot or '
+                          'controller section (the fleet_sim node is given them by -p)')
     try:
-        return build(Fleet, {**_strip_common(sections['fleet_sim']), **(overrides or {})})
+        return build(Fleet, {**values, **(overrides or {})})
     except ValueError as exc:
         raise ConfigError(f'{path}: fleet_sim: {exc}') from None
 

@@ -9,7 +9,8 @@ publishes odometry, the target's and its own true pose (``target_pose``, ``robot
 simulated MoCap for ``mocap_range``), the range to the target (noise, dropout, latency as
 in ``sim.closed_loop``), the true range rate and, when ``tf2_msgs`` is importable, the
 odom -> base_link TF. It can own simulated time
-(``publish_clock``) and step in lockstep with the controller.
+(``publish_clock``) and step in lockstep with the controller. The robot is a
+``sim.robot.Robot``; ``fleet_sim`` is this node with N of them (``make_robots``).
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from std_msgs.msg import Float64
 
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.sim import plant, target
+from circumnav_ros.sim.robot import Robot
 from circumnav_ros.sim.scenario import Scenario
 from circumnav_ros.ros.options import SimRobotOptions
 from circumnav_ros.ros.executor import run
@@ -55,8 +57,83 @@ def set_planar_pose(pose, x: float, y: float, c: float, s: float) -> None:
     pose.orientation.w = math.cos(0.5 * yaw)
 
 
+class RobotTopics:
+    """
+    What one simulated robot publishes, its topic names under ``prefix`` ('' or 'robot0/').
+
+    ``range``, ``range_rate``, ``odom``, ``target_pose``, ``robot_pose`` (and the odom ->
+    base_link TF on ``tf_pub`` when given).
+    """
+
+    def __init__(self, node: Node, prefix: str, tf_pub=None) -> None:
+        self.prefix = prefix
+        self.node = node
+        self.range_pub = node.create_publisher(Range, prefix + 'range', 10)
+        self.rate_pub = node.create_publisher(Float64, prefix + 'range_rate', 10)
+        self.odom_pub = node.create_publisher(Odometry, prefix + 'odom', 10)
+        self.target_pub = node.create_publisher(PoseStamped, prefix + 'target_pose', 10)
+        # the robot's true pose as a MoCap system gives it: mocap_range runs on the sim
+        self.robot_pub = node.create_publisher(PoseStamped, prefix + 'robot_pose', 10)
+        self.tf_pub = tf_pub
+
+    def publish_odom(self, stamp, robot: Robot, odom_frame: str, base_frame: str) -> None:
+        """Publish the ground-truth pose and body twist (and the TF when available)."""
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = odom_frame
+        odom.child_frame_id = base_frame
+        x, y = robot.pose[:2]
+        set_planar_pose(odom.pose.pose, *robot.pose)
+        odom.twist.twist.linear.x = robot.v_held
+        odom.twist.twist.angular.z = robot.w_held
+        self.odom_pub.publish(odom)
+        if self.tf_pub is not None:
+            tf = TransformStamped()
+            tf.header = odom.header
+            tf.child_frame_id = base_frame
+            tf.transform.translation.x = x
+            tf.transform.translation.y = y
+            tf.transform.rotation = odom.pose.pose.orientation
+            self.tf_pub.publish(TFMessage(transforms=[tf]))
+
+    def publish_poses(self, stamp, target_pose, robot_pose, frame: str) -> None:
+        """
+        Publish the target's and then the robot's true pose (PoseStamped, odom frame).
+
+        Simulated MoCap: ``target_pose`` (its heading as the orientation) first, so that a
+        ``mocap_range`` node has the step's target when the step's ``robot_pose`` comes.
+        """
+        for pose, pub in ((target_pose, self.target_pub), (robot_pose, self.robot_pub)):
+            msg = PoseStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = frame
+            set_planar_pose(msg.pose, *pose)
+            pub.publish(msg)
+
+    def publish_range(self, stamp, value: float, variance: float, frame_id: str) -> None:
+        """Publish a measured range (m)."""
+        msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
+                    max_range=0.0, range=value, variance=variance)
+        msg.header.stamp = stamp
+        msg.header.frame_id = frame_id
+        self.range_pub.publish(msg)
+
+    def connected(self, ranges: int, odoms: int) -> bool:
+        """Tell whether range and odom have that many subscribers and cmd_vel a publisher."""
+        return (self.range_pub.get_subscription_count() >= ranges
+                and self.odom_pub.get_subscription_count() >= odoms
+                and self.node.count_publishers(self.prefix + 'cmd_vel') > 0)
+
+
 class SimRobot(Node):
-    """Simulated unicycle robot with a range sensor to a (possibly moving) target."""
+    """
+    Simulated unicycle robot with a range sensor to a (possibly moving) target.
+
+    The node steps ``self.robots`` (``sim.robot.Robot``; here one, with the scenario's start
+    pose and seed) together around one target; a subclass gives more (``make_robots``,
+    ``prefixes``: one topic prefix each) and publishes more per step (``publish_more``).
+    In lockstep a step waits for a command from every robot whose range went out.
+    """
 
     NAME = 'sim_robot'
     EVENTS_EXECUTOR = True  # its lockstep recovers a message taken late (spin.run)
@@ -79,22 +156,17 @@ class SimRobot(Node):
         self.halted = ''
 
         self.dt = 1.0 / s.range_rate_hz
-        # the same per-step draws as core.closed_loop.simulate for the same seed
-        self.noise_rng, self.drop_rng = plant.noise_streams(s.seed)
-        self.pose = plant.pose(s.initial_x, s.initial_y, s.initial_yaw)  # (x, y, cos, sin)
         self.mover = target.motion(s)
         self.target_pose = self.mover.pose  # (x, y, cos, sin), as the robot's
+        # the same per-step draws as core.closed_loop.simulate for the same seed
+        self.robots = self.make_robots()
         # one draw per step from the run's target stream (random), as simulate's
         self.target_rng = target.target_stream(s.seed) if self.mover.kind == 'random' else None
         self.step_index = 0
         # the last step published: t = stop_steps * dt (None: run on)
         self.stop_steps = int(round(stop_after * s.range_rate_hz)) if stop_after > 0.0 else None
-        self.v_held = self.w_held = 0.0  # applied over the current step
-        self.v_cmd = self.w_cmd = 0.0    # latest command (wheel-limited)
-        self.commands = 0
-        self._last_cmd_t = 0.0
         self._answered = False
-        self._waiting = False
+        self._waiting: set[int] = set()  # robots whose range is out, not answered yet
         self._pending: tuple[int, int] | None = None  # stamp of the range in wait
         self._started = False
         self._connected_at: Time | None = None
@@ -102,17 +174,15 @@ class SimRobot(Node):
         self._published_at = self._steady.now()
         self._t0 = 0.0 if self.publish_clock else self.get_clock().now().nanoseconds * 1e-9
 
-        self.range_pub = self.create_publisher(Range, 'range', 10)
-        self.rate_pub = self.create_publisher(Float64, 'range_rate', 10)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
-        self.target_pub = self.create_publisher(PoseStamped, 'target_pose', 10)
-        # the robot's true pose as a MoCap system gives it: mocap_range runs on the sim
-        self.robot_pub = self.create_publisher(PoseStamped, 'robot_pose', 10)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
             if self.publish_clock else None
-        self.tf_pub = self.create_publisher(TFMessage, '/tf', 10) if TFMessage else None
-        self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
-                                 self.on_cmd_vel, 10)
+        prefixes = self.prefixes()
+        tf_pub = self.create_publisher(TFMessage, '/tf', 10) \
+            if TFMessage and prefixes == [''] else None
+        self.topics = [RobotTopics(self, prefix, tf_pub) for prefix in prefixes]
+        for i, prefix in enumerate(prefixes):
+            self.create_subscription(TwistStamped if stamped else Twist, prefix + 'cmd_vel',
+                                     self._cmd_callback(i), 10)
         if self.lockstep:
             self.create_timer(min(self.lockstep_timeout / 4.0, LOCKSTEP_POLL),
                               self.on_lockstep_timer,
@@ -121,26 +191,55 @@ class SimRobot(Node):
             clock = self._steady if self.publish_clock else None
             self.create_timer(self.dt, self.on_step_timer, clock=clock)
 
+    def make_robots(self) -> list[Robot]:
+        """Return the simulated robots: one, at the scenario's start, with its seed."""
+        s = self.scenario
+        return [Robot(s, self.cmd_timeout, plant.pose(s.initial_x, s.initial_y, s.initial_yaw),
+                      s.seed)]
+
+    def prefixes(self) -> list[str]:
+        """Return each robot's topic prefix (one robot: its topics are the node's)."""
+        return ['']
+
+    @property
+    def pose(self):
+        """Return the first robot's pose: x, y, cos yaw, sin yaw."""
+        return self.robots[0].pose
+
+    @property
+    def v_held(self) -> float:
+        """Return the (first) robot's speed over the current step (m/s)."""
+        return self.robots[0].v_held
+
+    @property
+    def w_held(self) -> float:
+        """Return the (first) robot's turn rate over the current step (rad/s)."""
+        return self.robots[0].w_held
+
+    @property
+    def commands(self) -> int:
+        """Return the number of commands taken (every robot)."""
+        return sum(robot.commands for robot in self.robots)
+
     @property
     def t(self) -> float:
         """Return the simulated time of the current step (s)."""
         return self._t0 + self.step_index * self.dt
 
-    def on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
-        """Hold the command (wheel-limited); in lockstep, step once it answers the range."""
-        twist = msg.twist if isinstance(msg, TwistStamped) else msg
-        v, w = twist.linear.x, twist.angular.z
-        if not (math.isfinite(v) and math.isfinite(w)):
-            self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
-            return
-        sc = self.scenario
-        self.v_cmd, self.w_cmd = plant.executed(v, w, sc.limit_wheels, sc.wheel_base,
-                                                sc.max_wheel_speed)
-        self.commands += 1
-        self._last_cmd_t = self.t
-        if self.lockstep and self._waiting and self._answers(msg):
-            self._answered = True
-            self.advance()
+    def _cmd_callback(self, i: int):
+        def on_cmd_vel(msg: Twist | TwistStamped) -> None:
+            """Hold the command (wheel-limited); in lockstep, step once all answered."""
+            twist = msg.twist if isinstance(msg, TwistStamped) else msg
+            if not self.robots[i].command(twist.linear.x, twist.angular.z, self.t):
+                self.get_logger().warn(f'non-finite {self.topics[i].prefix}cmd_vel ignored',
+                                       throttle_duration_sec=1.0)
+                return
+            if self.lockstep and i in self._waiting and self._answers(msg):
+                self._answered = True
+                self._waiting.discard(i)
+                if not self._waiting:
+                    self.advance()
+        return on_cmd_vel
 
     def _answers(self, msg: Twist | TwistStamped) -> bool:
         """Tell whether a command answers the range in wait (a TwistStamped carries its stamp)."""
@@ -148,14 +247,15 @@ class SimRobot(Node):
             return True
         return (msg.header.stamp.sec, msg.header.stamp.nanosec) == self._pending
 
+    def connected(self) -> bool:
+        """Tell whether the controller and the other listeners are connected: lockstep starts."""
+        wanted = self.lockstep_subscribers
+        return all(t.connected(wanted, wanted - 1) for t in self.topics)
+
     def on_lockstep_timer(self) -> None:
         """Start once the controller is connected; step if a command is overdue."""
         if not self._started:
-            wanted = self.lockstep_subscribers
-            connected = (self.range_pub.get_subscription_count() >= wanted
-                         and self.odom_pub.get_subscription_count() >= wanted - 1
-                         and self.count_publishers('cmd_vel') > 0)
-            if not connected:
+            if not self.connected():
                 self._connected_at = None
             elif self._connected_at is None:
                 self._connected_at = self._steady.now()
@@ -185,21 +285,17 @@ class SimRobot(Node):
 
     def advance(self) -> None:
         """
-        Integrate over one step with the held command, then sense and publish.
+        Integrate over one step with the held commands, then sense and publish.
 
-        In lockstep a dropped range has no answer to wait for: the robot steps on with the
-        held command at once, as it would in real time.
+        In lockstep a step whose ranges were all dropped has no answer to wait for: the
+        robots step on with the held commands at once, as they would in real time.
         """
-        self._waiting = False
+        self._waiting = set()
         while not self.halted:
             if self.stop_steps is not None and self.step_index >= self.stop_steps:
                 return  # stop_after reached: hold still, publish nothing
-            if self.t - self._last_cmd_t > self.cmd_timeout:
-                self.v_cmd = self.w_cmd = 0.0
-            v_new, w_new = self.v_cmd, self.w_cmd
-            self.pose = plant.step(self.pose, (self.v_held, self.w_held), (v_new, w_new),
-                                   self.dt, self.scenario.latency)
-            self.v_held, self.w_held = v_new, w_new
+            for robot in self.robots:
+                robot.step(self.t, self.dt)
             draw = 0.0 if self.target_rng is None else float(self.target_rng.standard_normal())
             self.target_pose = target.step(self.mover, self.target_pose, self.dt, draw)
             self.step_index += 1
@@ -208,74 +304,36 @@ class SimRobot(Node):
 
     def publish_step(self, redraw: bool = True) -> bool:
         """
-        Publish /clock, odom, TF, target_pose, range rate and (unless dropped) range.
+        Publish /clock, then per robot odom, TF, target_pose, range rate and range.
 
-        Return whether a range went out.
+        A dropped range is not published. Return whether any range went out.
         """
         if self.halted or not self.context.ok():
             return True
         stamp = seconds_to_time(self.t).to_msg()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
-        self.publish_odom(stamp)
-        self.publish_target(stamp)
+        self.publish_more(stamp, redraw)
         s = self.scenario
-        x, y, c, sn = self.pose
-        tx, ty, tc, ts = self.target_pose
-        r = plant.sensed_range(x, y, tx, ty)
-        if redraw or not hasattr(self, '_draw'):
-            self._draw = (self.noise_rng.standard_normal() * s.noise_std,
-                          self.drop_rng.random())
-        noise, u = self._draw
-        speed = self.mover.speed
-        rate = plant.range_rate(x, y, c, sn, self.v_held, tx, ty, r, speed * tc, speed * ts) \
-            if r > 0.0 else 0.0
-        self.rate_pub.publish(Float64(data=rate))
+        tx, ty = self.target_pose[:2]
+        out: set[int] = set()
+        for i, (robot, topics) in enumerate(zip(self.robots, self.topics)):
+            topics.publish_odom(stamp, robot, self.odom_frame, self.base_frame)
+            topics.publish_poses(stamp, self.target_pose, robot.pose, self.odom_frame)
+            r, measured = robot.sense(tx, ty, redraw)
+            rate = robot.range_rate(self.target_pose, self.mover.speed, r)
+            topics.rate_pub.publish(Float64(data=rate))
+            if measured is not None:
+                out.add(i)
+                if self.lockstep:
+                    self._waiting.add(i)
+                self._pending = (stamp.sec, stamp.nanosec)
+                topics.publish_range(stamp, measured, s.noise_std ** 2, self.frame_id)
         self._published_at = self._steady.now()
-        if u < s.dropout:
-            return False
-        msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
-                    max_range=0.0, range=r + noise, variance=s.noise_std ** 2)
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.frame_id
-        self._waiting = self.lockstep
-        self._pending = (stamp.sec, stamp.nanosec)
-        self.range_pub.publish(msg)
-        return True
+        return bool(out)
 
-    def publish_odom(self, stamp) -> None:
-        """Publish the ground-truth pose and body twist (and the TF when available)."""
-        odom = Odometry()
-        odom.header.stamp = stamp
-        odom.header.frame_id = self.odom_frame
-        odom.child_frame_id = self.base_frame
-        x, y = self.pose[:2]
-        set_planar_pose(odom.pose.pose, *self.pose)
-        odom.twist.twist.linear.x = self.v_held
-        odom.twist.twist.angular.z = self.w_held
-        self.odom_pub.publish(odom)
-        if self.tf_pub is not None:
-            tf = TransformStamped()
-            tf.header = odom.header
-            tf.child_frame_id = self.base_frame
-            tf.transform.translation.x = x
-            tf.transform.translation.y = y
-            tf.transform.rotation = odom.pose.pose.orientation
-            self.tf_pub.publish(TFMessage(transforms=[tf]))
-
-    def publish_target(self, stamp) -> None:
-        """
-        Publish the target's and then the robot's true pose (PoseStamped, odom frame).
-
-        Simulated MoCap: ``target_pose`` (its heading as the orientation) first, so that a
-        ``mocap_range`` node has the step's target when the step's ``robot_pose`` comes.
-        """
-        for pose, pub in ((self.target_pose, self.target_pub), (self.pose, self.robot_pub)):
-            msg = PoseStamped()
-            msg.header.stamp = stamp
-            msg.header.frame_id = self.odom_frame
-            set_planar_pose(msg.pose, *pose)
-            pub.publish(msg)
+    def publish_more(self, stamp, redraw: bool) -> None:
+        """Publish what a subclass adds to each step, before the robots' topics (nothing)."""
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -7,9 +7,10 @@ Every one of them is read-only on the node (set at start-up: params file or ``-p
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import Any
 
-from circumnav_ros.core.params import parameter, Parameters
+from circumnav_ros.core.params import ControllerParams, parameter, Parameters
 
 
 @dataclass(frozen=True)
@@ -67,4 +68,25 @@ class MocapRangeOptions(Parameters):
         if self.max_range < self.min_range:
             return [f'max_range: must be >= min_range ({self.min_range:g}) '
                     f'(got {self.max_range!r})']
+        return []
+
+
+def controller_parameter(name: str) -> Any:
+    """Return a field declared as the controller's parameter ``name`` (same spec, default)."""
+    same = {f.name: f for f in fields(ControllerParams)}[name]
+    return field(default=same.default, metadata=same.metadata)
+
+
+@dataclass(frozen=True)
+class FleetSimOptions(Parameters):
+    """The fleet_sim node's own parameters: the barriers between which the starts are drawn."""
+
+    safe_radius: float = controller_parameter('safe_radius')
+    sensing_radius: float = controller_parameter('sensing_radius')
+
+    def rules(self) -> list[str]:
+        """Return the cross-field rules this set breaks."""
+        if not self.safe_radius < self.sensing_radius:
+            return [f'sensing_radius: must be > safe_radius ({self.safe_radius:g}) '
+                    f'(got {self.sensing_radius!r})']
         return []

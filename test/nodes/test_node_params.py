@@ -11,6 +11,7 @@ from circumnav_ros.nodes.controller import Controller
 from circumnav_ros.core.params import ControllerParams, describe, names, specs
 from circumnav_ros.nodes.mocap_range import MocapRange
 from circumnav_ros.ros.options import ControllerOptions, SimRobotOptions
+from circumnav_ros.nodes.fleet_sim import FleetSim
 from circumnav_ros.nodes.sim_robot import SimRobot
 from circumnav_ros.sim.fleet import Fleet
 from conftest import CONFIG
@@ -73,12 +74,13 @@ def test_params_file_keys_equal_declared_parameters(ros):
     """config/*.yaml name exactly the parameters the nodes declare (plus use_sim_time)."""
     ctrl = ros.add(Controller)
     sim = ros.add(SimRobot)
-    declared = {'controller': declared_names(ctrl), 'sim_robot': declared_names(sim)}
+    fleet = ros.add(FleetSim)
+    declared = {'controller': declared_names(ctrl), 'sim_robot': declared_names(sim),
+                'fleet_sim': declared_names(fleet)}
     for path in sorted(CONFIG.glob('*.yaml')):
         for node, params in config.read_sections(path).items():
-            if node == 'fleet_sim':  # the offline fleet simulation: no node yet
+            if node == 'fleet_sim':  # the rest of the node's: in the other sections
                 assert set(params) <= set(specs(Fleet)), path.name
-                continue
             assert set(params) <= declared[node], (path.name, node)
     assert set(names()) | set(specs(ControllerOptions)) <= declared['controller']
 
@@ -188,9 +190,11 @@ def test_offline_config_reader_knows_the_node_only_parameters(ros):
     """config.py derives the node-only names from the same groups the nodes declare."""
     ctrl = ros.add(Controller)
     sim = ros.add(SimRobot)
+    fleet = ros.add(FleetSim)
     assert set(config.CONTROLLER_NODE_ONLY) == set(specs(ControllerOptions))
     assert set(config.SIM_ROBOT_NODE_ONLY) == set(specs(SimRobotOptions))
-    declared = {'controller': declared_names(ctrl), 'sim_robot': declared_names(sim)}
+    declared = {'controller': declared_names(ctrl), 'sim_robot': declared_names(sim),
+                'fleet_sim': declared_names(fleet)}
     for node, groups in config.NODES.items():
         if node in declared:
             names_ = {n for g in groups for n, s in specs(g).items() if s.ros}

@@ -1,0 +1,112 @@
+"""
+``fleet_sim`` node: N simulated robots around one target, each with sim_robot's topics.
+
+Robot i (ids 0..N-1, counter-clockwise around the target at the start: ``sim.fleet.starts``
+between ``safe_radius`` + ``start_margin`` and ``sensing_radius`` - ``start_margin``) lives
+in the topic namespace ``robot{i}/`` (relative: under the node's own namespace). Each robot
+is sim_robot's (``sim.robot.Robot``: wheel limit, command timeout, latency; its range noise
+and dropout from the seed ``seed + i``) and publishes what sim_robot publishes: ``range``,
+``range_rate``, ``odom``, ``target_pose``, ``robot_pose`` (no TF), and subscribes
+``cmd_vel``. Besides, every step it publishes the inter-robot ranges ``range_ahead`` (to
+robot i + 1 mod N) and ``range_behind`` (to i - 1 mod N): sensor_msgs/Range, the true
+distance plus Gaussian noise ``inter_noise_std``, each lost with probability
+``inter_dropout`` (the stream of ``fleet_seed``). A controller i in namespace ``robot{i}``
+hears its neighbours' target ranges by remapping ``neighbor_ahead/range`` to
+``/robot{i+1}/range`` and ``neighbor_behind/range`` to ``/robot{i-1}/range``.
+
+Parameters: the ``Fleet`` group (the ``fleet_sim`` section of a params file), sim_robot's
+(``Scenario`` but the start pose, and ``SimRobotOptions``) and the controllers' barriers
+(``FleetSimOptions``). With ``publish_clock`` it owns /clock; in lockstep it steps once
+every robot whose range went out has answered (or after ``lockstep_timeout``), and starts
+once each robot's ``range`` has ``lockstep_subscribers`` subscribers (its own controller
+and its two neighbours': 3, plus e.g. a recorder) and its ``cmd_vel`` a publisher.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from sensor_msgs.msg import Range
+
+from circumnav_ros.nodes.sim_robot import SimRobot
+from circumnav_ros.ros import parameters as ros_params
+from circumnav_ros.ros.executor import run
+from circumnav_ros.ros.options import FleetSimOptions
+from circumnav_ros.sim import fleet, plant
+from circumnav_ros.sim.robot import Robot
+
+SIDES = ('ahead', 'behind')
+
+
+def namespace(i: int) -> str:
+    """Return the topic namespace of robot ``i`` (``robot0``, ``robot1``, ...)."""
+    return f'robot{i}'
+
+
+def neighbours(i: int, robots: int) -> tuple[int, int]:
+    """Return the ids of robot i's ring neighbours: (the one ahead, the one behind)."""
+    return (i + 1) % robots, (i - 1) % robots
+
+
+class FleetSim(SimRobot):
+    """N simulated robots around one target, with inter-robot ranges to ring neighbours."""
+
+    NAME = 'fleet_sim'
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._inter: tuple[np.ndarray, np.ndarray] | None = None  # the step's draws
+        self.inter_rng = np.random.default_rng(np.random.SeedSequence([self.fleet.fleet_seed,
+                                                                       1]))
+        self.inter_pubs = [[self.create_publisher(Range, f'{namespace(i)}/range_{side}', 10)
+                            for side in SIDES] for i in range(self.fleet.robots)]
+
+    def make_robots(self) -> list[Robot]:
+        """Return the fleet's robots at ``sim.fleet.starts``, around the target's start."""
+        self.fleet = ros_params.declare(self, fleet.Fleet, read_only=True)
+        self.annulus = ros_params.declare(self, FleetSimOptions, read_only=True)
+        start = fleet.starts(self.annulus, self.fleet)  # type: ignore[arg-type]
+        tx, ty = self.target_pose[:2]
+        s = self.scenario
+        return [Robot(s, self.cmd_timeout,
+                      plant.pose(tx + start.x[i], ty + start.y[i], start.yaw[i]), s.seed + i)
+                for i in range(self.fleet.robots)]
+
+    def prefixes(self) -> list[str]:
+        """Return ``robot{i}/`` for each robot."""
+        return [namespace(i) + '/' for i in range(self.fleet.robots)]
+
+    def connected(self) -> bool:
+        """Tell whether each robot's range has its listeners and its cmd_vel a publisher."""
+        return all(t.connected(self.lockstep_subscribers, 0) for t in self.topics)
+
+    def publish_more(self, stamp, redraw: bool) -> None:
+        """Publish the inter-robot ranges of the step (before the robots' own ranges)."""
+        n, f = self.fleet.robots, self.fleet
+        if redraw or self._inter is None:
+            self._inter = (self.inter_rng.standard_normal((n, 2)) * f.inter_noise_std,
+                           self.inter_rng.random((n, 2)) < f.inter_dropout)
+        noise, lost = self._inter
+        for i, robot in enumerate(self.robots):
+            for side, j in enumerate(neighbours(i, n)):
+                if lost[i, side]:
+                    continue
+                other = self.robots[j].pose
+                d = math.hypot(robot.pose[0] - other[0], robot.pose[1] - other[1])
+                msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
+                            max_range=0.0, range=d + float(noise[i, side]),
+                            variance=f.inter_noise_std ** 2)
+                msg.header.stamp = stamp
+                msg.header.frame_id = self.frame_id
+                self.inter_pubs[i][side].publish(msg)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the fleet simulation node."""
+    return run(FleetSim, args)
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())
