@@ -1,0 +1,140 @@
+"""fleet_sim over DDS: three controllers in their namespaces around one target, lockstep."""
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.node import Node
+from sensor_msgs.msg import Range
+
+from circumnav_ros.nodes.controller import Controller
+from circumnav_ros.nodes.fleet_sim import FleetSim, namespace, neighbours
+from circumnav_ros.sim import fleet
+from conftest import CONFIG
+from node_support import sections
+
+ROBOTS = 3
+DURATION = 8.0  # simulated s at 100 Hz
+
+
+def stamp_key(msg) -> tuple[int, int]:
+    """Return a message's stamp as (sec, nanosec)."""
+    return msg.header.stamp.sec, msg.header.stamp.nanosec
+
+
+class Probe:
+    """Records every robot's range, odom, target pose and inter-robot ranges by stamp."""
+
+    def __init__(self, ros, robots: int) -> None:
+        self.node = ros.add(Node, node_name='probe')
+        self.ranges: list[dict] = [{} for _ in range(robots)]
+        self.odom: list[dict] = [{} for _ in range(robots)]
+        self.target: dict = {}
+        self.inter: dict[tuple[int, str], dict] = {}
+        for i in range(robots):
+            ns = namespace(i)
+            self._record(Range, f'{ns}/range', self.ranges[i], lambda m: m.range)
+            self._record(Odometry, f'{ns}/odom', self.odom[i],
+                         lambda m: (m.pose.pose.position.x, m.pose.pose.position.y))
+            for side in ('ahead', 'behind'):
+                self.inter[i, side] = {}
+                self._record(Range, f'{ns}/range_{side}', self.inter[i, side],
+                             lambda m: m.range)
+        self._record(PoseStamped, 'robot0/target_pose', self.target,
+                     lambda m: (m.pose.position.x, m.pose.position.y))
+
+    def _record(self, msg_type, topic: str, into: dict, value) -> None:
+        def on_message(msg) -> None:
+            into[stamp_key(msg)] = value(msg)
+        self.node.create_subscription(msg_type, topic, on_message, 10_000)
+
+
+def fleet_parameters(**changes) -> dict:
+    """Return the fleet_sim node's parameters from config/fleet_3.yaml (all three sections)."""
+    s = sections(CONFIG / 'fleet_3.yaml')
+    c = s['controller']
+    return {**s['sim_robot'], **s['fleet_sim'], 'safe_radius': c['safe_radius'],
+            'sensing_radius': c['sensing_radius'], **changes}
+
+
+def test_three_controllers_and_the_fleet_sim_stay_inside_and_space_by_speed(ros):
+    s = sections(CONFIG / 'fleet_3.yaml')
+    ctrls = []
+    for i in range(ROBOTS):
+        ahead, behind = neighbours(i, ROBOTS)
+        remaps = ['--ros-args', '-r', f'neighbor_ahead/range:=/{namespace(ahead)}/range',
+                  '-r', f'neighbor_behind/range:=/{namespace(behind)}/range']
+        ctrls.append(ros.add(Controller, dict(s['controller'], use_sim_time=True,
+                                              cmd_vel_stamped=True),
+                             namespace=namespace(i), cli_args=remaps))
+    probe = Probe(ros, ROBOTS)
+    sim = ros.add(FleetSim, fleet_parameters(publish_clock=True, lockstep=True,
+                                             cmd_vel_stamped=True, lockstep_subscribers=4,
+                                             lockstep_timeout=5.0, stop_after=DURATION))
+    departed = set()
+
+    def done() -> bool:
+        departed.update(i for i, c in enumerate(ctrls)
+                        if abs(c.supervisor.speed_factor - 1.0) > 1e-3)
+        steps = sim.stop_steps + 1  # dropout 0: a range per step, each answered
+        return (all(len(r) == steps for r in (*probe.ranges, *probe.odom, probe.target))
+                and all(c.supervisor.accepted == steps for c in ctrls))
+    assert ros.spin_until(done, timeout=300.0), (sim.step_index, [len(r) for r in probe.ranges],
+                                                 [c.supervisor.accepted for c in ctrls])
+    # a controller's speed changes once its neighbours' data flows
+    assert departed == set(range(ROBOTS))
+    # every robot's range in its namespace: the distance to the target at that step
+    p = ctrls[0].params
+    for i in range(ROBOTS):
+        keys = sorted(probe.ranges[i])
+        true = np.array([math.dist(probe.odom[i][k], probe.target[k]) for k in keys])
+        measured = np.array([probe.ranges[i][k] for k in keys])
+        np.testing.assert_allclose(measured, true, atol=0.01)  # noise_std 1 mm
+        # the barrier held for every robot, from the true poses of every step
+        assert np.all((true > p.safe_radius) & (true < p.sensing_radius)), i
+    # inter-robot ranges: the true distance to the neighbour (noise 1 mm), about 10 % lost
+    for (i, side), heard in probe.inter.items():
+        j = neighbours(i, ROBOTS)[0 if side == 'ahead' else 1]
+        true = np.array([math.dist(probe.odom[i][k], probe.odom[j][k]) for k in heard])
+        np.testing.assert_allclose(list(heard.values()), true, atol=0.01)
+        assert 0.6 * sim.stop_steps < len(heard) < sim.stop_steps + 1, (i, side)
+
+
+def test_starts_in_ring_order_and_a_non_finite_command_moves_no_robot(ros):
+    sim = ros.add(FleetSim, fleet_parameters(fleet_seed=4, cmd_timeout=5.0))
+    s = sections(CONFIG / 'fleet_3.yaml')['controller']
+    start = fleet.starts(sim.annulus, sim.fleet)
+    np.testing.assert_allclose([r.pose[:2] for r in sim.robots],
+                               np.column_stack([start.x, start.y]))  # the target at 0, 0
+    # ids counter-clockwise from the angle -pi: i + 1 is ahead
+    assert np.all(np.diff(np.arctan2(start.y, start.x)) > 0.0)
+    radius = np.hypot(start.x, start.y)
+    assert np.all((radius > s['safe_radius']) & (radius < s['sensing_radius']))
+    driver = ros.add(Node, node_name='driver')
+    pubs = [driver.create_publisher(Twist, f'{namespace(i)}/cmd_vel', 10)
+            for i in range(2)]
+    assert ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs))
+    bad, good = Twist(), Twist()
+    bad.linear.x, bad.angular.z = math.nan, 0.5
+    good.linear.x, good.angular.z = 0.2, 0.1
+    pubs[1].publish(bad)
+    pubs[0].publish(good)
+    assert ros.spin_until(lambda: sim.robots[0].v_held != 0.0)
+    assert sim.robots[0].v_held == pytest.approx(0.2)
+    assert sim.robots[1].commands == 0 and sim.robots[1].v_held == 0.0
+    assert all(math.isfinite(v) for robot in sim.robots for v in robot.pose)
+
+
+def test_a_params_file_gives_the_fleet_sim_section_the_fleet_only(tmp_path):
+    """The rest of the node's parameters have one place: the sim_robot, controller sections."""
+    from circumnav_ros import config
+
+    text = (CONFIG / 'fleet_3.yaml').read_text()
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(text.replace('    robots: 3\n', '    robots: 3\n    noise_std: 0.01\n'))
+    assert config.read_sections(path)['fleet_sim']['noise_std'] == 0.01  # the node's
+    with pytest.raises(config.ConfigError, match='fleet_sim: noise_std: set in the sim_robot'):
+        config.load_fleet(path)
