@@ -1,6 +1,9 @@
 """
 ``make demo``: sim_robot and controller as separate processes over DDS, recorded to MCAP.
 
+A params file with a ``fleet_sim`` section runs a fleet instead (``fleet_demo``): fleet_sim
+and one namespaced controller per robot.
+
 The simulated robot owns time (/clock) and steps in lockstep with the controller, one DDS
 round trip per range sample: the machine's speed changes the wall time, not the run. The
 demo runs the params file at 100 Hz by default (6,001 round trips for the paper's 60 s);
@@ -31,7 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any, Callable, IO, Iterator, Sequence, TYPE_CHECKING
+from typing import Any, Callable, IO, Iterator, NamedTuple, Sequence, TYPE_CHECKING
 
 from circumnav_ros.interrupts import Interrupted, INTERRUPTS
 
@@ -156,15 +159,18 @@ class Watch:
     """
     A run's failure criteria: a node process exited, or no new range for ``stall`` s.
 
-    Only ranges are progress: the controller's watchdog and diagnostics go on while the
-    simulator hangs. Until the first range, the start-up (processes, DDS discovery) has at
-    least ``START_TIMEOUT`` s.
+    Only ranges are progress (any of the topics ``ranges``, which ``sim`` publishes and
+    the controllers answer on ``cmd``): the controller's watchdog and diagnostics go on
+    while the simulator hangs. Until the first range, the start-up (processes, DDS
+    discovery) has at least ``START_TIMEOUT`` s.
     """
 
     def __init__(self, recorder: Any, children: Sequence[Child], stall: float,
-                 progress: Callable[[], None]) -> None:
+                 progress: Callable[[], None], ranges: Sequence[str] = ('range',),
+                 sim: str = 'sim_robot', cmd: str = 'cmd_vel') -> None:
         self.recorder, self.children, self.stall = recorder, children, stall
         self.progress = progress
+        self.ranges, self.sim, self.cmd = tuple(ranges), sim, cmd
         start = time.monotonic()
         self.seen = dict.fromkeys(recorder.counts, 0)
         self.changed = dict.fromkeys(recorder.counts, start)  # wall time of the last new one
@@ -183,9 +189,9 @@ class Watch:
                 reason = child.exited()
                 if reason:
                     raise DemoError(reason, [child])
-            started = self.recorder.counts['range'] > 0
+            started = self.ranges_recorded() > 0
             limit = self.stall if started else max(self.stall, START_TIMEOUT)
-            if now - self.changed['range'] > limit:
+            if now - max(self.changed[topic] for topic in self.ranges) > limit:
                 raise DemoError(self.stalled(), self.children)
             self.progress()
 
@@ -193,19 +199,23 @@ class Watch:
         """Return the wall time since the last new message on any of ``topics`` (s)."""
         return time.monotonic() - max(self.changed[topic] for topic in topics)
 
+    def ranges_recorded(self) -> int:
+        """Return the number of ranges recorded (every range topic)."""
+        return sum(self.recorder.counts[topic] for topic in self.ranges)
+
     def stalled(self) -> str:
         """Say where the run stopped making progress."""
-        ranges = self.recorder.counts['range']
+        ranges = self.ranges_recorded()
         if ranges:
             t = self.recorder.get_clock().now().nanoseconds * 1e-9
             return (f'the run stalled at t = {t:.2f} s after {ranges} ranges: no new range for '
                     f'{self.stall:g} s (--stall-timeout)')
-        if self.recorder.count_publishers('cmd_vel') == 0:
-            what = 'the controller did not appear on cmd_vel'
-        elif self.recorder.count_publishers('range') == 0:
-            what = 'sim_robot did not appear on range'
+        if self.recorder.count_publishers(self.cmd) == 0:
+            what = f'the controller did not appear on {self.cmd}'
+        elif self.recorder.count_publishers(self.ranges[0]) == 0:
+            what = f'{self.sim} did not appear on {self.ranges[0]}'
         else:
-            what = 'sim_robot published no range (its lockstep start waits for the subscribers)'
+            what = f'{self.sim} published no range (its lockstep start waits for the subscribers)'
         return f'{what} within {max(self.stall, START_TIMEOUT):g} s'
 
 
@@ -227,33 +237,54 @@ class Progress:
 
 def read_run(bag: Path) -> dict[str, Any]:
     """Read the recorded topics back (rosbags, Jazzy typestore) as arrays."""
+    return read_runs(bag, ('',))[0]
+
+
+def read_runs(bag: Path, prefixes: Sequence[str], target: str = '/target_pose'
+              ) -> list[dict[str, Any]]:
+    """
+    Read the recorded topics of each robot (topic prefix, e.g. 'robot0/') back, one pass.
+
+    Every robot's run has the target's poses of the topic ``target`` and every
+    /diagnostics status (one list for all).
+    """
     import numpy as np
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    odom, target, cmd, ranges, diag = [], [], [], [], []
+    rows: dict[str, list[Any]] = {'target': [], 'diagnostics': []}
+    route = {target: 'target', '/diagnostics': 'diagnostics'}
+    for prefix in prefixes:
+        for kind in ('odom', 'cmd_vel', 'range'):
+            route[f'/{prefix}{kind}'] = f'{prefix}{kind}'
+            rows[f'{prefix}{kind}'] = []
     with Reader(bag) as reader:
         for conn, _, raw in reader.messages():
+            kind = route.get(conn.topic)
+            if kind is None:
+                continue
             msg = store.deserialize_cdr(raw, conn.msgtype)
-            if conn.topic == '/odom':
+            if kind.endswith('odom'):
                 q = msg.pose.pose.orientation
-                odom.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
-                             msg.pose.pose.position.x, msg.pose.pose.position.y,
-                             2.0 * math.atan2(q.z, q.w)))
-            elif conn.topic == '/target_pose':
-                target.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
-                               msg.pose.position.x, msg.pose.position.y))
-            elif conn.topic == '/cmd_vel':
+                rows[kind].append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                                   msg.pose.pose.position.x, msg.pose.pose.position.y,
+                                   2.0 * math.atan2(q.z, q.w)))
+            elif kind == 'target':
+                rows[kind].append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                                   msg.pose.position.x, msg.pose.position.y))
+            elif kind.endswith('cmd_vel'):
                 twist = msg.twist if hasattr(msg, 'twist') else msg
-                cmd.append((twist.linear.x, twist.angular.z))
-            elif conn.topic == '/range':
-                ranges.append(msg.range)
-            elif conn.topic == '/diagnostics':
-                diag.extend({kv.key: kv.value for kv in s.values} for s in msg.status)
-    return {'odom': np.array(odom).reshape(-1, 4), 'target': np.array(target).reshape(-1, 3),
-            'cmd': np.array(cmd).reshape(-1, 2), 'range': np.array(ranges),
-            'diagnostics': diag}
+                rows[kind].append((twist.linear.x, twist.angular.z))
+            elif kind.endswith('range'):
+                rows[kind].append(msg.range)
+            else:
+                rows[kind].extend({kv.key: kv.value for kv in s.values} for s in msg.status)
+    return [{'odom': np.array(rows[f'{p}odom']).reshape(-1, 4),
+             'target': np.array(rows['target']).reshape(-1, 3),
+             'cmd': np.array(rows[f'{p}cmd_vel']).reshape(-1, 2),
+             'range': np.array(rows[f'{p}range']), 'diagnostics': rows['diagnostics']}
+            for p in prefixes]
 
 
 def steps(args: argparse.Namespace) -> int:
@@ -297,14 +328,20 @@ def trajectory(run: dict[str, Any]) -> Trajectory:
     return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan, tx, ty)
 
 
+class Plan(NamedTuple):
+    """The node processes of a recorded run and what the recording waits for."""
+
+    nodes: Sequence[tuple[str, list[str]]]  # (name, command): started in order, stopped reversed
+    heard: Sequence[str]  # the recorder hears a publisher on each before the gate subscribes
+    gate: dict[str, Any]  # topic -> message type of the gate's subscriptions
+    answers: dict[str, Sequence[str]]  # each range topic -> the topics that answer its ranges
+    quiet: Sequence[str]  # besides the ranges: quiet once the simulator stopped itself
+    sim: str = 'sim_robot'  # the simulator's name (the errors say it)
+
+
 def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
     """Run both node processes and record until ``args.duration`` simulated seconds."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.parameter import Parameter
-
     from circumnav_ros import config
-    from circumnav_ros.ros.recorder import Recorder
 
     config.read_sections(args.config)  # a bad file is one line before anything starts
     # the commands go as TwistStamped, stamped with the range they answer: the recording
@@ -327,6 +364,23 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
                   'cmd_vel_stamped': stamped,
                   'lockstep_timeout': LOCKSTEP_TIMEOUT, 'stop_after': float(args.duration),
                   'range_rate_hz': float(args.rate)}
+    plan = Plan(nodes=[('controller', node_command('controller', args.config,
+                                                   use_sim_time=True, cmd_vel_stamped=True)),
+                       ('sim_robot', node_command('sim_robot', args.config, **sim_params))],
+                heard=HEARD, gate={'range': types['range'], 'odom': types['odom']},
+                answers={'range': ('cmd_vel', 'wheel_speeds')}, quiet=('odom',))
+    return record_plan(args, bag, types, plan)
+
+
+def record_plan(args: argparse.Namespace, bag: Path, types: dict[str, Any], plan: Plan
+                ) -> dict[str, int]:
+    """Record ``types`` (topic -> message type) while the ``plan``'s nodes run."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from circumnav_ros.ros.recorder import Recorder
+
     expected = steps(args)  # lockstep: one range per step
     # held: an interrupt is raised where the run checks for it, not inside a callback, and
     # never between starting a process and knowing it, nor while stopping the processes
@@ -338,25 +392,23 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
         try:
             recorder = Recorder(bag, types, context=context,
                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
-            return run_nodes(args, recorder, env, sim_params, expected,
-                             gate=(types['range'], types['odom']))
+            return run_nodes(args, recorder, env, plan, expected)
         finally:
             if recorder is not None:
                 recorder.destroy_node()
             context.try_shutdown()
 
 
-def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
-              sim_params: dict[str, Any], expected: int, gate: tuple[Any, Any]
-              ) -> dict[str, int]:
+def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str], plan: Plan,
+              expected: int) -> dict[str, int]:
     """
-    Start the node processes, record ``expected`` ranges, stop the processes.
+    Start the node processes, record ``expected`` ranges (of each range topic), stop them.
 
     DDS discovery is one-sided: sim_robot can see the recorder's subscriptions before the
     recorder hears sim_robot, and the recording then misses the first steps (once here,
     2.5 simulated s). So sim_robot waits for one more subscriber on range and odom (the
-    ``gate``: the two message types), which subscribes only once the recorder hears every
-    publisher of ``HEARD``. The gate's node is never spun: it costs nothing per message, and
+    plan's ``gate``), which subscribes only once the recorder hears every publisher of the
+    plan's ``heard``. The gate's node is never spun: it costs nothing per message, and
     the recorder keeps one executor from the first step to the last (a switch of executors
     while the run goes let it fall behind, and its log times drift from the stamps).
     """
@@ -368,31 +420,30 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
     children: list[Child] = []
     gates: list[Any] = []
     progress = Progress(recorder.get_clock(), args.duration)
-    watch = Watch(recorder, children, args.stall_timeout, progress)
+    ranges = tuple(plan.answers)
+    watch = Watch(recorder, children, args.stall_timeout, progress, ranges, plan.sim,
+                  plan.answers[ranges[0]][0])
     recorded = False
     try:
-        # the sim's lockstep starts once the controller and this recorder are connected
-        children.append(Child('controller', node_command('controller', args.config,
-                                                         use_sim_time=True,
-                                                         cmd_vel_stamped=True), env))
-        children.append(Child('sim_robot', node_command('sim_robot', args.config,
-                                                        **sim_params), env))
+        # the sim's lockstep starts once the controllers and this recorder are connected
+        for name, cmd in plan.nodes:
+            children.append(Child(name, cmd, env))
 
         def hearing() -> bool:
             watch.poll()
             heard = {s.topic_name for s in recorder.subscriptions if s.get_publisher_count()}
-            return heard.issuperset(HEARD)
+            return heard.issuperset(plan.heard)
         spin_nodes([recorder], until=hearing, timeout_sec=0.05, events=True)
         gates.append(Node('demo_gate', context=recorder.context))
-        for topic, msg_type in zip(('range', 'odom'), gate):
+        for topic, msg_type in plan.gate.items():
             gates[0].create_subscription(msg_type, topic, lambda _: None,
                                          qos_profile_sensor_data, raw=True)
 
         def ended() -> bool:
             # every range of the run, or (dropouts) the sim's end and a quiet moment
             watch.poll()
-            return recorder.counts['range'] >= expected or (
-                watch.since('range') > 4 * QUIET
+            return all(recorder.counts[r] >= expected for r in ranges) or (
+                watch.since(*ranges) > 4 * QUIET
                 and recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration)
         spin_nodes([recorder], until=ended, timeout_sec=0.05, events=True)
         progress(now_due=True)
@@ -400,9 +451,11 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str],
         def settled() -> bool:
             # the answers to the last ranges, then a quiet moment on the sim's topics
             watch.poll()
-            answered = min(recorder.counts['cmd_vel'], recorder.counts['wheel_speeds'])
-            quiet = watch.since('range', 'odom')
-            return (answered >= recorder.counts['range'] and quiet > QUIET) or quiet > 8 * QUIET
+            counts = recorder.counts
+            answered = all(min(counts[a] for a in answers) >= counts[r]
+                           for r, answers in plan.answers.items())
+            quiet = watch.since(*ranges, *plan.quiet)
+            return (answered and quiet > QUIET) or quiet > 8 * QUIET
         # the sim has stopped itself: let the last messages arrive (the wait-set executor)
         spin_nodes([recorder], until=settled, timeout_sec=0.05, events=False)
         recorded = True
@@ -567,11 +620,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser().parse_args(argv)
             try:
                 config.load(args.config)
+                fleet = config.load_fleet(args.config)
                 with INTERRUPTS.held():
                     outputs = Outputs(args.out, args.config.stem, args.force)
+                nodes = ('sim_robot and controller' if fleet is None else
+                         f'fleet_sim and {fleet.robots} controllers')
                 print(f'demo: {args.config} at {args.rate:g} Hz for {args.duration:g} simulated '
-                      's, sim_robot and controller in lockstep over DDS', flush=True)
-                summary, success = demo(args, outputs)
+                      f's, {nodes} in lockstep over DDS', flush=True)
+                if fleet is None:
+                    summary, success = demo(args, outputs)
+                else:
+                    from circumnav_ros import fleet_demo
+                    summary, success = fleet_demo.demo(args, outputs)
             except (config.ConfigError, DemoError, OSError) as exc:
                 if outputs is not None:
                     outputs.abort()
@@ -592,4 +652,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # as the module circumnav_ros.demo, which fleet_demo imports: one DemoError class
+    from circumnav_ros.demo import main as module_main
+    sys.exit(module_main())

@@ -20,6 +20,29 @@ def image_format(path: str | Path) -> str:
     return fmt
 
 
+def save(fig, path: str | Path, title: str = '') -> Path:
+    """Title, lay out, write and close a figure; return its path."""
+    import matplotlib.pyplot as plt
+
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=90, format=image_format(out))
+    plt.close(fig)
+    return out
+
+
+def draw_radii(ax, centre: tuple[float, float], params: ControllerParams) -> None:
+    """Draw the circles r_i, d and r_o around ``centre`` (m) on the axes ``ax``."""
+    circle = np.linspace(0.0, 2.0 * np.pi, 361)
+    for radius, style, label in ((params.safe_radius, 'r--', 'r_i (safe)'),
+                                 (params.desired_radius, 'g:', 'd'),
+                                 (params.sensing_radius, 'b--', 'r_o (sensing)')):
+        ax.plot(centre[0] + radius * np.cos(circle), centre[1] + radius * np.sin(circle),
+                style, lw=1, label=label)
+
+
 def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
                 omega: Sequence[float], params: ControllerParams,
                 xy: tuple[Sequence[float], Sequence[float]] | None = None,
@@ -63,11 +86,7 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
     d, r_i, r_o = params.desired_radius, params.safe_radius, params.sensing_radius
     fig, axes = plt.subplots(1, 4, figsize=(17, 4.2))
     ax = axes[0]
-    circle = np.linspace(0.0, 2.0 * np.pi, 361)
-    for radius, style, label in ((r_i, 'r--', 'r_i (safe)'), (d, 'g:', 'd'),
-                                 (r_o, 'b--', 'r_o (sensing)')):
-        ax.plot(end[0] + radius * np.cos(circle), end[1] + radius * np.sin(circle),
-                style, lw=1, label=label)
+    draw_radii(ax, end, params)
     if moving:
         ax.plot(tx, ty, '-', color='tab:orange', lw=1, label='target path')
         ax.plot(tx[0], ty[0], '^', color='tab:orange', ms=5, label='target start')
@@ -111,10 +130,69 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
     ax.set_ylabel('omega (rad/s)')
     ax.set_title('turn rate')
     ax.legend(fontsize=7)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=90, format=image_format(out))
-    plt.close(fig)
-    return out
+    return save(fig, path, title)
+
+
+def fleet_panels(path: str | Path, t: np.ndarray, x: np.ndarray, y: np.ndarray,
+                 target: tuple[np.ndarray, np.ndarray], gaps: np.ndarray,
+                 params: ControllerParams, title: str = '') -> Path:
+    """
+    Write a fleet's three panels (paths, ranges, gaps) and return the path.
+
+    Parameters
+    ----------
+    path : path
+        Output file; its suffix gives the format (``image_format``).
+    t : (samples,) array
+        Time (s).
+    x, y : (robots, samples) arrays
+        Every robot's positions (m).
+    target : (xs, ys), (samples,) arrays
+        The target's positions (m); the radii are drawn around its last one.
+    gaps : (robots, samples) array
+        Robot i's gap to robot i + 1 (rad), counter-clockwise.
+    params : ControllerParams
+        Radii for the reference lines.
+    title : str
+        Figure title.
+
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    tx, ty = (np.asarray(v, dtype=float) for v in target)
+    robots = len(x)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
+    ax = axes[0]
+    draw_radii(ax, (tx[-1], ty[-1]), params)
+    if np.ptp(tx) > 0.0 or np.ptp(ty) > 0.0:
+        ax.plot(tx, ty, '-', color='tab:orange', lw=1, label='target path')
+    ax.plot(tx[-1], ty[-1], 'kx', label='target')
+    for i in range(robots):
+        line, = ax.plot(x[i], y[i], '-', lw=0.8, label=f'robot{i}')
+        ax.plot(x[i][0], y[i][0], 'o', color=line.get_color(), ms=4)
+    ax.set_aspect('equal')
+    ax.set_xlabel('x (m)')
+    ax.set_ylabel('y (m)')
+    ax.set_title('paths (o: start)')
+    ax.legend(fontsize=7, loc='upper right')
+    ax = axes[1]
+    for i in range(robots):
+        ax.plot(t, np.hypot(x[i] - tx, y[i] - ty), '-', lw=0.8, label=f'robot{i}')
+    ax.axhline(params.safe_radius, color='r', ls='--', lw=1, label='r_i')
+    ax.axhline(params.desired_radius, color='g', ls=':', lw=1, label='d')
+    ax.axhline(params.sensing_radius, color='b', ls='--', lw=1, label='r_o')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('r (m)')
+    ax.set_title('ranges to the target')
+    ax.legend(fontsize=7)
+    ax = axes[2]
+    for i in range(robots):
+        ax.plot(t, np.degrees(gaps[i]), '-', lw=0.8, label=f'robot{i} to robot{(i + 1) % robots}')
+    ax.axhline(360.0 / robots, color='k', ls=':', lw=1, label='360 / N')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('gap (deg)')
+    ax.set_title('angular gaps at the target')
+    ax.legend(fontsize=7)
+    return save(fig, path, title)

@@ -74,7 +74,7 @@ class DemoProcess:
 
 
 def node_processes(marker: str) -> list[int]:
-    """Return the pids of node processes (controller, sim_robot) with ``marker`` in their args."""
+    """Return the pids of node processes (controller, the sims) with ``marker`` in their args."""
     pids = []
     for entry in Path('/proc').iterdir():
         try:
@@ -82,7 +82,8 @@ def node_processes(marker: str) -> list[int]:
         except OSError:
             continue  # not a process, or it has exited
         if marker in ' '.join(args) and any(a in args for a in (
-                'circumnav_ros.nodes.controller', 'circumnav_ros.nodes.sim_robot')):
+                'circumnav_ros.nodes.controller', 'circumnav_ros.nodes.sim_robot',
+                'circumnav_ros.nodes.fleet_sim')):
             pids.append(int(entry.name))
     return pids
 

@@ -1,0 +1,145 @@
+"""
+``make demo`` with a fleet: N controller processes and one fleet_sim process over DDS.
+
+A params file with a ``fleet_sim`` section (``config/fleet_3.yaml``) runs ``fleet_sim`` and
+one ``controller`` per robot, in the namespace ``robot{i}`` with the remappings
+``neighbor_ahead/range`` -> ``/robot{i+1}/range`` and ``neighbor_behind/range`` ->
+``/robot{i-1}/range`` (``nodes.fleet_sim``), all in lockstep on fleet_sim's /clock. The
+controllers take the ``controller`` section, fleet_sim the ``fleet_sim`` section and, by
+``-p``, the ``sim_robot`` section and the controllers' barriers. It records every robot's
+range, cmd_vel, odom, range_ahead and range_behind, the target's pose (``robot0/target_pose``:
+one target) and /diagnostics to the bag ``OUT/<config>``, and writes ``OUT/<config>.png``:
+every robot's path around the target, its range, and the gaps over time, from the recorded
+poses. Exit status 0: the barrier held for every robot and the run reached its duration;
+the spacing error and the closest pair are reported, not judged.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from circumnav_ros.demo import (DemoError, distinct_steps, LOCKSTEP_TIMEOUT, node_command,
+                                Outputs, Plan, read_runs, record_plan, steps, trajectory)
+from circumnav_ros.nodes.fleet_sim import namespace, neighbours
+
+RECORDED = ('range', 'cmd_vel', 'odom', 'range_ahead', 'range_behind')  # per robot
+TARGET = 'robot0/target_pose'  # every robot's target_pose is the one target's
+LISTENERS = 5  # of each robot's range: three controllers (own, both neighbours), recorder, gate
+
+
+class Ring(NamedTuple):
+    """A fleet's ring, sample by sample, from the robots' and the target's positions."""
+
+    gaps: np.ndarray          # (robots, samples) angle from robot i to robot i + 1 (rad)
+    gap_error: np.ndarray     # (samples,) largest |gap - 2 pi / N| (rad)
+    min_distance: np.ndarray  # (samples,) closest pair (m)
+    closest: np.ndarray       # (samples, 2) the ids of the closest pair
+
+
+def ring(x: np.ndarray, y: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> Ring:
+    """Return the ring of positions ``x``, ``y`` (robots, samples) around ``tx``, ``ty`` (m)."""
+    robots = len(x)
+    angle = np.arctan2(y - ty, x - tx)
+    gaps = (np.roll(angle, -1, axis=0) - angle) % (2.0 * math.pi)
+    i, j = np.triu_indices(robots, 1)
+    pair = np.hypot(x[i] - x[j], y[i] - y[j])  # (pairs, samples)
+    which = np.argmin(pair, axis=0)
+    return Ring(gaps, np.max(np.abs(gaps - 2.0 * math.pi / robots), axis=0),
+                pair[which, np.arange(pair.shape[1])], np.column_stack([i[which], j[which]]))
+
+
+def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, Any]]
+         ) -> tuple[dict[str, Any], Plan]:
+    """Return the recorded topics (name -> type) and the node processes of a fleet run."""
+    from circumnav_ros import config
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Range
+
+    kinds = dict(zip(RECORDED, (Range, TwistStamped, Odometry, Range, Range)))
+    types = {f'{namespace(i)}/{kind}': kinds[kind] for i in range(robots) for kind in RECORDED}
+    types.update({TARGET: PoseStamped, '/diagnostics': DiagnosticArray})
+    controller = {k: v for k, v in sections['controller'].items() if k not in config.ROS_COMMON}
+    nodes = []
+    for i in range(robots):
+        ahead, behind = neighbours(i, robots)
+        cmd = node_command('controller', args.config,
+                           **dict(controller, use_sim_time=True, cmd_vel_stamped=True))
+        cmd += ['-r', f'__ns:=/{namespace(i)}',
+                '-r', f'neighbor_ahead/range:=/{namespace(ahead)}/range',
+                '-r', f'neighbor_behind/range:=/{namespace(behind)}/range']
+        nodes.append((f'{namespace(i)}/controller', cmd))
+    sim = {k: v for k, v in sections.get('sim_robot', {}).items() if k not in config.ROS_COMMON}
+    sim.update(safe_radius=controller.get('safe_radius', 0.5),
+               sensing_radius=controller.get('sensing_radius', 1.4), publish_clock=True,
+               lockstep=True, lockstep_subscribers=LISTENERS, cmd_vel_stamped=True,
+               lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=float(args.duration),
+               range_rate_hz=float(args.rate))
+    nodes.append(('fleet_sim', node_command('fleet_sim', args.config, **sim)))
+    heard = ['/clock', *(f'/{t}' for t in types if t != '/diagnostics')]
+    ranges = [f'{namespace(i)}/range' for i in range(robots)]
+    return types, Plan(nodes=nodes, heard=heard, gate=dict.fromkeys(ranges, Range),
+                       answers={r: (r.replace('/range', '/cmd_vel'),) for r in ranges},
+                       quiet=[f'{namespace(i)}/odom' for i in range(robots)], sim='fleet_sim')
+
+
+def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bool]:
+    """Record a fleet run, write its PNG, commit the outputs; return (summary, success)."""
+    from circumnav_ros import config
+    from circumnav_ros.figures import fleet_panels
+    from circumnav_ros.sim.closed_loop import Trajectory
+    from circumnav_ros.sim.fleet import FleetRun, SPACED_WINDOW, summarize_fleet
+
+    params, _ = config.load(args.config)
+    fleet = config.load_fleet(args.config)
+    robots = fleet.robots
+    types, nodes = plan(args, robots, config.read_sections(args.config))
+    start = time.monotonic()
+    counts = record_plan(args, outputs.staged(outputs.bag), types, nodes)
+    wall = time.monotonic() - start
+    runs = read_runs(outputs.staged(outputs.bag), [f'{namespace(i)}/' for i in range(robots)],
+                     f'/{TARGET}')
+    trajs = []
+    for i, run in enumerate(runs):
+        recorded = len(distinct_steps(run['odom']))
+        if recorded < steps(args):
+            raise DemoError(f'the recording has {recorded} of the run\'s {steps(args)} steps '
+                            f'of {namespace(i)}: the recorder missed messages')
+        trajs.append(trajectory(run))
+    n = min(len(traj.t) for traj in trajs)
+    trajs = [Trajectory(*(np.asarray(column)[:n] for column in traj)) for traj in trajs]
+    if n < 2 or any(not np.array_equal(traj.t, trajs[0].t) for traj in trajs):
+        raise DemoError(f'the robots\' recorded steps differ (or fewer than 2): {counts}')
+    t = trajs[0].t
+    x, y = np.array([traj.x for traj in trajs]), np.array([traj.y for traj in trajs])
+    tx, ty = trajs[0].target_x, trajs[0].target_y
+    shape = ring(x, y, tx, ty)
+    fleet_summary = summarize_fleet(FleetRun(trajs, shape.gap_error, shape.min_distance), params)
+    fleet_panels(outputs.staged(outputs.png), t, x, y, (tx, ty), shape.gaps, params,
+                 title=f'{args.config.name}: {robots} robots, DDS, lockstep, {args.rate:g} Hz')
+    outputs.commit()
+    k = int(np.argmin(shape.min_distance))
+    closest = (f'{namespace(shape.closest[k, 0])}, {namespace(shape.closest[k, 1])}: '
+               f'{shape.min_distance[k]:.3f} m at t = {t[k]:.2f} s')
+    summary: dict[str, Any] = {'robots': robots}
+    for i, s in enumerate(fleet_summary['robots']):
+        summary[namespace(i)] = (f'range {s["min_range"]:.3f} .. {s["max_range"]:.3f} m, '
+                                 + ('barrier held' if s['barrier_held'] else 'a barrier reached'))
+    complete = bool(t[-1] >= args.duration - 1.5 / args.rate)
+    summary.update({
+        'barrier_held': fleet_summary['barrier_held'],
+        'spacing_error_deg': fleet_summary['spacing_error_deg'],
+        'min_robot_distance': fleet_summary['min_robot_distance'], 'closest_pair': closest,
+        'simulated_s': float(t[-1]), 'wall_s': round(wall, 2), 'messages': counts,
+        'bag': str(outputs.bag), 'plot': str(outputs.png)})
+    summary['outcome'] = ', '.join([
+        'barrier held for every robot' if summary['barrier_held'] else 'a barrier reached',
+        f'spacing error {summary["spacing_error_deg"]:.1f} deg (the largest over the last '
+        f'{SPACED_WINDOW:g} s)', f'closest pair {summary["min_robot_distance"]:.3f} m',
+        'the run complete' if complete else f'stopped at {summary["simulated_s"]:g} s'])
+    return summary, bool(summary['barrier_held'] and complete)
