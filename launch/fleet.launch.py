@@ -1,0 +1,46 @@
+"""Launch a fleet's controllers for real Kheperas: robot0 .. robot{N-1}, ring remappings."""
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+from circumnav_ros.config import read_sections
+from circumnav_ros.nodes.fleet_sim import namespace, neighbours
+from circumnav_ros.sim.fleet import Fleet
+
+
+def nodes(context: LaunchContext) -> list[Node]:
+    """Return one controller per robot, its neighbours' target ranges remapped to it."""
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    sections = read_sections(arg('params_file'))
+    robots = Fleet(robots=int(arg('robots'))).robots  # the fleet's own bounds (2 .. 12)
+    out = []
+    for i in range(robots):
+        ahead, behind = neighbours(i, robots)
+        out.append(Node(package='circumnav_ros', executable='controller', name='controller',
+                        namespace=namespace(i), output='screen',
+                        parameters=[sections['controller']],
+                        remappings=[('neighbor_ahead/range', f'/{namespace(ahead)}/range'),
+                                    ('neighbor_behind/range', f'/{namespace(behind)}/range'),
+                                    ('cmd_vel', arg('cmd_vel'))]))
+    return out
+
+
+def generate_launch_description() -> LaunchDescription:
+    """Return the launch arguments and the fleet's controllers (robot{i} namespaces)."""
+    default = PathJoinSubstitution([FindPackageShare('circumnav_ros'), 'config',
+                                    'fleet_3.yaml'])
+    return LaunchDescription([
+        DeclareLaunchArgument('robots', default_value='3',
+                              description='robots on the circle, ids counter-clockwise at the '
+                              'start (namespaces robot0 .. robot{N-1})'),
+        DeclareLaunchArgument('params_file', default_value=default,
+                              description='params file with a controller section'),
+        DeclareLaunchArgument('cmd_vel', default_value='cmd_vel',
+                              description='each driver\'s velocity topic, relative to its '
+                              'namespace (plain Twist)'),
+        OpaqueFunction(function=nodes),
+    ])
