@@ -35,13 +35,14 @@ def test_colcon_build_installs_executables_config_and_launch_files(tmp_path):
                           timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     prefix = tmp_path / 'install' / 'circumnav_ros'
-    for exe in ('controller', 'sim_robot', 'mocap_range'):
+    for exe in ('controller', 'sim_robot', 'mocap_range', 'fleet_sim'):
         script = prefix / 'lib' / 'circumnav_ros' / exe
         assert script.is_file() and os.access(script, os.X_OK), exe
         assert f"'console_scripts', '{exe}'" in script.read_text(), exe
     share = prefix / 'share' / 'circumnav_ros'
     for rel in ('package.xml', 'config/paper_sim.yaml', 'config/khepera_iv.yaml',
-                'launch/sim.launch.py', 'launch/khepera.launch.py'):
+                'launch/sim.launch.py', 'launch/khepera.launch.py', 'config/fleet_3.yaml',
+                'launch/fleet.launch.py'):
         assert (share / rel).is_file(), rel
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
             / 'circumnav_ros').is_file()
