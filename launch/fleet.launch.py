@@ -17,12 +17,13 @@ def nodes(context: LaunchContext) -> list[Node]:
 
     sections = read_sections(arg('params_file'))
     robots = Fleet(robots=int(arg('robots'))).robots  # the fleet's own bounds (2 .. 12)
+    sim_time = {'use_sim_time': arg('use_sim_time').lower() == 'true'}
     out = []
     for i in range(robots):
         ahead, behind = neighbours(i, robots)
         out.append(Node(package='circumnav_ros', executable='controller', name='controller',
                         namespace=namespace(i), output='screen',
-                        parameters=[sections['controller']],
+                        parameters=[sections['controller'], sim_time],
                         remappings=[('neighbor_ahead/range', f'/{namespace(ahead)}/range'),
                                     ('neighbor_behind/range', f'/{namespace(behind)}/range'),
                                     ('cmd_vel', arg('cmd_vel'))]))
@@ -42,5 +43,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('cmd_vel', default_value='cmd_vel',
                               description='each driver\'s velocity topic, relative to its '
                               'namespace (plain Twist)'),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              description='true: simulated time (fleet_sim\'s /clock), no robots'),
         OpaqueFunction(function=nodes),
     ])
