@@ -22,6 +22,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.demo import (DemoError, distinct_steps, LOCKSTEP_TIMEOUT, node_command,
                                 Outputs, Plan, read_runs, record_plan, steps, trajectory)
 from circumnav_ros.nodes.fleet_sim import namespace, neighbours
@@ -52,8 +53,8 @@ def ring(x: np.ndarray, y: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> Ring:
                 pair[which, np.arange(pair.shape[1])], np.column_stack([i[which], j[which]]))
 
 
-def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, Any]]
-         ) -> tuple[dict[str, Any], Plan]:
+def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, Any]],
+         params: ControllerParams) -> tuple[dict[str, Any], Plan]:
     """Return the recorded topics (name -> type) and the node processes of a fleet run."""
     from circumnav_ros import config
     from diagnostic_msgs.msg import DiagnosticArray
@@ -75,9 +76,9 @@ def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, An
                 '-r', f'neighbor_behind/range:=/{namespace(behind)}/range']
         nodes.append((f'{namespace(i)}/controller', cmd))
     sim = {k: v for k, v in sections.get('sim_robot', {}).items() if k not in config.ROS_COMMON}
-    sim.update(safe_radius=controller.get('safe_radius', 0.5),
-               sensing_radius=controller.get('sensing_radius', 1.4), publish_clock=True,
-               lockstep=True, lockstep_subscribers=LISTENERS, cmd_vel_stamped=True,
+    sim.update(safe_radius=params.safe_radius, sensing_radius=params.sensing_radius,
+               publish_clock=True, lockstep=True, lockstep_subscribers=LISTENERS,
+               cmd_vel_stamped=True,
                lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=float(args.duration),
                range_rate_hz=float(args.rate))
     nodes.append(('fleet_sim', node_command('fleet_sim', args.config, **sim)))
@@ -98,7 +99,7 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     params, _ = config.load(args.config)
     fleet = config.load_fleet(args.config)
     robots = fleet.robots
-    types, nodes = plan(args, robots, config.read_sections(args.config))
+    types, nodes = plan(args, robots, config.read_sections(args.config), params)
     start = time.monotonic()
     counts = record_plan(args, outputs.staged(outputs.bag), types, nodes)
     wall = time.monotonic() - start
