@@ -60,7 +60,8 @@ def fleet_parameters(**changes) -> dict:
             'sensing_radius': c['sensing_radius'], **changes}
 
 
-def test_three_controllers_and_the_fleet_sim_stay_inside_and_space_by_speed(ros):
+def controllers(ros) -> list:
+    """Start a controller per robot in its namespace, its neighbours' ranges remapped."""
     s = sections(CONFIG / 'fleet_3.yaml')
     ctrls = []
     for i in range(ROBOTS):
@@ -70,6 +71,11 @@ def test_three_controllers_and_the_fleet_sim_stay_inside_and_space_by_speed(ros)
         ctrls.append(ros.add(Controller, dict(s['controller'], use_sim_time=True,
                                               cmd_vel_stamped=True),
                              namespace=namespace(i), cli_args=remaps))
+    return ctrls
+
+
+def test_three_controllers_and_the_fleet_sim_stay_inside_and_space_by_speed(ros):
+    ctrls = controllers(ros)
     probe = Probe(ros, ROBOTS)
     sim = ros.add(FleetSim, fleet_parameters(publish_clock=True, lockstep=True,
                                              cmd_vel_stamped=True, lockstep_subscribers=4,
@@ -101,6 +107,26 @@ def test_three_controllers_and_the_fleet_sim_stay_inside_and_space_by_speed(ros)
         true = np.array([math.dist(probe.odom[i][k], probe.odom[j][k]) for k in heard])
         np.testing.assert_allclose(list(heard.values()), true, atol=0.01)
         assert 0.6 * sim.stop_steps < len(heard) < sim.stop_steps + 1, (i, side)
+
+
+def test_lockstep_waits_only_for_the_robots_whose_range_went_out(ros):
+    """Dropped ranges (30 %): a step waits for the others' answers, or none at all."""
+    ctrls = controllers(ros)
+    probe = Probe(ros, ROBOTS)
+    sim = ros.add(FleetSim, fleet_parameters(publish_clock=True, lockstep=True,
+                                             cmd_vel_stamped=True, lockstep_subscribers=4,
+                                             lockstep_timeout=30.0, stop_after=3.0,
+                                             dropout=0.3))
+    steps = sim.stop_steps + 1
+
+    def done() -> bool:
+        return all(len(o) == steps for o in probe.odom) and all(
+            c.supervisor.accepted == robot.commands == len(r)
+            for c, robot, r in zip(ctrls, sim.robots, probe.ranges))
+    # a step that waited for a dropped range's answer would wait out the 30 s timeout:
+    # the 301 steps would not end before the deadline
+    assert ros.spin_until(done, timeout=240.0), (sim.step_index, [len(r) for r in probe.ranges])
+    assert all(0.5 * steps < len(r) < 0.9 * steps for r in probe.ranges)  # about 70 % out
 
 
 def test_starts_in_ring_order_and_a_non_finite_command_moves_no_robot(ros):
