@@ -1,12 +1,13 @@
 """
 ROS params files (``config/*.yaml``) and ``--ros-args``, read by the same rules as the nodes.
 
-A params file has one section per node (``controller``, ``sim_robot``, ``mocap_range``),
-each with ``ros__parameters``; the same file serves ``ros2 run ... --params-file`` and the
-offline tools. Every key is checked against the node's parameter groups (``NODES``): an
-unknown name is an error with a did-you-mean, and so is a section whose name is close to
-one of the package's nodes (a typo such as ``controler``). Sections for other nodes, and
-wildcard sections (``/**``), are left to those nodes.
+A params file has one section per node (``controller``, ``sim_robot``, ``mocap_range``,
+``fleet_sim``: the fleet's fields only), each with ``ros__parameters``; the same file
+serves ``ros2 run ... --params-file`` and the offline tools. Every key is checked against
+the node's parameter groups (``NODES``): an unknown name is an error with a did-you-mean,
+and so is a section whose name is close to one of the package's nodes (a typo such as
+``controler``). Sections for other nodes, and wildcard sections (``/**``), are left to
+those nodes.
 
 Values are parsed as rcl parses them: ``1e4`` is a float (YAML 1.1, and so PyYAML, would
 read a string).
