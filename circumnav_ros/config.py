@@ -1,12 +1,13 @@
 """
 ROS params files (``config/*.yaml``) and ``--ros-args``, read by the same rules as the nodes.
 
-A params file has one section per node (``controller``, ``sim_robot``, ``mocap_range``),
-each with ``ros__parameters``; the same file serves ``ros2 run ... --params-file`` and the
-offline tools. Every key is checked against the node's parameter groups (``NODES``): an
-unknown name is an error with a did-you-mean, and so is a section whose name is close to
-one of the package's nodes (a typo such as ``controler``). Sections for other nodes, and
-wildcard sections (``/**``), are left to those nodes.
+A params file has one section per node (``controller``, ``sim_robot``, ``mocap_range``,
+``fleet_sim``: the fleet's fields only), each with ``ros__parameters``; the same file
+serves ``ros2 run ... --params-file`` and the offline tools. Every key is checked against
+the node's parameter groups (``NODES``): an unknown name is an error with a did-you-mean,
+and so is a section whose name is close to one of the package's nodes (a typo such as
+``controler``). Sections for other nodes, and wildcard sections (``/**``), are left to
+those nodes.
 
 Values are parsed as rcl parses them: ``1e4`` is a float (YAML 1.1, and so PyYAML, would
 read a string).
@@ -25,7 +26,8 @@ from circumnav_ros.sim.closed_loop import Scenario
 from circumnav_ros.sim.fleet import Fleet
 from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, specs, suggestion,
                                        value_error)
-from circumnav_ros.ros.options import ControllerOptions, MocapRangeOptions, SimRobotOptions
+from circumnav_ros.ros.options import (ControllerOptions, FleetSimOptions, MocapRangeOptions,
+                                       SimRobotOptions)
 
 # Parameters every node has under ROS; accepted in any section and ignored offline.
 ROS_COMMON = ('use_sim_time', 'start_type_description_service')
@@ -34,7 +36,9 @@ NODES: dict[str, tuple[type, ...]] = {
     'controller': (ControllerParams, ControllerOptions),
     'sim_robot': (Scenario, SimRobotOptions),
     'mocap_range': (MocapRangeOptions,),
-    'fleet_sim': (Fleet,),  # the offline fleet simulation (circumnav sim)
+    # the fleet (circumnav sim, the fleet_sim node); the node also takes sim_robot's groups
+    # and the controllers' barriers, which a params file gives in those sections
+    'fleet_sim': (Fleet, Scenario, SimRobotOptions, FleetSimOptions),
 }
 MAX_FILE_BYTES = 1 << 20  # a params file is a few kB; refuse more than 1 MiB unread
 
@@ -230,8 +234,13 @@ def load_fleet(path: str | Path, overrides: Mapping[str, Any] | None = None
         if overrides:
             raise ConfigError(f'--set {", ".join(overrides)}: {path} has no fleet_sim section')
         return None
+    values = _strip_common(sections['fleet_sim'])
+    elsewhere = [k for k in values if k not in specs(Fleet)]
+    if elsewhere:  # one place for each value: the offline run reads them there
+        raise ConfigError(f'{path}: fleet_sim: {", ".join(elsewhere)}: set in the sim_robot or '
+                          'controller section (the fleet_sim node is given them by -p)')
     try:
-        return build(Fleet, {**_strip_common(sections['fleet_sim']), **(overrides or {})})
+        return build(Fleet, {**values, **(overrides or {})})
     except ValueError as exc:
         raise ConfigError(f'{path}: fleet_sim: {exc}') from None
 
