@@ -7,15 +7,14 @@ only per-run outcomes are kept, so 10,000 runs fit in a few MB per chunk.
 """
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 import math
-import multiprocessing
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from circumnav_ros.core import law
 from circumnav_ros.sim import plant, target
+from circumnav_ros.sim.processes import map_processes
 from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
                                            RADIAL_ERROR_WINDOW, steps)
 from circumnav_ros.core.params import ControllerParams
@@ -94,21 +93,8 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
         chunk = min(chunk, -(-n // workers))
     pieces = [Starts(*(None if a is None else a[lo:lo + chunk] for a in starts))
               for lo in range(0, n, chunk)]
-    if workers > 1 and len(pieces) > 1:
-        ctx = multiprocessing.get_context('spawn')
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-        try:
-            parts = list(pool.map(_simulate_chunk, [params] * len(pieces), pieces,
-                                  [sensing] * len(pieces)))
-        except BaseException:
-            # interrupted (SIGINT, SIGTERM) or failed: do not wait for the running chunks
-            pool.shutdown(wait=False, cancel_futures=True)
-            for child in multiprocessing.active_children():
-                child.terminate()
-            raise
-        pool.shutdown()
-    else:
-        parts = [_simulate_chunk(params, piece, sensing) for piece in pieces]
+    parts = map_processes(_simulate_chunk, [(params, piece, sensing) for piece in pieces],
+                          workers)
     steps = parts[0].steps if parts else 0
     return Outcomes(*(np.concatenate([getattr(p, f) for p in parts])
                       for f in Outcomes._fields[:-1]), steps)
