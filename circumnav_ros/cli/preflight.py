@@ -1,7 +1,14 @@
-"""``circumnav preflight``: will this configuration stay safe on the robot? A Monte-Carlo grid."""
+"""
+``circumnav preflight``: will this configuration stay safe on the robot? A Monte-Carlo grid.
+
+A params file with a ``fleet_sim`` section (as ``circumnav sim`` detects it) runs seeded
+random fleet starts instead (``sim.fleet_preflight``): fraction safe, spaced and
+collision-free, and the worst cases.
+"""
 from __future__ import annotations
 
 import argparse
+import csv
 from dataclasses import replace
 import json
 import math
@@ -13,7 +20,8 @@ import numpy as np
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
 from circumnav_ros.cli import add_force, sample_count, UsageError
-from circumnav_ros.sim import preflight, target
+from circumnav_ros.sim import fleet_preflight, preflight, target
+from circumnav_ros.sim.fleet import Fleet, SPACED_DEG, SPACED_WINDOW
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim.closed_loop import Scenario
 
@@ -28,6 +36,14 @@ MAX_STEPS = 1_000_000
 """Samples per run (--duration x --rate): the length of the batch simulation's loop."""
 MAX_RUN_STEPS = 10**10
 """Runs x samples x modes: about an hour of batch simulation on two cores."""
+MAX_FLEET_ROBOT_STEPS = 10**8
+"""Fleet runs x samples x robots: about an hour of fleet simulation on two cores."""
+GRID_DEFAULTS = {'ranges': 12, 'headings': 48, 'start_margin': preflight.START_MARGIN,
+                 'modes': ','.join(preflight.MODES), 'target_directions': 8}
+"""The grid's options (``None`` when not given): a fleet file refuses them."""
+FLEET_DEFAULTS = {'runs': 100}
+"""The fleet's options (``None`` when not given): a single-robot file refuses them."""
+FLEET_DURATION = 120.0  # s: a fleet run's default (the issue's spacing deadline)
 
 
 def usable_cores() -> int:
@@ -41,18 +57,23 @@ def usable_cores() -> int:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``preflight`` options."""
     p.add_argument('--config', required=True, help='params file (config/*.yaml)')
-    p.add_argument('--ranges', type=int, default=12,
-                   help='start ranges over [r_i + m, r_o - m], m = --start-margin')
-    p.add_argument('--start-margin', type=float, default=preflight.START_MARGIN,
+    p.add_argument('--ranges', type=int, default=None,
+                   help='start ranges over [r_i + m, r_o - m], m = --start-margin (12)')
+    p.add_argument('--start-margin', type=float, default=None,
                    help='the starts\' least distance to a barrier, m '
                         f'({preflight.START_MARGIN:g})')
-    p.add_argument('--headings', type=int, default=48, help='start headings in [0, 2 pi)')
+    p.add_argument('--headings', type=int, default=None,
+                   help='start headings in [0, 2 pi) (48)')
+    p.add_argument('--runs', type=int, default=None,
+                   help='fleet file: seeded random fleet runs, fleet_seed onwards '
+                        f'({FLEET_DEFAULTS["runs"]})')
     p.add_argument('--rate', type=float, default=100.0, help='range sample rate, Hz (100)')
     p.add_argument('--noise', type=float, default=0.001, help='range noise sigma, m (0.001)')
     p.add_argument('--dropout', type=float, default=0.0, help='dropout probability (0)')
     p.add_argument('--duration', type=float, default=None,
-                   help='simulated time per run, s (default 60, or 120 when k1 < 10)')
-    p.add_argument('--modes', default=','.join(preflight.MODES),
+                   help='simulated time per run, s (default 60, or 120 when k1 < 10; '
+                        f'a fleet: {FLEET_DURATION:g})')
+    p.add_argument('--modes', default=None,
                    help=f'comma-separated modes ({", ".join(preflight.MODES)})')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter of the file (repeatable; the '
@@ -62,12 +83,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--target-speed', type=float, default=None,
                    help='target speed, m/s (constant: along each direction; circle, random: '
                         'target_speed; default: the file\'s)')
-    p.add_argument('--target-directions', type=int, default=8,
+    p.add_argument('--target-directions', type=int, default=None,
                    help='constant: directions of the target velocity per start (8)')
     p.add_argument('--workers', type=int, default=usable_cores(),
                    help='processes for the batch simulation (default and most: one per '
                         'usable CPU)')
     p.add_argument('--plot', type=Path, help='write the (range x heading) outcome maps here')
+    p.add_argument('--out', type=Path,
+                   help='fleet file: write one CSV row per run (the JSON outcomes) here')
     add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
@@ -111,8 +134,6 @@ def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
 def target_scenario(args: argparse.Namespace, scenario: Scenario, base: ControllerParams,
                     duration: float) -> Scenario:
     """Return the grid's scenario: the flags' sensing and target over the file's target."""
-    if args.target_directions < 1:
-        raise UsageError(f'--target-directions must be >= 1 (got {args.target_directions})')
     motion = args.target_motion or scenario.target_motion
     values = dict(target_motion=motion)
     if args.target_speed is not None:
@@ -151,10 +172,42 @@ def check_size(runs: int, steps: float, modes: int) -> None:
                          f'{MAX_RUN_STEPS:.3g} (about an hour)')
 
 
+def _flag(name: str) -> str:
+    return '--' + name.replace('_', '-')
+
+
+def _refuse(args: argparse.Namespace, names, why: str) -> None:
+    given = [_flag(n) for n in names if getattr(args, n) is not None]
+    if given:
+        raise UsageError(f'{", ".join(given)}: {why}')
+
+
+def check_sensing(args: argparse.Namespace) -> None:
+    """Raise UsageError for a --rate, --noise or --dropout that cannot run."""
+    if not args.rate > 0.0 or not args.noise >= 0.0 or not 0.0 <= args.dropout < 1.0:
+        raise UsageError('--rate must be > 0, --noise >= 0, --dropout in [0, 1)')
+
+
+def check_workers(args: argparse.Namespace) -> None:
+    """Raise UsageError for --workers < 1."""
+    if args.workers < 1:
+        raise UsageError(f'--workers must be >= 1 (got {args.workers})')
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the grid; exit 0 when the configuration's own mode is 100 % safe, else 1."""
-    base, scenario = config.load(args.config,
-                                 dict(config.parse_assignment(s) for s in args.set))
+    """Run the grid (a fleet file: the fleet runs); exit 0 when 100 % safe, else 1."""
+    fleet_overrides, overrides = config.split_fleet(
+        dict(config.parse_assignment(s) for s in args.set))
+    base, scenario = config.load(args.config, overrides)
+    fleet = config.load_fleet(args.config, fleet_overrides)
+    if fleet is not None:
+        return run_fleet(args, base, scenario, fleet)
+    _refuse(args, [*FLEET_DEFAULTS, 'out'], f'only for a fleet file (a fleet_sim section); '
+            f'{args.config} has none')
+    args = argparse.Namespace(**{**vars(args), **{
+        k: v for k, v in GRID_DEFAULTS.items() if getattr(args, k) is None}})
+    if args.target_directions < 1:
+        raise UsageError(f'--target-directions must be >= 1 (got {args.target_directions})')
     modes = tuple(m.strip() for m in args.modes.split(',') if m.strip())
     unknown = [m for m in modes if m not in preflight.MODES]
     if unknown or not modes:
@@ -162,16 +215,14 @@ def run(args: argparse.Namespace) -> int:
                          f'choose from {", ".join(preflight.MODES)}')
     if args.ranges < 1 or args.headings < 1:
         raise UsageError('--ranges and --headings must be >= 1')
-    if not args.rate > 0.0 or not args.noise >= 0.0 or not 0.0 <= args.dropout < 1.0:
-        raise UsageError('--rate must be > 0, --noise >= 0, --dropout in [0, 1)')
+    check_sensing(args)
     duration = args.duration or (60.0 if base.k1 >= 10.0 else 120.0)
     if not duration > 0.0:
         raise UsageError('--duration must be > 0')
     half = 0.5 * (base.sensing_radius - base.safe_radius)
     if not 0.0 <= args.start_margin < half:
         raise UsageError(f'--start-margin must be in [0, {half:g}) m (got {args.start_margin})')
-    if args.workers < 1:
-        raise UsageError(f'--workers must be >= 1 (got {args.workers})')
+    check_workers(args)
     sensing = target_scenario(args, scenario, base, duration)
     directions = args.target_directions if sensing.target_motion == 'constant' else 1
     check_size(args.ranges * args.headings * directions, sample_count(duration, args.rate),
@@ -222,3 +273,93 @@ def run(args: argparse.Namespace) -> int:
               f'[{min(lows):.4f}, {max(highs):.4f}] m over the start ranges')
     own = rows[modes.index('config')] if 'config' in modes else None
     return 0 if own is None or own['safe_fraction'] == 1.0 else 1
+
+
+def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenario,
+              fleet: Fleet) -> int:
+    """
+    Run ``--runs`` seeded fleets of a params file's ``fleet_sim``; exit 1 unless all safe.
+
+    Sensing as the grid's (--rate, --noise, --dropout, the target flags) on the file's
+    target; the file's noise seed, latency and wheel limit, so that each run is ``circumnav
+    sim --config F --set fleet_seed=S`` with that sensing. Inter-robot noise and loss are the
+    ``fleet_sim`` section's (``--set inter_noise_std=...``).
+    """
+    from circumnav_ros.cli.sim import check_fleet_memory
+
+    _refuse(args, GRID_DEFAULTS, 'not for a fleet file (its starts are random: --runs, '
+            '--set fleet_seed=, --set start_margin=)')
+    if args.plot is not None:
+        raise UsageError('--plot: not available for a fleet (use --out for the runs)')
+    runs = FLEET_DEFAULTS['runs'] if args.runs is None else args.runs
+    if runs < 1:
+        raise UsageError(f'--runs must be >= 1 (got {runs})')
+    last = fleet.fleet_seed + runs - 1
+    if last > 2 ** 31 - 1:
+        raise UsageError(f'--runs {runs} from fleet_seed {fleet.fleet_seed}: the last seed '
+                         f'{last} is beyond 2**31 - 1')
+    check_sensing(args)
+    check_workers(args)
+    duration = FLEET_DURATION if args.duration is None else args.duration
+    if not duration > 0.0:
+        raise UsageError('--duration must be > 0')
+    sensing = replace(target_scenario(args, scenario, base, duration), seed=scenario.seed,
+                      latency=scenario.latency, limit_wheels=scenario.limit_wheels)
+    steps = sample_count(duration, args.rate)
+    if steps > MAX_STEPS:
+        raise UsageError(f'--duration x --rate: {steps:.3g} samples per run; the limit is '
+                         f'{MAX_STEPS:,}')
+    if runs * steps * fleet.robots > MAX_FLEET_ROBOT_STEPS:
+        raise UsageError(f'{runs:,} runs x {steps:.3g} samples x {fleet.robots} robots = '
+                         f'{runs * steps * fleet.robots:.3g} robot-samples; the limit is '
+                         f'{MAX_FLEET_ROBOT_STEPS:.3g} (about an hour)')
+    check_fleet_memory(sensing, fleet.robots)
+    outputs = Outputs([Output('--out', args.out)], [('--config', args.config)], args.force)
+    with outputs as staged:
+        try:
+            outcomes = fleet_preflight.run(base, sensing, fleet, runs,
+                                           workers=min(args.workers, usable_cores()))
+        except ValueError as exc:
+            raise UsageError(f'{args.config}: fleet_sim: {exc}') from None
+        if '--out' in staged:
+            with open(staged['--out'], 'w', newline='') as fh:
+                w = csv.writer(fh)
+                w.writerow(fleet_preflight.FleetOutcome._fields)
+                w.writerows(outcomes)
+    result = fleet_preflight.summarize(outcomes)
+    report = {'config': str(args.config), 'robots': fleet.robots,
+              'first_seed': fleet.fleet_seed, 'rate': args.rate, 'noise': args.noise,
+              'dropout': args.dropout, 'inter_noise': fleet.inter_noise_std,
+              'inter_dropout': fleet.inter_dropout, 'duration': duration,
+              'target_motion': sensing.target_motion, 'target_speed': _speed(sensing),
+              'spaced_deg': SPACED_DEG, 'collision_distance': fleet_preflight.COLLISION_DISTANCE,
+              **result}
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print_fleet(report)
+    return 0 if result['safe_fraction'] == 1.0 else 1
+
+
+def print_fleet(report: dict) -> None:
+    """Print a fleet preflight's report as text."""
+    r = report
+    print(f'{r["config"]}: {r["robots"]} robots, {r["runs"]} seeded starts (fleet_seed '
+          f'{r["first_seed"]}..{r["first_seed"] + r["runs"] - 1}), {r["rate"]:g} Hz, noise '
+          f'{r["noise"] * 1000:g} mm (inter-robot {r["inter_noise"] * 1000:g} mm, '
+          f'{r["inter_dropout"]:.0%} lost), {r["duration"]:g} s')
+    if r['target_motion'] != 'static':
+        print(f'target {r["target_motion"]} at {r["target_speed"]:g} m/s')
+    w = r['worst']
+    for label, key in (('safe (every robot inside (r_i, r_o))', 'safe_fraction'),
+                       (f'spaced (every gap within {r["spaced_deg"]:g} deg of 360/N, last '
+                        f'{SPACED_WINDOW:g} s)', 'spaced_fraction'),
+                       (f'collision-free (every pair >= {r["collision_distance"]:g} m)',
+                        'collision_free_fraction')):
+        print(f'  {label:<56} {r[key]:7.1%}')
+    print(f'  worst: closest pair {w["min_robot_distance"]["value"]:.3f} m (fleet_seed '
+          f'{w["min_robot_distance"]["fleet_seed"]}), spacing error '
+          f'{w["spacing_error_deg"]["value"]:.1f} deg (fleet_seed '
+          f'{w["spacing_error_deg"]["fleet_seed"]}), barrier margin '
+          f'{w["barrier_margin"]["value"] * 1000:.1f} mm (fleet_seed '
+          f'{w["barrier_margin"]["fleet_seed"]})')

@@ -16,6 +16,7 @@ from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize, Traject
 from circumnav_ros.core.lyapunov import transformed_errors
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim import target
+from circumnav_ros.sim.fleet import SPACED_DEG
 
 NAME = 'sim'
 HELP = 'simulate controller + robot offline and print a summary'
@@ -27,7 +28,6 @@ BYTES_PER_SAMPLE = 12 * 8 + 3 * 8 + 1
 PLOT_BYTES_PER_SAMPLE = 140
 """What ``--plot`` adds per sample (matplotlib's copies of the lines; 134 measured)."""
 CSV_BLOCK = 65536  # rows converted to text at once
-SPACED_DEG = 5.0  # a fleet is spaced when every gap is within this of 360/N
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -79,6 +79,15 @@ def check_memory(scenario: Scenario, plot: bool) -> None:
                          f'{MEMORY_LIMIT / 2**30:g} GiB')
 
 
+def check_fleet_memory(scenario: Scenario, robots: int) -> None:
+    """Raise UsageError when one fleet run would need more than ``MEMORY_LIMIT`` bytes."""
+    n = sample_count(scenario.duration, scenario.range_rate_hz) * robots
+    if n * BYTES_PER_SAMPLE > MEMORY_LIMIT:
+        raise UsageError(f'--duration {scenario.duration:g} s at --rate '
+                         f'{scenario.range_rate_hz:g} Hz for {robots} robots: too many '
+                         f'samples ({n:.3g}); the limit is {MEMORY_LIMIT / 2**30:g} GiB')
+
+
 def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scenario,
               fleet) -> int:
     """
@@ -91,11 +100,7 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
 
     if args.plot:
         raise UsageError('--plot: not available for a fleet yet (use --csv)')
-    n = sample_count(scenario.duration, scenario.range_rate_hz) * fleet.robots
-    if n * BYTES_PER_SAMPLE > MEMORY_LIMIT:
-        raise UsageError(f'--duration {scenario.duration:g} s at --rate '
-                         f'{scenario.range_rate_hz:g} Hz for {fleet.robots} robots: too many '
-                         f'samples ({n:.3g}); the limit is {MEMORY_LIMIT / 2**30:g} GiB')
+    check_fleet_memory(scenario, fleet.robots)
     outputs = Outputs([Output('--csv', args.csv)], [('--config', args.config)], args.force)
     with outputs as staged:
         try:

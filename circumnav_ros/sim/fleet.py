@@ -25,6 +25,7 @@ from circumnav_ros.sim.closed_loop import in_force, sample_row, summarize, Traje
 from circumnav_ros.sim.scenario import Scenario
 
 SPACED_WINDOW = 10.0  # s: spacing_error_deg is the largest gap error over the last this long
+SPACED_DEG = 5.0  # deg: a fleet is spaced when every gap is within this of 360/N
 
 
 @dataclass(frozen=True)
