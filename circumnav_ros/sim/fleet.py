@@ -8,6 +8,15 @@ own target ranges (over ROS in a real fleet). ``core.ring`` turns those into the
 and a speed factor; the controller is ``RangeController`` with that factor as a time
 rescaling. The ring order is fixed by id: the robots must start in that angular order
 (``starts`` draws them so).
+
+A radio failure (``radio_failure_robot``, over [``radio_failure_start``,
+``radio_failure_end``) s): one radio carries a robot's UWB ranging and its data link, so
+while it is down that robot measures no range to its neighbours and hears none of their
+target ranges, and they measure no range to it (two-way ranging needs both ends) and do not
+hear its target range. Its own target range still arrives (in the lab it comes from motion
+capture). So the robot and its two neighbours circle alone (speed factor 1, once their data
+is older than ``spacing_timeout``), the others keep spacing on what they hear, and all
+re-space when it comes back.
 """
 from __future__ import annotations
 
@@ -43,6 +52,23 @@ class Fleet(Parameters):
                                        0.0, 10.0)
     inter_dropout: float = parameter(0.1, 'probability that an inter-robot range is lost',
                                      '', 0.0, 0.99)
+    radio_failure_robot: int = parameter(-1, 'robot whose radio fails: no inter-robot ranges '
+                                         'to or from it, no neighbour data (-1: none)', '',
+                                         -1, 11)
+    radio_failure_start: float = parameter(0.0, 'its radio fails at this time', 's', 0.0, 1e7)
+    radio_failure_end: float = parameter(0.0, 'its radio works again at this time', 's',
+                                         0.0, 1e7)
+
+    def rules(self) -> list[str]:
+        """Return the cross-field rules this fleet breaks."""
+        errs = []
+        if self.radio_failure_robot >= self.robots:
+            errs.append(f'radio_failure_robot: must be -1 or a robot id < robots '
+                        f'({self.robots}) (got {self.radio_failure_robot!r})')
+        if self.radio_failure_end < self.radio_failure_start:
+            errs.append(f'radio_failure_end: must be >= radio_failure_start '
+                        f'({self.radio_failure_start:g}) (got {self.radio_failure_end!r})')
+        return errs
 
 
 class Start(NamedTuple):
@@ -83,6 +109,22 @@ def starts(params: ControllerParams, fleet: Fleet, seed: int | None = None) -> S
     return Start(np.asarray(xs)[order], np.asarray(ys)[order], yaw)
 
 
+def links_down(fleet: Fleet, samples: int, dt: float) -> np.ndarray:
+    """
+    Return where a robot's link to a ring neighbour is down: (samples, robots, 2) bool.
+
+    ``[k, i, 0]``: robot i and the robot ahead (i + 1) at t = k dt; ``[k, i, 1]``: the
+    robot behind (i - 1). A link is down while either end's radio has failed.
+    """
+    radio = np.zeros((samples, fleet.robots), dtype=bool)
+    if fleet.radio_failure_robot >= 0:
+        t = np.arange(samples) * dt
+        radio[:, fleet.radio_failure_robot] = ((t >= fleet.radio_failure_start)
+                                               & (t < fleet.radio_failure_end))
+    return radio[:, :, None] | np.stack([np.roll(radio, -1, axis=1),
+                                         np.roll(radio, 1, axis=1)], axis=2)
+
+
 class FleetRun(NamedTuple):
     """Samples of a fleet run: one ``Trajectory`` per robot (same times, same target)."""
 
@@ -98,7 +140,9 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
 
     Each robot's target range has the scenario's noise and dropout (its own streams); each
     inter-robot range its own noise (``inter_noise_std``) and loss (``inter_dropout``),
-    drawn per robot and neighbour. The target moves as ``sim.target`` says.
+    drawn per robot and neighbour; a radio failure loses both, and the target ranges heard
+    from a neighbour, over the links it breaks (``links_down``). The target moves as
+    ``sim.target`` says.
     """
     start = start if start is not None else starts(params, fleet)
     n_rob = fleet.robots
@@ -114,6 +158,11 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     inter = np.random.default_rng(np.random.SeedSequence([fleet.fleet_seed, 1]))
     inter_noise = inter.standard_normal((n, n_rob, 2)) * fleet.inter_noise_std
     inter_lost = inter.random((n, n_rob, 2)) < fleet.inter_dropout
+    down = links_down(fleet, n, dt)
+    inter_lost |= down
+    ring = np.arange(n_rob)  # heard_lost[k, i, side]: robot i misses that neighbour's range
+    heard_lost = down | np.stack([lost[(ring + 1) % n_rob].T, lost[(ring - 1) % n_rob].T],
+                                 axis=2)
     ctrls = [RangeController(params) for _ in range(n_rob)]
     spacing = [Spacing(params) for _ in range(n_rob)]
     poses = [plant.pose(goal[0] + start.x[i], goal[1] + start.y[i], start.yaw[i])
@@ -137,7 +186,7 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
         for i in range(n_rob):
             for side, (j, which) in enumerate((((i + 1) % n_rob, 'ahead'),
                                                ((i - 1) % n_rob, 'behind'))):
-                if not lost[j, k]:  # heard: the neighbour's own target range
+                if not heard_lost[k, i, side]:  # heard: the neighbour's own target range
                     spacing[i].neighbour_range(which, t, float(meas[j]))
                 if not inter_lost[k, i, side]:
                     spacing[i].inter_range(which, t, float(pair[i, j] + inter_noise[k, i, side]))

@@ -110,3 +110,75 @@ def test_sim_cli_set_reaches_the_fleet(capsys):
     assert main(['sim', '--config', str(CONFIG / 'khepera_iv.yaml'), '--set',
                  'fleet_seed=1']) == 2
     assert 'has no fleet_sim section' in capsys.readouterr().err
+
+
+def _alone(sensing, s, i):
+    """Return robot i's single-robot run from its fleet start (seed + i, as in the fleet)."""
+    return simulate(PARAMS, replace(sensing, initial_x=float(s.x[i]), initial_y=float(s.y[i]),
+                                    initial_yaw=float(s.yaw[i]), seed=sensing.seed + i))
+
+
+def _radio_down_at_first(robots, until, duration):
+    """Return (sensing, starts, run) of a fleet whose robot 0 has no radio until ``until``."""
+    fleet = Fleet(robots=robots, radio_failure_robot=0, radio_failure_end=until)
+    sensing = replace(SENSING, duration=duration)
+    s = starts(PARAMS, fleet)
+    return sensing, s, simulate_fleet(PARAMS, sensing, fleet, s)
+
+
+def test_without_a_radio_failure_the_fleet_runs_as_before():
+    """Robot -1, an empty window, a window after the end: the same run, sample for sample."""
+    sensing = replace(SENSING, duration=5.0, dropout=0.1)
+    plain = simulate_fleet(PARAMS, sensing, Fleet(robots=3))
+    failed = simulate_fleet(PARAMS, sensing, Fleet(robots=3, radio_failure_robot=1,
+                                                   radio_failure_start=1.0,
+                                                   radio_failure_end=4.0))
+    assert not np.array_equal(plain.robots[1].x, failed.robots[1].x)  # a failure does act
+    for fleet in (Fleet(robots=3, radio_failure_start=1.0, radio_failure_end=4.0),
+                  Fleet(robots=3, radio_failure_robot=1, radio_failure_start=2.0,
+                        radio_failure_end=2.0),
+                  Fleet(robots=3, radio_failure_robot=1, radio_failure_start=6.0,
+                        radio_failure_end=9.0)):
+        run = simulate_fleet(PARAMS, sensing, fleet)
+        np.testing.assert_array_equal(run.gap_error, plain.gap_error)
+        for a, b in zip(run.robots, plain.robots):
+            for field in ('x', 'y', 'yaw', 'linear', 'angular', 'factor'):
+                np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_a_robot_whose_radio_fails_circles_alone_safely_and_the_fleet_respaces_after():
+    """Robot 0's radio is down for the first 60 s of 120: all three circle alone, then space."""
+    sensing, s, run = _radio_down_at_first(3, 60.0, 120.0)
+    t = run.robots[0].t
+    down = t < 60.0
+    for i in range(3):  # robot 0 and, losing their links to it, both its neighbours
+        alone = _alone(replace(sensing, duration=60.0), s, i)
+        np.testing.assert_array_equal(run.robots[i].x[down], alone.x[:-1])
+        np.testing.assert_array_equal(run.robots[i].factor[down], alone.factor[:-1])
+    summary = summarize_fleet(run, PARAMS)
+    assert summary['robots'][0]['barrier_held'] and summary['barrier_held']
+    assert np.degrees(run.gap_error[np.searchsorted(t, 60.0)]) > 10.0  # not spaced then
+    assert summary['spacing_error_deg'] < 5.0  # spaced by the end
+    after = t > 61.0
+    spacing = np.array([np.abs(r.factor[after] - 1.0) for r in run.robots])
+    assert np.nanmax(spacing) > 0.05  # by speed: they space again
+
+
+def test_in_a_fleet_of_six_only_the_failed_robot_and_its_neighbours_circle_alone():
+    sensing, s, run = _radio_down_at_first(6, 30.0, 30.0)
+    for i in range(6):
+        alone = _alone(sensing, s, i)
+        same = np.array_equal(run.robots[i].x, alone.x)
+        assert same == (i in (5, 0, 1)), i  # 2, 3, 4 still space on what they hear
+    assert summarize_fleet(run, PARAMS)['barrier_held']
+
+
+@pytest.mark.parametrize('values, message', [
+    (dict(radio_failure_robot=3), 'radio_failure_robot: must be -1 or a robot id < robots'),
+    (dict(radio_failure_robot=-2), 'radio_failure_robot: must be in'),
+    (dict(radio_failure_start=5.0, radio_failure_end=4.0),
+     'radio_failure_end: must be >= radio_failure_start (5)'),
+])
+def test_a_radio_failure_must_name_a_robot_and_a_window(values, message):
+    with pytest.raises(ValueError, match=message.replace('(', r'\(').replace(')', r'\)')):
+        Fleet(robots=3, **values)
