@@ -331,6 +331,9 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
               'first_seed': fleet.fleet_seed, 'rate': args.rate, 'noise': args.noise,
               'dropout': args.dropout, 'inter_noise': fleet.inter_noise_std,
               'inter_dropout': fleet.inter_dropout, 'duration': duration,
+              'radio_failure_robot': fleet.radio_failure_robot,
+              'radio_failure_start': fleet.radio_failure_start,
+              'radio_failure_end': fleet.radio_failure_end,
               'target_motion': sensing.target_motion, 'target_speed': _speed(sensing),
               'spaced_deg': SPACED_DEG, 'collision_distance': fleet_preflight.COLLISION_DISTANCE,
               **result}
@@ -350,6 +353,9 @@ def print_fleet(report: dict) -> None:
           f'{r["inter_dropout"]:.0%} lost), {r["duration"]:g} s')
     if r['target_motion'] != 'static':
         print(f'target {r["target_motion"]} at {r["target_speed"]:g} m/s')
+    if r['radio_failure_robot'] >= 0:
+        print(f'robot {r["radio_failure_robot"]}\'s radio down over '
+              f'[{r["radio_failure_start"]:g}, {r["radio_failure_end"]:g}) s')
     w = r['worst']
     for label, key in (('safe (every robot inside (r_i, r_o))', 'safe_fraction'),
                        (f'spaced (every gap within {r["spaced_deg"]:g} deg of 360/N, last '

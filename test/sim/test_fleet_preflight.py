@@ -82,7 +82,8 @@ def test_parallel_workers_give_the_same_outcomes():
 
 
 KEYS = {'config', 'robots', 'first_seed', 'rate', 'noise', 'dropout', 'inter_noise',
-        'inter_dropout', 'duration', 'target_motion', 'target_speed', 'spaced_deg',
+        'inter_dropout', 'duration', 'radio_failure_robot', 'radio_failure_start',
+        'radio_failure_end', 'target_motion', 'target_speed', 'spaced_deg',
         'collision_distance', 'runs', 'safe_fraction', 'spaced_fraction',
         'collision_free_fraction', 'worst', 'outcomes'}
 
@@ -117,9 +118,11 @@ def test_preflight_cli_text_and_exit_1_when_a_run_leaves_the_annulus(capsys, mon
     def one_unsafe(params, scenario, fleet, runs, workers=1):
         return [FleetOutcome(0, True, 1.0, 0.4, 0.1), FleetOutcome(1, False, 2.0, 0.3, -0.01)]
     monkeypatch.setattr(fleet_preflight, 'run', one_unsafe)
-    assert main(['preflight', '--config', FLEET_3, '--runs', '2']) == 1
+    assert main(['preflight', '--config', FLEET_3, '--runs', '2', '--set',
+                 'radio_failure_robot=2', '--set', 'radio_failure_end=30']) == 1
     text = capsys.readouterr().out
     assert '2 seeded starts (fleet_seed 0..1)' in text and '120 s' in text
+    assert 'robot 2\'s radio down over [0, 30) s' in text
     assert '50.0%' in text and 'barrier margin -10.0 mm (fleet_seed 1)' in text
 
 
