@@ -26,7 +26,8 @@ from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim.closed_loop import Scenario
 
 NAME = 'preflight'
-HELP = 'simulate a grid of starts (range x heading) per design mode and report safety'
+HELP = ('simulate a grid of starts (range x heading) per design mode and report safety '
+        '(a fleet file: seeded random fleet starts)')
 
 TARGET_FIELDS = ('target_x', 'target_y', 'target_vx', 'target_vy', 'target_orbit_radius',
                  'target_speed')
@@ -68,8 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='fleet file: seeded random fleet runs, fleet_seed onwards '
                         f'({FLEET_DEFAULTS["runs"]})')
     p.add_argument('--rate', type=float, default=100.0, help='range sample rate, Hz (100)')
-    p.add_argument('--noise', type=float, default=0.001, help='range noise sigma, m (0.001)')
-    p.add_argument('--dropout', type=float, default=0.0, help='dropout probability (0)')
+    p.add_argument('--noise', type=float, default=0.001,
+                   help='range noise sigma, m (0.001; a fleet: of the target ranges, the '
+                        'inter-robot ones are fleet_sim\'s inter_noise_std)')
+    p.add_argument('--dropout', type=float, default=0.0,
+                   help='dropout probability (0; a fleet: of the target ranges, the '
+                        'inter-robot ones are fleet_sim\'s inter_dropout)')
     p.add_argument('--duration', type=float, default=None,
                    help='simulated time per run, s (default 60, or 120 when k1 < 10; '
                         f'a fleet: {FLEET_DURATION:g})')
@@ -77,7 +82,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f'comma-separated modes ({", ".join(preflight.MODES)})')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter of the file (repeatable; the '
-                        '`config` mode runs it as given, the other modes replace the design)')
+                        '`config` mode runs it as given, the other modes replace the design; a '
+                        'fleet file: also its fleet_sim parameters)')
     p.add_argument('--target-motion', choices=target.MOTIONS, default=None,
                    help='how the target moves (default: the file\'s sim_robot target_motion)')
     p.add_argument('--target-speed', type=float, default=None,
