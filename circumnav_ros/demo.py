@@ -36,7 +36,7 @@ import tempfile
 import time
 from typing import Any, Callable, IO, Iterator, NamedTuple, Sequence, TYPE_CHECKING
 
-from circumnav_ros.interrupts import Interrupted, INTERRUPTS
+from circumnav_ros.interrupts import Interrupted, INTERRUPTS, PARENT_ENV
 
 if TYPE_CHECKING:  # the rest is imported where it is used: a Ctrl-C at once meets main()
     import numpy as np
@@ -117,6 +117,8 @@ class Child:
         self.name = name
         self.log: IO[bytes] = tempfile.TemporaryFile()
         # its own group: a Ctrl-C reaches the demo only, which stops the nodes in order
+        # and it stops (SIGTERM: zero twist, exit) when the demo dies, even by SIGKILL
+        env = dict(env, **{PARENT_ENV: str(os.getpid())})
         self.proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=self.log,
                                      stderr=subprocess.STDOUT, process_group=0)
         self.stopped = False

@@ -11,10 +11,17 @@ exception inside a callback.
 from __future__ import annotations
 
 from contextlib import contextmanager
+import ctypes
+import os
 import signal
+import sys
 import threading
 from types import FrameType
-from typing import Any, Iterator
+from typing import Any, Iterator, Mapping
+
+PARENT_ENV = 'CIRCUMNAV_STOP_WITH_PARENT'
+"""Set to its pid by a process that starts nodes (``make demo``): they stop when it dies."""
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 class Interrupted(BaseException):
@@ -74,3 +81,24 @@ class Interrupts:
 
 
 INTERRUPTS = Interrupts()
+
+
+def stop_with_parent(environ: Mapping[str, str] | None = None) -> bool:
+    """
+    Ask for SIGTERM when the starting process dies, if it asked (``PARENT_ENV``).
+
+    Call with the ``StopRequest`` installed: the signal then stops the node like a Ctrl-C
+    (zero twist first), so a supervisor killed with SIGKILL leaves no robot moving and no
+    node behind. Linux (``prctl(PR_SET_PDEATHSIG)``); elsewhere nothing happens. A parent
+    already gone before the call is caught by comparing ``os.getppid()`` with the pid it
+    gave. Return whether the death signal is armed.
+    """
+    wanted = (os.environ if environ is None else environ).get(PARENT_ENV, '')
+    if not wanted.isdigit() or not sys.platform.startswith('linux'):
+        return False
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+        return False
+    if os.getppid() != int(wanted):  # it died between fork and here
+        os.kill(os.getpid(), signal.SIGTERM)
+    return True

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import select
 import shutil
 import signal
+import time
 
 import pytest
 
@@ -73,6 +75,27 @@ def test_a_node_that_dies_ends_the_demo_with_one_line(tmp_path, who):
         assert len(rest) <= 8 and all(line.startswith(f'  {who}| ') for line in rest), rest
         assert 'Traceback' not in stdout
         assert not out.exists() and not node_processes(str(tmp_path))
+    finally:
+        kill_all(demo, str(tmp_path))
+
+
+def test_a_demo_killed_by_sigkill_leaves_no_node_behind(tmp_path):
+    """SIGKILL gives the demo no chance to stop its nodes: they stop themselves (SIGTERM)."""
+    config = private_config(tmp_path)
+    demo = DemoProcess(tmp_path / 'out', config, '--duration', '600', domain_id=DOMAIN_ID,
+                       logs=tmp_path / 'logs')
+    try:
+        demo.wait_for_line(moving)
+        pids = node_processes(str(tmp_path))
+        assert len(pids) == 2
+        exits = [os.pidfd_open(pid) for pid in pids]  # readable once the process exits
+        demo.proc.kill()
+        demo.proc.wait()
+        deadline = time.monotonic() + 60.0
+        for fd in exits:
+            select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
+            os.close(fd)
+        assert not node_processes(str(tmp_path))
     finally:
         kill_all(demo, str(tmp_path))
 

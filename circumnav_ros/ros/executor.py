@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from circumnav_ros.config import ConfigError, node_arguments, NODES
+from circumnav_ros.interrupts import stop_with_parent
 
 SPIN_TIMEOUT = 0.1  # s: the longest a stop request waits for the executor
 
@@ -107,6 +108,7 @@ def run(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> in
     status, reason = 0, ''
     node = None
     with StopRequest() as stop:
+        stop_with_parent()
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         try:
             node = node_class()

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 from bag_support import read_with_mcap
+from conftest import ROOT
 from demo_support import DEMO_DOMAIN_ID, run_demo
 
 
@@ -53,3 +54,17 @@ def test_invalid_params_file_exits_non_zero_with_the_reason(tmp_path):
                           text=True, timeout=120)
     assert done.returncode == 1
     assert 'safe_radius: must be < desired_radius' in done.stdout + done.stderr
+
+
+def test_a_node_whose_parent_is_already_gone_stops_at_once():
+    """stop_with_parent: the pid it was given is not its parent's (the parent died first)."""
+    code = ('import os, signal\n'
+            'from circumnav_ros.interrupts import PARENT_ENV, stop_with_parent\n'
+            'got = []\n'
+            'signal.signal(signal.SIGTERM, lambda *a: got.append(a[0]))\n'
+            'print(stop_with_parent({}), got)\n'
+            'print(stop_with_parent({PARENT_ENV: str(os.getppid())}), got)\n'
+            'print(stop_with_parent({PARENT_ENV: "1"}), got)\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60, cwd=ROOT)
+    assert done.stdout.splitlines() == ['False []', 'True []', 'True [15]'], done.stderr
