@@ -28,7 +28,7 @@ controller:
     damping_boost_filter: 0.5
     max_target_speed: 0.0
     radial_gain: 10.0
-    spacing_gain: 0.5
+    spacing_gain: 1.5
     min_speed_factor: 0.5
     max_speed_factor: 1.5
     spacing_timeout: 1.0
@@ -51,5 +51,6 @@ fleet_sim:
     fleet_seed: 0
     start_margin: 0.05
     min_start_distance: 0.3
+    start_heading_spread: 0.7853981633974483
     inter_noise_std: 0.001
     inter_dropout: 0.1

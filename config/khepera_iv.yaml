@@ -27,7 +27,7 @@ controller:
     damping_boost_filter: 0.5
     max_target_speed: 0.0  # a static target: the paper's law
     radial_gain: 10.0      # used only when max_target_speed > 0
-    spacing_gain: 0.5       # fleet only (neighbour topics): the speed factor's gain, 1/rad
+    spacing_gain: 1.5       # fleet only (neighbour topics): the speed factor's gain, 1/rad
     min_speed_factor: 0.5
     max_speed_factor: 1.5
     spacing_timeout: 1.0

@@ -266,7 +266,7 @@ class ControllerParams(Parameters):
     radial_gain: float = parameter(10.0, 'moving target (max_target_speed > 0): gain k3 of '
                                    'the radial term v k3 (r - d)/r added to omega',
                                    '1/m', 0.0, 1.0e4)
-    spacing_gain: float = parameter(0.5, 'fleet: k_s of the speed factor 1 + k_s (gap_ahead - '
+    spacing_gain: float = parameter(1.5, 'fleet: k_s of the speed factor 1 + k_s (gap_ahead - '
                                     'gap_behind) (gaps in rad; 0: no spacing)', '1/rad',
                                     0.0, 100.0)
     min_speed_factor: float = parameter(0.5, 'fleet: the least speed factor (> 0: every robot '

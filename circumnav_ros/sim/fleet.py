@@ -48,6 +48,9 @@ class Fleet(Parameters):
                                     'm', 0.0, 1.0)
     min_start_distance: float = parameter(0.3, 'starts at least this far from each other',
                                           'm', 0.0, 10.0)
+    start_heading_spread: float = parameter(
+        math.pi / 4, 'start headings within this of the counter-clockwise tangent (pi: any '
+        'heading)', 'rad', 0.0, math.pi)
     inter_noise_std: float = parameter(0.001, 'Gaussian noise of the inter-robot ranges', 'm',
                                        0.0, 10.0)
     inter_dropout: float = parameter(0.1, 'probability that an inter-robot range is lost',
@@ -83,9 +86,12 @@ def starts(params: ControllerParams, fleet: Fleet, seed: int | None = None) -> S
     """
     Draw start poses anywhere in [r_i + margin, r_o - margin], pairwise apart, in ring order.
 
-    Positions are uniform over the annulus' area, headings uniform; a draw closer than
+    Positions are uniform over the annulus' area; a draw closer than
     ``min_start_distance`` to an earlier robot is redrawn. Ids follow the polar angle
-    (counter-clockwise), so robot i + 1 is ahead of robot i.
+    (counter-clockwise), so robot i + 1 is ahead of robot i. Headings are uniform within
+    ``start_heading_spread`` of the counter-clockwise tangent: the fleet is set down in
+    ring order, each robot facing roughly the way it will circle, so that the transient
+    keeps the order the spacing relies on (docs/design.md, section 6; pi: any heading).
     """
     rng = np.random.default_rng(fleet.fleet_seed if seed is None else seed)
     low = params.safe_radius + fleet.start_margin
@@ -105,24 +111,28 @@ def starts(params: ControllerParams, fleet: Fleet, seed: int | None = None) -> S
         raise ValueError(f'robots: {fleet.robots} starts {fleet.min_start_distance:g} m apart '
                          f'do not fit in the annulus')
     order = np.argsort(np.arctan2(ys, xs))
-    yaw = rng.uniform(0.0, 2.0 * math.pi, fleet.robots)
-    return Start(np.asarray(xs)[order], np.asarray(ys)[order], yaw)
+    x, y = np.asarray(xs)[order], np.asarray(ys)[order]
+    spread = fleet.start_heading_spread
+    yaw = np.arctan2(y, x) + 0.5 * math.pi + rng.uniform(-spread, spread, fleet.robots)
+    return Start(x, y, yaw)
 
 
-def links_down(fleet: Fleet, samples: int, dt: float) -> np.ndarray:
+def links_down(fleet: Fleet, t: Any) -> np.ndarray:
     """
-    Return where a robot's link to a ring neighbour is down: (samples, robots, 2) bool.
+    Return where a robot's link to a ring neighbour is down at times ``t``.
 
-    ``[k, i, 0]``: robot i and the robot ahead (i + 1) at t = k dt; ``[k, i, 1]``: the
-    robot behind (i - 1). A link is down while either end's radio has failed.
+    ``t``: a time (s) or an array of them; the result has their shape + (robots, 2):
+    ``[..., i, 0]`` robot i and the robot ahead (i + 1), ``[..., i, 1]`` the robot behind
+    (i - 1). A link is down while either end's radio has failed. The offline loop and the
+    fleet_sim node both ask here.
     """
-    radio = np.zeros((samples, fleet.robots), dtype=bool)
+    t = np.asarray(t, dtype=float)
+    radio = np.zeros(t.shape + (fleet.robots,), dtype=bool)
     if fleet.radio_failure_robot >= 0:
-        t = np.arange(samples) * dt
-        radio[:, fleet.radio_failure_robot] = ((t >= fleet.radio_failure_start)
-                                               & (t < fleet.radio_failure_end))
-    return radio[:, :, None] | np.stack([np.roll(radio, -1, axis=1),
-                                         np.roll(radio, 1, axis=1)], axis=2)
+        radio[..., fleet.radio_failure_robot] = ((t >= fleet.radio_failure_start)
+                                                 & (t < fleet.radio_failure_end))
+    return radio[..., None] | np.stack([np.roll(radio, -1, axis=-1),
+                                        np.roll(radio, 1, axis=-1)], axis=-1)
 
 
 class FleetRun(NamedTuple):
@@ -158,7 +168,7 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     inter = np.random.default_rng(np.random.SeedSequence([fleet.fleet_seed, 1]))
     inter_noise = inter.standard_normal((n, n_rob, 2)) * fleet.inter_noise_std
     inter_lost = inter.random((n, n_rob, 2)) < fleet.inter_dropout
-    down = links_down(fleet, n, dt)
+    down = links_down(fleet, np.arange(n) * dt)
     inter_lost |= down
     ring = np.arange(n_rob)  # heard_lost[k, i, side]: robot i misses that neighbour's range
     heard_lost = down | np.stack([lost[(ring + 1) % n_rob].T, lost[(ring - 1) % n_rob].T],

@@ -38,6 +38,18 @@ def test_starts_lie_in_the_annulus_apart_and_in_ring_order(robots):
         starts(PARAMS, Fleet(robots=12, min_start_distance=2.0))
 
 
+@pytest.mark.parametrize('spread', [0.0, math.pi / 4, math.pi])
+def test_start_headings_face_counter_clockwise_within_the_spread(spread):
+    """Heading minus the counter-clockwise tangent, over many fleets: within +-spread."""
+    fleet = Fleet(robots=6, start_heading_spread=spread)
+    off = np.concatenate([
+        (s.yaw - np.arctan2(s.y, s.x) - 0.5 * math.pi + math.pi) % (2 * math.pi) - math.pi
+        for s in (starts(PARAMS, fleet, seed=k) for k in range(40))])
+    assert np.all(np.abs(off) <= spread + 1e-12)
+    if spread > 0.0:  # spread out over the whole interval, not bunched
+        assert off.min() < -0.8 * spread and off.max() > 0.8 * spread
+
+
 def test_without_spacing_each_robot_is_the_single_robot():
     """spacing_gain 0: robot i is closed_loop.simulate from its start with seed + i."""
     params = PARAMS.with_changes(spacing_gain=0.0)
