@@ -12,7 +12,12 @@ robot i + 1 mod N) and ``range_behind`` (to i - 1 mod N): sensor_msgs/Range, the
 distance plus Gaussian noise ``inter_noise_std``, each lost with probability
 ``inter_dropout`` (the stream of ``fleet_seed``). A controller i in namespace ``robot{i}``
 hears its neighbours' target ranges by remapping ``neighbor_ahead/range`` to
-``/robot{i+1}/range`` and ``neighbor_behind/range`` to ``/robot{i-1}/range``.
+``/robot{i+1}/range`` and ``neighbor_behind/range`` to ``/robot{i-1}/range``. A failed
+radio (``radio_failure_robot`` over [``radio_failure_start``, ``radio_failure_end``) s of
+simulated time, ``sim.fleet.links_down``) drops the inter-robot ranges to and from that
+robot; the neighbours' target ranges are the robots' own ``range`` topics, which their own
+controllers need, so they still flow, but without the distance a controller has no gap:
+it and its neighbours circle alone, as offline.
 
 Parameters: the ``Fleet`` group (the ``fleet_sim`` section of a params file), sim_robot's
 (``Scenario`` but the start pose, and ``SimRobotOptions``) and the controllers' barriers
@@ -88,6 +93,7 @@ class FleetSim(SimRobot):
             self._inter = (self.inter_rng.standard_normal((n, 2)) * f.inter_noise_std,
                            self.inter_rng.random((n, 2)) < f.inter_dropout)
         noise, lost = self._inter
+        lost = lost | fleet.links_down(f, self.t)  # a failed radio (radio_failure_robot)
         for i, robot in enumerate(self.robots):
             for side, j in enumerate(neighbours(i, n)):
                 if lost[i, side]:

@@ -74,12 +74,17 @@ def controllers(ros) -> list:
     return ctrls
 
 
+def lockstep_sim(ros, **changes) -> FleetSim:
+    """Start fleet_sim on its own /clock in lockstep with the controllers and a probe."""
+    return ros.add(FleetSim, fleet_parameters(publish_clock=True, lockstep=True,
+                                              cmd_vel_stamped=True, lockstep_subscribers=4,
+                                              **changes))
+
+
 def test_three_controllers_and_the_fleet_sim_stay_inside_and_space_by_speed(ros):
     ctrls = controllers(ros)
     probe = Probe(ros, ROBOTS)
-    sim = ros.add(FleetSim, fleet_parameters(publish_clock=True, lockstep=True,
-                                             cmd_vel_stamped=True, lockstep_subscribers=4,
-                                             lockstep_timeout=5.0, stop_after=DURATION))
+    sim = lockstep_sim(ros, lockstep_timeout=5.0, stop_after=DURATION)
     departed = set()
 
     def done() -> bool:
@@ -113,10 +118,7 @@ def test_lockstep_waits_only_for_the_robots_whose_range_went_out(ros):
     """Dropped ranges (30 %): a step waits for the others' answers, or none at all."""
     ctrls = controllers(ros)
     probe = Probe(ros, ROBOTS)
-    sim = ros.add(FleetSim, fleet_parameters(publish_clock=True, lockstep=True,
-                                             cmd_vel_stamped=True, lockstep_subscribers=4,
-                                             lockstep_timeout=30.0, stop_after=3.0,
-                                             dropout=0.3))
+    sim = lockstep_sim(ros, lockstep_timeout=30.0, stop_after=3.0, dropout=0.3)
     steps = sim.stop_steps + 1
 
     def done() -> bool:
@@ -127,6 +129,26 @@ def test_lockstep_waits_only_for_the_robots_whose_range_went_out(ros):
     # the 301 steps would not end before the deadline
     assert ros.spin_until(done, timeout=240.0), (sim.step_index, [len(r) for r in probe.ranges])
     assert all(0.5 * steps < len(r) < 0.9 * steps for r in probe.ranges)  # about 70 % out
+
+
+def test_a_failed_radio_drops_the_ranges_to_and_from_its_robot_over_the_window(ros):
+    """robot0's radio down over [0.5, 1.5) s: its links (0-1, 0-2) carry nothing then."""
+    ctrls = controllers(ros)
+    probe = Probe(ros, ROBOTS)
+    sim = lockstep_sim(ros, lockstep_timeout=5.0, stop_after=2.0, inter_dropout=0.0,
+                       radio_failure_robot=0, radio_failure_start=0.5, radio_failure_end=1.5)
+    steps = sim.stop_steps + 1
+    assert ros.spin_until(lambda: all(c.supervisor.accepted == steps for c in ctrls),
+                          timeout=240.0), [c.supervisor.accepted for c in ctrls]
+    assert ros.spin_until(lambda: all(len(h) > 0 for h in probe.inter.values()))
+    for (i, side), heard in probe.inter.items():
+        j = neighbours(i, ROBOTS)[0 if side == 'ahead' else 1]
+        times = np.array([sec + 1e-9 * ns for sec, ns in heard])
+        in_window = (times >= 0.5 - 1e-9) & (times < 1.5 - 1e-9)
+        if 0 in (i, j):  # a link of robot0: silent over the window only
+            assert not in_window.any() and len(times) == steps - 100, (i, side)
+        else:  # robot1 - robot2: every step
+            assert len(times) == steps, (i, side)
 
 
 def test_starts_in_ring_order_and_a_non_finite_command_moves_no_robot(ros):
