@@ -16,9 +16,8 @@ the spacing error and the closest pair are reported, not judged.
 from __future__ import annotations
 
 import argparse
-import math
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -30,27 +29,6 @@ from circumnav_ros.nodes.fleet_sim import namespace, neighbours
 RECORDED = ('range', 'cmd_vel', 'odom', 'range_ahead', 'range_behind')  # per robot
 TARGET = 'robot0/target_pose'  # every robot's target_pose is the one target's
 LISTENERS = 5  # of each robot's range: three controllers (own, both neighbours), recorder, gate
-
-
-class Ring(NamedTuple):
-    """A fleet's ring, sample by sample, from the robots' and the target's positions."""
-
-    gaps: np.ndarray          # (robots, samples) angle from robot i to robot i + 1 (rad)
-    gap_error: np.ndarray     # (samples,) largest |gap - 2 pi / N| (rad)
-    min_distance: np.ndarray  # (samples,) closest pair (m)
-    closest: np.ndarray       # (samples, 2) the ids of the closest pair
-
-
-def ring(x: np.ndarray, y: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> Ring:
-    """Return the ring of positions ``x``, ``y`` (robots, samples) around ``tx``, ``ty`` (m)."""
-    robots = len(x)
-    angle = np.arctan2(y - ty, x - tx)
-    gaps = (np.roll(angle, -1, axis=0) - angle) % (2.0 * math.pi)
-    i, j = np.triu_indices(robots, 1)
-    pair = np.hypot(x[i] - x[j], y[i] - y[j])  # (pairs, samples)
-    which = np.argmin(pair, axis=0)
-    return Ring(gaps, np.max(np.abs(gaps - 2.0 * math.pi / robots), axis=0),
-                pair[which, np.arange(pair.shape[1])], np.column_stack([i[which], j[which]]))
 
 
 def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, Any]],
@@ -94,7 +72,7 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     from circumnav_ros import config
     from circumnav_ros.figures import fleet_panels
     from circumnav_ros.sim.closed_loop import Trajectory
-    from circumnav_ros.sim.fleet import FleetRun, SPACED_WINDOW, summarize_fleet
+    from circumnav_ros.sim.fleet import FleetRun, ring, SPACED_WINDOW, summarize_fleet
 
     params, _ = config.load(args.config)
     fleet = config.load_fleet(args.config)

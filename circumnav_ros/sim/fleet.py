@@ -135,6 +135,32 @@ def links_down(fleet: Fleet, t: Any) -> np.ndarray:
                                         np.roll(radio, 1, axis=-1)], axis=-1)
 
 
+class Ring(NamedTuple):
+    """A fleet's ring, sample by sample, from the robots' and the target's positions."""
+
+    gaps: np.ndarray          # (robots, samples) angle from robot i to robot i + 1 (rad)
+    gap_error: np.ndarray     # (samples,) largest |gap - 2 pi / N| (rad)
+    min_distance: np.ndarray  # (samples,) closest pair (m)
+    closest: np.ndarray       # (samples, 2) the ids of the closest pair
+
+
+def ring(x: np.ndarray, y: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> Ring:
+    """
+    Return the ring of positions ``x``, ``y`` (robots, samples) around ``tx``, ``ty`` (m).
+
+    The true gaps (counter-clockwise, in [0, 2 pi)) and the closest pair: what the runs
+    are judged by (``summarize_fleet``, the fleet demo), not what a robot measures.
+    """
+    robots = len(x)
+    angle = np.arctan2(y - ty, x - tx)
+    gaps = (np.roll(angle, -1, axis=0) - angle) % (2.0 * math.pi)
+    i, j = np.triu_indices(robots, 1)
+    pair = np.hypot(x[i] - x[j], y[i] - y[j])  # (pairs, samples)
+    which = np.argmin(pair, axis=0)
+    return Ring(gaps, np.max(np.abs(gaps - 2.0 * math.pi / robots), axis=0),
+                pair[which, np.arange(pair.shape[1])], np.column_stack([i[which], j[which]]))
+
+
 class FleetRun(NamedTuple):
     """Samples of a fleet run: one ``Trajectory`` per robot (same times, same target)."""
 
@@ -170,8 +196,8 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     inter_lost = inter.random((n, n_rob, 2)) < fleet.inter_dropout
     down = links_down(fleet, np.arange(n) * dt)
     inter_lost |= down
-    ring = np.arange(n_rob)  # heard_lost[k, i, side]: robot i misses that neighbour's range
-    heard_lost = down | np.stack([lost[(ring + 1) % n_rob].T, lost[(ring - 1) % n_rob].T],
+    ids = np.arange(n_rob)  # heard_lost[k, i, side]: robot i misses that neighbour's range
+    heard_lost = down | np.stack([lost[(ids + 1) % n_rob].T, lost[(ids - 1) % n_rob].T],
                                  axis=2)
     ctrls = [RangeController(params) for _ in range(n_rob)]
     spacing = [Spacing(params) for _ in range(n_rob)]
@@ -180,19 +206,13 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     held = [(0.0, 0.0)] * n_rob
     last_ok = [0.0] * n_rob
     out = np.empty((n_rob, n, 14))
-    gap_error = np.empty(n)
-    min_distance = np.empty(n)
     for k in range(n):
         t = k * dt
         tx, ty = goal[0], goal[1]
         xy = np.array([p[:2] for p in poses])
         r = plant.sensed_range(xy[:, 0], xy[:, 1], tx, ty, np)
         meas = r + noise[:, k]
-        angle = np.arctan2(xy[:, 1] - ty, xy[:, 0] - tx)
-        gaps = (np.roll(angle, -1) - angle) % (2.0 * math.pi)
-        gap_error[k] = np.max(np.abs(gaps - 2.0 * math.pi / n_rob))
         pair = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-        min_distance[k] = pair[np.triu_indices(n_rob, 1)].min()
         for i in range(n_rob):
             for side, (j, which) in enumerate((((i + 1) % n_rob, 'ahead'),
                                                ((i - 1) % n_rob, 'behind'))):
@@ -212,7 +232,10 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
             poses[i] = plant.step(poses[i], held[i], new, dt, scenario.latency)
             held[i] = new
         goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))
-    return FleetRun([Trajectory(*out[i].T) for i in range(n_rob)], gap_error, min_distance)
+    robots = [Trajectory(*out[i].T) for i in range(n_rob)]
+    shape = ring(np.array([p.x for p in robots]), np.array([p.y for p in robots]),
+                 robots[0].target_x, robots[0].target_y)
+    return FleetRun(robots, shape.gap_error, shape.min_distance)
 
 
 def summarize_fleet(run: FleetRun, params: ControllerParams) -> dict[str, Any]:
