@@ -1,12 +1,16 @@
 """Small bags for the bag tests, written with rosbags into tmp_path."""
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
+
+# one typestore per store: a new one compiles its serializers again (8 ms a Range)
+_typestore = lru_cache(maxsize=None)(get_typestore)
 
 RANGE = 'sensor_msgs/msg/Range'
 TWIST = 'geometry_msgs/msg/Twist'
@@ -83,7 +87,7 @@ def write_raw_bag(path: Path, topic: str, msgtype: str, messages: Sequence[tuple
 
 def range_raw(ns: int, r: float, store: Stores = Stores.ROS2_JAZZY) -> bytes:
     """Return the CDR bytes of a Range at ``ns`` (header stamp = ``ns``)."""
-    ts = get_typestore(store)
+    ts = _typestore(store)
     return bytes(ts.serialize_cdr(range_msg(ts, ns, r), RANGE))
 
 
