@@ -72,34 +72,35 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     from circumnav_ros import config
     from circumnav_ros.figures import fleet_panels
     from circumnav_ros.sim.closed_loop import Trajectory
-    from circumnav_ros.sim.fleet import FleetRun, ring, SPACED_WINDOW, summarize_fleet
+    from circumnav_ros.sim.fleet import FleetRun, SPACED_WINDOW, summarize_fleet
 
     params, _ = config.load(args.config)
     fleet = config.load_fleet(args.config)
     robots = fleet.robots
-    types, nodes = plan(args, robots, config.read_sections(args.config), params)
+    types, run_plan = plan(args, robots, config.read_sections(args.config), params)
     start = time.monotonic()
-    counts = record_plan(args, outputs.staged(outputs.bag), types, nodes)
+    counts = record_plan(args, outputs.staged(outputs.bag), types, run_plan)
     wall = time.monotonic() - start
-    runs = read_runs(outputs.staged(outputs.bag), [f'{namespace(i)}/' for i in range(robots)],
-                     f'/{TARGET}')
+    recorded_runs = read_runs(outputs.staged(outputs.bag),
+                              [f'{namespace(i)}/' for i in range(robots)], f'/{TARGET}')
     trajs = []
-    for i, run in enumerate(runs):
-        recorded = len(distinct_steps(run['odom']))
+    for i, one in enumerate(recorded_runs):
+        recorded = len(distinct_steps(one['odom']))
         if recorded < steps(args):
             raise DemoError(f'the recording has {recorded} of the run\'s {steps(args)} steps '
                             f'of {namespace(i)}: the recorder missed messages')
-        trajs.append(trajectory(run))
+        trajs.append(trajectory(one))
     n = min(len(traj.t) for traj in trajs)
     trajs = [Trajectory(*(np.asarray(column)[:n] for column in traj)) for traj in trajs]
     if n < 2 or any(not np.array_equal(traj.t, trajs[0].t) for traj in trajs):
         raise DemoError(f'the robots\' recorded steps differ (or fewer than 2): {counts}')
     t = trajs[0].t
-    x, y = np.array([traj.x for traj in trajs]), np.array([traj.y for traj in trajs])
-    tx, ty = trajs[0].target_x, trajs[0].target_y
-    shape = ring(x, y, tx, ty)
-    fleet_summary = summarize_fleet(FleetRun(trajs, shape.gap_error, shape.min_distance), params)
-    fleet_panels(outputs.staged(outputs.png), t, x, y, (tx, ty), shape.gaps, params,
+    run = FleetRun.of(trajs)
+    shape = run.ring
+    fleet_summary = summarize_fleet(run, params)
+    fleet_panels(outputs.staged(outputs.png), t, np.array([traj.x for traj in trajs]),
+                 np.array([traj.y for traj in trajs]), (trajs[0].target_x, trajs[0].target_y),
+                 shape.gaps, params,
                  title=f'{args.config.name}: {robots} robots, DDS, lockstep, {args.rate:g} Hz')
     outputs.commit()
     k = int(np.argmin(shape.min_distance))

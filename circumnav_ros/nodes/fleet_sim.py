@@ -34,7 +34,7 @@ from typing import Sequence
 import numpy as np
 from sensor_msgs.msg import Range
 
-from circumnav_ros.nodes.sim_robot import SimRobot
+from circumnav_ros.nodes.sim_robot import range_message, SimRobot
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.ros.executor import run
 from circumnav_ros.ros.options import FleetSimOptions
@@ -100,12 +100,8 @@ class FleetSim(SimRobot):
                     continue
                 other = self.robots[j].pose
                 d = math.hypot(robot.pose[0] - other[0], robot.pose[1] - other[1])
-                msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
-                            max_range=0.0, range=d + float(noise[i, side]),
-                            variance=f.inter_noise_std ** 2)
-                msg.header.stamp = stamp
-                msg.header.frame_id = self.frame_id
-                self.inter_pubs[i][side].publish(msg)
+                self.inter_pubs[i][side].publish(range_message(
+                    stamp, d + float(noise[i, side]), f.inter_noise_std ** 2, self.frame_id))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -57,6 +57,15 @@ def set_planar_pose(pose, x: float, y: float, c: float, s: float) -> None:
     pose.orientation.w = math.cos(0.5 * yaw)
 
 
+def range_message(stamp, value: float, variance: float, frame_id: str) -> Range:
+    """Return a simulated sensor's Range (m; no limits given: min_range = max_range = 0)."""
+    msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
+                max_range=0.0, range=value, variance=variance)
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    return msg
+
+
 class RobotTopics:
     """
     What one simulated robot publishes, its topic names under ``prefix`` ('' or 'robot0/').
@@ -112,11 +121,7 @@ class RobotTopics:
 
     def publish_range(self, stamp, value: float, variance: float, frame_id: str) -> None:
         """Publish a measured range (m)."""
-        msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0, min_range=0.0,
-                    max_range=0.0, range=value, variance=variance)
-        msg.header.stamp = stamp
-        msg.header.frame_id = frame_id
-        self.range_pub.publish(msg)
+        self.range_pub.publish(range_message(stamp, value, variance, frame_id))
 
     def connected(self, ranges: int, odoms: int) -> bool:
         """Tell whether range and odom have that many subscribers and cmd_vel a publisher."""
@@ -316,7 +321,7 @@ class SimRobot(Node):
         self.publish_more(stamp, redraw)
         s = self.scenario
         tx, ty = self.target_pose[:2]
-        out: set[int] = set()
+        sent = False
         for i, (robot, topics) in enumerate(zip(self.robots, self.topics)):
             topics.publish_odom(stamp, robot, self.odom_frame, self.base_frame)
             topics.publish_poses(stamp, self.target_pose, robot.pose, self.odom_frame)
@@ -324,13 +329,13 @@ class SimRobot(Node):
             rate = robot.range_rate(self.target_pose, self.mover.speed, r)
             topics.rate_pub.publish(Float64(data=rate))
             if measured is not None:
-                out.add(i)
+                sent = True
                 if self.lockstep:
                     self._waiting.add(i)
                 self._pending = (stamp.sec, stamp.nanosec)
                 topics.publish_range(stamp, measured, s.noise_std ** 2, self.frame_id)
         self._published_at = self._steady.now()
-        return bool(out)
+        return sent
 
     def publish_more(self, stamp, redraw: bool) -> None:
         """Publish what a subclass adds to each step, before the robots' topics (nothing)."""

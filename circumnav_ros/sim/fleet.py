@@ -165,8 +165,24 @@ class FleetRun(NamedTuple):
     """Samples of a fleet run: one ``Trajectory`` per robot (same times, same target)."""
 
     robots: list[Trajectory]
-    gap_error: np.ndarray       # (samples,) largest |gap - 2 pi / N| over the ring (rad)
-    min_distance: np.ndarray    # (samples,) closest pair of robots (m)
+    ring: Ring  # the true ring, sample by sample
+
+    @classmethod
+    def of(cls, robots: list[Trajectory]) -> 'FleetRun':
+        """Return the run of these trajectories (offline or recorded), its ring computed."""
+        return cls(robots, ring(np.array([p.x for p in robots]),
+                                np.array([p.y for p in robots]),
+                                robots[0].target_x, robots[0].target_y))
+
+    @property
+    def gap_error(self) -> np.ndarray:
+        """Return the largest |gap - 2 pi / N| over the ring, per sample (rad)."""
+        return self.ring.gap_error
+
+    @property
+    def min_distance(self) -> np.ndarray:
+        """Return the closest pair's distance, per sample (m)."""
+        return self.ring.min_distance
 
 
 def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
@@ -232,10 +248,7 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
             poses[i] = plant.step(poses[i], held[i], new, dt, scenario.latency)
             held[i] = new
         goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))
-    robots = [Trajectory(*out[i].T) for i in range(n_rob)]
-    shape = ring(np.array([p.x for p in robots]), np.array([p.y for p in robots]),
-                 robots[0].target_x, robots[0].target_y)
-    return FleetRun(robots, shape.gap_error, shape.min_distance)
+    return FleetRun.of([Trajectory(*out[i].T) for i in range(n_rob)])
 
 
 def summarize_fleet(run: FleetRun, params: ControllerParams) -> dict[str, Any]:
