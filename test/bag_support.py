@@ -17,14 +17,15 @@ TWIST = 'geometry_msgs/msg/Twist'
 POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 
 
-def range_msg(store, stamp_ns: int, r: float, low: float = 0.0, high: float = 0.0):
+def range_msg(store, stamp_ns: int, r: float, low: float = 0.0, high: float = 0.0,
+              frame_id: str = 'uwb'):
     """Build a Range of ``store``'s distro (with variance where it has one)."""
     types = store.types
     sec, nsec = divmod(stamp_ns, 1_000_000_000)
     extra = {'seq': 0} if 'seq' in [f[0] for f in store.fielddefs['std_msgs/msg/Header'][1]] \
         else {}
     head = types['std_msgs/msg/Header'](
-        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id='uwb',
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id=frame_id,
         **extra)
     fields = dict(header=head, radiation_type=1, field_of_view=0.1, min_range=low,
                   max_range=high, range=r)
@@ -85,10 +86,11 @@ def write_raw_bag(path: Path, topic: str, msgtype: str, messages: Sequence[tuple
     return path
 
 
-def range_raw(ns: int, r: float, store: Stores = Stores.ROS2_JAZZY) -> bytes:
+def range_raw(ns: int, r: float, store: Stores = Stores.ROS2_JAZZY,
+              frame_id: str = 'uwb') -> bytes:
     """Return the CDR bytes of a Range at ``ns`` (header stamp = ``ns``)."""
     ts = _typestore(store)
-    return bytes(ts.serialize_cdr(range_msg(ts, ns, r), RANGE))
+    return bytes(ts.serialize_cdr(range_msg(ts, ns, r, frame_id=frame_id), RANGE))
 
 
 def pose_msg(store, stamp_ns: int, x: float, y: float, z: float = 0.0, frame_id: str = 'w'):

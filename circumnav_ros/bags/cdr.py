@@ -32,12 +32,12 @@ class FixedLayout(NamedTuple):
 TWIST = FixedLayout(CDR_LE, 6)
 
 
-def range_fields(raw: bytes | memoryview) -> tuple[int, float, float, float]:
+def range_fields(raw: bytes | memoryview) -> tuple[int, str, float, float, float]:
     """
-    Return (header stamp in ns, min_range, max_range, range) of a CDR sensor_msgs/Range.
+    Return (header stamp in ns, frame_id, min_range, max_range, range) of a CDR Range.
 
-    Works for every distro: the Jazzy ``variance`` field comes last and is not read.
-    Raises ValueError on big-endian or short data.
+    A sensor_msgs/Range of any distro: the Jazzy ``variance`` field comes last and is not
+    read. Raises ValueError on big-endian or short data, or a frame_id that is not UTF-8.
     """
     try:
         if raw[1] != 1:
@@ -45,10 +45,13 @@ def range_fields(raw: bytes | memoryview) -> tuple[int, float, float, float]:
         sec, nsec, strlen = _TIME.unpack_from(raw, 4)
         offset = (12 + strlen + 1 + 3) & ~3
         _fov, low, high, value = _FLOATS.unpack_from(raw, 4 + offset)
+        frame = bytes(raw[16:15 + strlen]).decode() if strlen > 1 else ''
     except (IndexError, struct.error):
         raise ValueError(f'sensor_msgs/msg/Range: message too short ({len(raw)} bytes)') \
             from None
-    return sec * 1_000_000_000 + nsec, low, high, value
+    except UnicodeDecodeError:
+        raise ValueError('sensor_msgs/msg/Range: frame_id is not UTF-8') from None
+    return sec * 1_000_000_000 + nsec, frame, low, high, value
 
 
 def float64_array_layout(typestore: Typestore, labels: Sequence[str]) -> FixedLayout:

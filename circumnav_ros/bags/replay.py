@@ -64,16 +64,16 @@ def range_stream(bag: Bag, topic: str, time: str = 'log', extra: tuple[str, ...]
             continue
         if fast:
             try:
-                head_ns, low, high, r = cdr.range_fields(raw)
+                head_ns, frame, low, high, r = cdr.range_fields(raw)
             except ValueError as exc:
                 raise BagError(f'{bag.path}: cannot decode {RANGE} on {topic} ({exc})') \
                     from None
         else:
             msg = bag.decode(raw, RANGE)
-            head_ns, low, high, r = stamp_ns(msg.header), msg.min_range, msg.max_range, \
-                msg.range
+            head_ns, frame, low, high, r = stamp_ns(msg.header), msg.header.frame_id, \
+                msg.min_range, msg.max_range, msg.range
         ns = head_ns if header else log_ns
-        yield name, log_ns, ns, head_ns, RangeSample(seconds(ns), r, low, high)
+        yield name, log_ns, ns, head_ns, RangeSample(seconds(ns), r, low, high, frame)
 
 
 def seconds(ns: int) -> float:
@@ -189,7 +189,8 @@ def replay_bag(bag_path: str | Path, out: str | Path, params: ControllerParams,
                 rec_t.append(stamp_ns(item.header) if stamped else log_ns)
                 rec_w.append(recorded_omega(item))
                 continue
-            res = update(item.stamp, item.range, None, item.min_range, item.max_range)
+            res = update(item.stamp, item.range, None, item.min_range, item.max_range,
+                         item.frame_id)
             add(res)
             if type(res) is Rejection:
                 continue

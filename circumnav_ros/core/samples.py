@@ -15,12 +15,18 @@ from circumnav_ros.core.params import ControllerParams
 
 
 class RangeSample(NamedTuple):
-    """One range reading: stamp (s), range and its limits (m), as a Range message has."""
+    """
+    One range reading as a Range message has it: stamp (s), range and its limits (m).
+
+    ``frame_id`` names the sensor; the controller follows the first one it accepts and
+    rejects the others (``foreign_source``), as the node does.
+    """
 
     stamp: float
     range: float
     min_range: float = 0.0
     max_range: float = 0.0
+    frame_id: str = ''
 
 
 def control(samples: Iterable[RangeSample], params: ControllerParams
@@ -28,7 +34,7 @@ def control(samples: Iterable[RangeSample], params: ControllerParams
     """Yield the controller's result for each sample, lazily, in order."""
     update = RangeController(params).update
     for s in samples:
-        yield update(s.stamp, s.range, None, s.min_range, s.max_range)
+        yield update(s.stamp, s.range, None, s.min_range, s.max_range, s.frame_id)
 
 
 def replay_commands(samples: Iterable[RangeSample], params: ControllerParams

@@ -48,8 +48,9 @@ def test_real_bag_opens_with_matching_typestore(path, store, ranges):
             if not bag.is_ros1:
                 # the fast decoder of the replay agrees with the typestore on every message
                 for (_, _, raw), (_, _, msg) in zip(bag.raw([topic]), msgs):
-                    ns, low, high, r = cdr.range_fields(raw)
-                    assert (low, high) == (msg.min_range, msg.max_range)
+                    ns, frame, low, high, r = cdr.range_fields(raw)
+                    assert (frame, low, high) == (msg.header.frame_id, msg.min_range,
+                                                  msg.max_range)
                     assert r == msg.range or (np.isnan(r) and np.isnan(msg.range))
                     assert ns == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
 

@@ -242,6 +242,31 @@ def test_a_truncated_range_inside_a_sound_bag_is_one_line_exit_2(capsys, tmp_pat
     assert list(work.iterdir()) == []
 
 
+@pytest.mark.parametrize('frame', ['', 'uwb', 'r\u00e9cepteur_2'])
+def test_the_fast_decoder_reads_the_frame_id(frame):
+    ns, got, low, high, r = cdr.range_fields(range_raw(123, 0.5, frame_id=frame))
+    assert (ns, got, low, high) == (123, frame, 0.0, 0.0) and r == f32(0.5)
+
+
+def test_replay_follows_one_sensor_as_the_node_does(capsys, tmp_path):
+    # two sensors' ranges interleaved on one topic: the first frame_id is followed, the
+    # other's samples are rejected (foreign_source) instead of mixing two ranges into z
+    raws = [(ns, range_raw(ns, r if k % 2 == 0 else r + 0.3,
+                           frame_id='uwb' if k % 2 == 0 else 'uwb_2'))
+            for k, (ns, r) in enumerate(ramp(40))]
+    bag = write_raw_bag(tmp_path / 'b', '/range', 'sensor_msgs/msg/Range', raws)
+    status, out = replay(tmp_path, bag)
+    s = json.loads(capsys.readouterr().out)
+    assert status == 0 and s['read'] == 40 and s['accepted'] == 20
+    assert s['rejected'] == {'foreign_source': 20}
+    ours = [(ns, r) for k, (ns, r) in enumerate(ramp(40)) if k % 2 == 0]
+    expected = replay_commands([RangeSample(ns // 10**9 + ns % 10**9 * 1e-9, f32(r), 0.0,
+                                            0.0, 'uwb') for ns, r in ours], _paper_params())
+    with Bag(out) as b:
+        omega = [m.angular.z for _, _, m in b.messages(['/cmd_vel'])]
+    np.testing.assert_allclose(omega, [c.angular for c in expected], rtol=0, atol=1e-12)
+
+
 def test_unknown_topic_and_wrong_type(capsys, tmp_path):
     bag = write_bag(tmp_path / 'b', {'/range': ramp(3)}, commands=[(1, 0.1, 0.2)])
     assert replay(tmp_path, bag, '--range-topic', '/nope')[0] == 2
