@@ -9,7 +9,7 @@ import pytest
 
 from circumnav_ros.cli import main
 from circumnav_ros.sim import preflight
-from circumnav_ros.sim.batch import grid_starts, simulate_batch
+from circumnav_ros.sim.batch import grid_starts, simulate_batch, Starts
 from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize
 from circumnav_ros.core.params import ControllerParams
 from conftest import CONFIG
@@ -360,6 +360,27 @@ def test_the_moving_target_design_keeps_the_barrier_and_a_small_error(
     static = preflight.run(base.with_changes(max_target_speed=0.0), ('config',), 3, 16,
                            sensing, workers=1, directions=4, margin=0.05)[0]
     assert preflight.summarize(static)['safe_fraction'] < 1.0  # the static design does not
+
+
+def test_wrong_way_starts_7_cm_inside_stay_inside_a_target_at_the_bound():
+    """
+    README: the hardest starts (heading along a barrier with the target on the right, the
+    target at max_target_speed along the line of sight, towards the robot at the inner
+    barrier, away from it at the outer) stay inside when 7 cm from a barrier.
+    """
+    base = ControllerParams(**EXPERIMENT_GAINS, max_target_speed=0.1)
+    headings = np.radians(np.arange(240.0, 300.1, 7.5))
+    n = len(headings)
+    ranges = np.repeat([base.safe_radius + 0.07, base.sensing_radius - 0.07], n)
+    starts = Starts(ranges, np.zeros(2 * n), np.tile(headings, 2), np.arange(2 * n),
+                    np.repeat([0.0, np.pi], n))
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=10.0,
+                       target_motion='constant', target_vx=0.1)
+    o = simulate_batch(base, starts, sensing)
+    assert o.barrier_held.all(), o.margin
+    # the same starts with the static design: the target walks through the barrier
+    static = simulate_batch(base.with_changes(max_target_speed=0.0), starts, sensing)
+    assert not static.barrier_held.all()
 
 
 def _independent_run(params, r0, yaw, direction, speed, duration, seed):
