@@ -364,9 +364,10 @@ def test_the_moving_target_design_keeps_the_barrier_and_a_small_error(
 
 def test_wrong_way_starts_7_cm_inside_stay_inside_a_target_at_the_bound():
     """
-    README: the hardest starts (heading along a barrier with the target on the right, the
-    target at max_target_speed along the line of sight, towards the robot at the inner
-    barrier, away from it at the outer) stay inside when 7 cm from a barrier.
+    README: the hardest starts stay inside when 7 cm from a barrier.
+
+    Heading along a barrier with the target on the right, the target at max_target_speed
+    along the line of sight: towards the robot at the inner barrier, away at the outer.
     """
     base = ControllerParams(**EXPERIMENT_GAINS, max_target_speed=0.1)
     headings = np.radians(np.arange(240.0, 300.1, 7.5))
