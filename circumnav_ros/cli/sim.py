@@ -8,6 +8,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
 from circumnav_ros.cli import add_force, sample_count, UsageError
@@ -39,7 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter (repeatable)')
     p.add_argument('--csv', type=Path, help='write the samples to this CSV file')
-    p.add_argument('--plot', type=Path, help='write the four-panel PNG here')
+    p.add_argument('--plot', type=Path, help='write the four-panel PNG here (a fleet file: '
+                   'paths, ranges and gaps)')
     add_force(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
 
@@ -79,10 +82,10 @@ def check_memory(scenario: Scenario, plot: bool) -> None:
                          f'{MEMORY_LIMIT / 2**30:g} GiB')
 
 
-def check_fleet_memory(scenario: Scenario, robots: int) -> None:
+def check_fleet_memory(scenario: Scenario, robots: int, plot: bool = False) -> None:
     """Raise UsageError when one fleet run would need more than ``MEMORY_LIMIT`` bytes."""
     n = sample_count(scenario.duration, scenario.range_rate_hz) * robots
-    if n * BYTES_PER_SAMPLE > MEMORY_LIMIT:
+    if n * (BYTES_PER_SAMPLE + (PLOT_BYTES_PER_SAMPLE if plot else 0)) > MEMORY_LIMIT:
         raise UsageError(f'--duration {scenario.duration:g} s at --rate '
                          f'{scenario.range_rate_hz:g} Hz for {robots} robots: too many '
                          f'samples ({n:.3g}); the limit is {MEMORY_LIMIT / 2**30:g} GiB')
@@ -98,10 +101,12 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
     """
     from circumnav_ros.sim import fleet as fleet_sim
 
+    check_fleet_memory(scenario, fleet.robots, args.plot is not None)
+    outputs = Outputs([Output('--csv', args.csv), Output('--plot', args.plot)],
+                      [('--config', args.config)], args.force)
     if args.plot:
-        raise UsageError('--plot: not available for a fleet yet (use --csv)')
-    check_fleet_memory(scenario, fleet.robots)
-    outputs = Outputs([Output('--csv', args.csv)], [('--config', args.config)], args.force)
+        from circumnav_ros.figures import image_format
+        image_format(args.plot)
     with outputs as staged:
         try:
             result = fleet_sim.simulate_fleet(params, scenario, fleet)
@@ -114,6 +119,14 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
                 w = csv.writer(fh)
                 w.writerow(fleet_sim.CSV_HEADER)
                 w.writerows(fleet_sim.csv_rows(result))
+        if '--plot' in staged:
+            from circumnav_ros.figures import fleet_panels
+            first = result.robots[0]
+            fleet_panels(staged['--plot'], first.t, np.array([p.x for p in result.robots]),
+                         np.array([p.y for p in result.robots]),
+                         (first.target_x, first.target_y), result.ring.gaps, params,
+                         title=f'{Path(args.config).name}: {fleet.robots} robots, '
+                               f'{scenario.range_rate_hz:g} Hz')
     if args.json:
         print(json.dumps(summary))
     else:

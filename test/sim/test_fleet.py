@@ -97,9 +97,18 @@ def test_sim_cli_runs_a_fleet_file_with_its_keys_and_csv(capsys, tmp_path):
     assert first[1] == 0.0 and first[0] == 0.0
     r = math.hypot(first[2] - first[5], first[3] - first[6])
     assert first[7] == pytest.approx(r)  # the true range, SI units
+
+
+def test_sim_cli_draws_a_fleet(capsys, tmp_path):
+    png = tmp_path / 'fleet.png'
+    code = main(['sim', '--config', str(CONFIG / 'fleet_3.yaml'), '--duration', '10',
+                 '--plot', str(png)])
+    assert code in (0, 1) and png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'spacing_error_deg' in capsys.readouterr().out
+    # a bad format is refused before the run, and nothing is written
     assert main(['sim', '--config', str(CONFIG / 'fleet_3.yaml'), '--plot',
-                 str(tmp_path / 'p.png')]) == 2
-    assert 'not available for a fleet' in capsys.readouterr().err
+                 str(tmp_path / 'p.bmpx')]) == 2
+    assert not (tmp_path / 'p.bmpx').exists()
 
 
 def test_fleet_files_are_the_experiment_and_valid():
