@@ -37,7 +37,8 @@ def range_fields(raw: bytes | memoryview) -> tuple[int, str, float, float, float
     Return (header stamp in ns, frame_id, min_range, max_range, range) of a CDR Range.
 
     A sensor_msgs/Range of any distro: the Jazzy ``variance`` field comes last and is not
-    read. Raises ValueError on big-endian or short data, or a frame_id that is not UTF-8.
+    read. Raises ValueError on big-endian or short data. A frame_id that is not UTF-8 is
+    read with replacement characters (it only names the sensor).
     """
     try:
         if raw[1] != 1:
@@ -45,12 +46,10 @@ def range_fields(raw: bytes | memoryview) -> tuple[int, str, float, float, float
         sec, nsec, strlen = _TIME.unpack_from(raw, 4)
         offset = (12 + strlen + 1 + 3) & ~3
         _fov, low, high, value = _FLOATS.unpack_from(raw, 4 + offset)
-        frame = bytes(raw[16:15 + strlen]).decode() if strlen > 1 else ''
+        frame = bytes(raw[16:15 + strlen]).decode(errors='replace') if strlen > 1 else ''
     except (IndexError, struct.error):
         raise ValueError(f'sensor_msgs/msg/Range: message too short ({len(raw)} bytes)') \
             from None
-    except UnicodeDecodeError:
-        raise ValueError('sensor_msgs/msg/Range: frame_id is not UTF-8') from None
     return sec * 1_000_000_000 + nsec, frame, low, high, value
 
 

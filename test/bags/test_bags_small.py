@@ -248,6 +248,13 @@ def test_the_fast_decoder_reads_the_frame_id(frame):
     assert (ns, got, low, high) == (123, frame, 0.0, 0.0) and r == f32(0.5)
 
 
+def test_a_frame_id_that_is_not_utf8_still_replays():
+    raw = bytearray(range_raw(5, 0.5, frame_id='abc'))
+    raw[16:19] = b'\xff\xfe\xfd'  # the three characters of the frame_id
+    ns, frame, _, _, r = cdr.range_fields(bytes(raw))
+    assert (ns, frame, r) == (5, '\ufffd' * 3, f32(0.5))
+
+
 def test_replay_follows_one_sensor_as_the_node_does(capsys, tmp_path):
     # two sensors' ranges interleaved on one topic: the first frame_id is followed, the
     # other's samples are rejected (foreign_source) instead of mixing two ranges into z
