@@ -40,7 +40,7 @@ bench: setup $(VENV)/.bench-installed
 	$(PY) -m circumnav_ros.bench $(BENCH_ARGS)
 
 lint: setup
-	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py
+	$(PY) -m pytest -q test/package/test_flake8.py test/package/test_pep257.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info demo_out

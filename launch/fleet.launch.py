@@ -6,7 +6,7 @@ from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 from circumnav_ros.config import read_sections
-from circumnav_ros.nodes.fleet_sim import namespace, neighbours
+from circumnav_ros.core.ring import namespace, neighbours
 from circumnav_ros.sim.fleet import Fleet
 
 

@@ -44,7 +44,9 @@ def test_existing_outputs_are_refused_without_force(tmp_path, existing):
     before = tree(out)
     done = run_demo(out, domain_id=DOMAIN_ID)
     assert done.returncode == 1
-    assert done.stderr == f'error: {out / existing} exists (--force replaces it)\n'
+    what = 'bag' if existing == 'paper_sim' else 'plot'
+    assert done.stderr == (f'error: {what} {out / existing}: exists already, not overwriting '
+                           '(--force replaces it)\n')
     assert done.stdout == ''  # refused before anything started
     assert tree(out) == before and sorted(os.listdir(out)) == [existing]
 
@@ -122,7 +124,7 @@ def test_an_interrupted_demo_stops_its_nodes_and_keeps_the_earlier_outputs(
                        logs=tmp_path / 'logs')
     try:
         demo.wait_for_line(moving)
-        partial = list(out.glob('.paper_sim.*.partial/*'))
+        partial = list(out.glob('.paper_sim.circumnav-tmp-*/*'))
         assert partial, sorted(os.listdir(out))  # the recording under way
         demo.proc.send_signal(signum)
         returncode, stdout, stderr = demo.finish()
@@ -161,7 +163,7 @@ def test_a_step_sent_again_counts_once_and_keeps_its_place():
     """sim_robot sends an unheard step again: one row per stamp, in the order recorded."""
     import numpy as np
 
-    from circumnav_ros.demo import distinct_steps
+    from circumnav_ros.demo.reading import distinct_steps
     odom = np.array([[0.0, 1.3, 0.25, 0.4], [0.0, 1.3, 0.25, 0.4], [0.01, 1.305, 0.252, 0.41],
                      [0.02, 1.31, 0.254, 0.42]])
     np.testing.assert_array_equal(distinct_steps(odom), odom[[0, 2, 3]])
@@ -228,7 +230,8 @@ def test_the_summary_pairs_each_step_with_the_target_pose_of_its_stamp():
     """The range of a step is to the target where it was then; a missing pose is an error."""
     import numpy as np
 
-    from circumnav_ros.demo import DemoError, trajectory
+    from circumnav_ros.demo.children import DemoError
+    from circumnav_ros.demo.reading import trajectory
     odom = np.array([[0.0, 1.0, 0.0, 0.0], [0.01, 1.0, 0.1, 0.0], [0.01, 1.0, 0.1, 0.0],
                      [0.02, 1.0, 0.2, 0.0]])
     target = np.array([[0.0, 0.0, 0.0], [0.01, 0.1, 0.0], [0.02, 0.2, 0.1],

@@ -32,7 +32,7 @@ from types import TracebackType
 from typing import NamedTuple, Sequence
 
 from circumnav_ros.bags.errors import OutputError
-from circumnav_ros.interrupts import INTERRUPTS
+from circumnav_ros.process.interrupts import INTERRUPTS
 
 TMP_TAG = '.circumnav-tmp-'
 _REMNANT = re.compile(r'\.(?P<name>.+)\.circumnav-tmp-(?P<pid>[0-9]+)-[a-z0-9_]+')

@@ -18,7 +18,7 @@ import sys
 from typing import Sequence
 
 from circumnav_ros.bags.errors import one_line
-from circumnav_ros.interrupts import Interrupted, INTERRUPTS
+from circumnav_ros.process.interrupts import Interrupted, INTERRUPTS
 
 
 class UsageError(Exception):

@@ -105,38 +105,6 @@ def _fmt(value, spec: str) -> str:
     return '-'.rjust(int(spec.split('.')[0])) if value is None else format(value, spec)
 
 
-def plot_maps(path: Path, results, n_ranges: int, n_headings: int) -> None:
-    """Write one (start range x heading) outcome map per mode."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
-
-    from circumnav_ros.figures import image_format
-
-    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
-    cmap = ListedColormap(['#d62728', '#ffbf00', '#2ca02c'])
-    for ax, res in zip(axes[0], results):
-        o = res.outcomes
-        # a start's worst outcome over the target's directions
-        code = np.where(~o.barrier_held, 0, np.where(o.converged, 2, 1))
-        code = code.reshape(n_ranges, n_headings, -1).min(axis=2)
-        starts = res.starts
-        low, high = starts.x.min(), starts.x.max()
-        half = (high - low) / (2 * (n_ranges - 1)) if n_ranges > 1 else 0.005  # a cell, m
-        ax.imshow(code, cmap=cmap, vmin=0, vmax=2,
-                  aspect='auto', origin='lower', interpolation='nearest',
-                  extent=(0.0, 360.0, low - half, high + half))
-        ax.set_title(f'{res.mode}: {np.mean(o.barrier_held):.0%} safe, '
-                     f'{np.mean(o.converged):.0%} conv.', fontsize=9)
-        ax.set_xlabel('start heading (deg, 0 = away from target)')
-        ax.set_ylabel('start range (m)')
-    fig.suptitle('red: barrier crossed, amber: safe, not converged, green: converged')
-    fig.tight_layout()
-    fig.savefig(path, dpi=90, format=image_format(path))
-    plt.close(fig)
-
-
 def target_scenario(args: argparse.Namespace, scenario: Scenario, base: ControllerParams,
                     duration: float) -> Scenario:
     """Return the grid's scenario: the flags' sensing and target over the file's target."""
@@ -243,7 +211,8 @@ def run(args: argparse.Namespace) -> int:
                                 directions=directions if directions > 1 else 0,
                                 margin=args.start_margin)
         if '--plot' in staged:
-            plot_maps(staged['--plot'], results, args.ranges, args.headings)
+            from circumnav_ros.figures import outcome_maps
+            outcome_maps(staged['--plot'], results, args.ranges, args.headings)
     rows = [preflight.summarize(r) for r in results]
     default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
     starts = preflight.start_grid(base, args.ranges, 1, margin=args.start_margin)

@@ -1,6 +1,10 @@
 """
 A ring of robots on one circle, from ranges alone: the angular gaps and the spacing speed.
 
+Robots have ids 0..N-1 in ring order (counter-clockwise); robot i's neighbours are i + 1
+(ahead) and i - 1 (behind), mod N (``neighbours``), and its topics live in the namespace
+``robot{i}`` (``namespace``): the fleet's nodes, its launch file and the demo share these.
+
 Robot i measures its range r_i to the target and its range d_ij to a ring neighbour j, and
 hears j's own target range r_j. The three ranges are a triangle (target, i, j), so the law
 of cosines gives the angle at the target between the two robots, with no position and no
@@ -23,6 +27,16 @@ import math
 from typing import Any
 
 from circumnav_ros.core.xp import SCALAR
+
+
+def namespace(i: int) -> str:
+    """Return the topic namespace of robot ``i`` (``robot0``, ``robot1``, ...)."""
+    return f'robot{i}'
+
+
+def neighbours(i: int, robots: int) -> tuple[int, int]:
+    """Return the ids of robot i's ring neighbours: (the one ahead, the one behind)."""
+    return (i + 1) % robots, (i - 1) % robots
 
 
 def gap(r_i: Any, r_j: Any, d_ij: Any, xp: Any = SCALAR) -> Any:

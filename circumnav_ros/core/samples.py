@@ -89,3 +89,8 @@ class Tally:
             'final_omega': last.angular if last else None,
             'barrier_held': self.stopped == 0,
         }
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """Return a builtin_interfaces/Time (``sec``, ``nanosec``) in s, as the node reads it."""
+    return stamp.sec + stamp.nanosec * 1e-9

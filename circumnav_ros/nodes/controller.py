@@ -35,7 +35,7 @@ from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.status import summary
 from circumnav_ros.core.supervisor import Supervisor
 from circumnav_ros.ros.diagnostics import status_array
-from circumnav_ros.ros.options import ControllerOptions
+from circumnav_ros.config.options import ControllerOptions
 from circumnav_ros.ros.preflight_monitor import PreflightMonitor, ProcessRunner, Runner
 from circumnav_ros.ros.executor import run
 

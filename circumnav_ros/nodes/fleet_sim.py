@@ -34,24 +34,15 @@ from typing import Sequence
 import numpy as np
 from sensor_msgs.msg import Range
 
+from circumnav_ros.core.ring import namespace, neighbours
 from circumnav_ros.nodes.sim_robot import range_message, SimRobot
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.ros.executor import run
-from circumnav_ros.ros.options import FleetSimOptions
+from circumnav_ros.config.options import FleetSimOptions
 from circumnav_ros.sim import fleet, plant
 from circumnav_ros.sim.robot import Robot
 
 SIDES = ('ahead', 'behind')
-
-
-def namespace(i: int) -> str:
-    """Return the topic namespace of robot ``i`` (``robot0``, ``robot1``, ...)."""
-    return f'robot{i}'
-
-
-def neighbours(i: int, robots: int) -> tuple[int, int]:
-    """Return the ids of robot i's ring neighbours: (the one ahead, the one behind)."""
-    return (i + 1) % robots, (i - 1) % robots
 
 
 class FleetSim(SimRobot):

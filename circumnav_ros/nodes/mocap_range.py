@@ -19,7 +19,7 @@ from sensor_msgs.msg import Range
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.core.pose_range import PoseSample, range_from_poses
 from circumnav_ros.ros.diagnostics import status_array
-from circumnav_ros.ros.options import MocapRangeOptions
+from circumnav_ros.config.options import MocapRangeOptions
 from circumnav_ros.ros.executor import run
 
 REASONS = ('no_target', 'stale_target', 'bad_pose')

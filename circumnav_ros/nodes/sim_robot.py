@@ -30,7 +30,7 @@ from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.sim import plant, target
 from circumnav_ros.sim.robot import Robot
 from circumnav_ros.sim.scenario import Scenario
-from circumnav_ros.ros.options import SimRobotOptions
+from circumnav_ros.config.options import SimRobotOptions
 from circumnav_ros.ros.executor import run
 
 try:  # not a wheel here; present on a real Jazzy install

@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from circumnav_ros.config import ConfigError, node_arguments, NODES
-from circumnav_ros.interrupts import stop_with_parent
+from circumnav_ros.process.interrupts import stop_with_parent
 
 SPIN_TIMEOUT = 0.1  # s: the longest a stop request waits for the executor
 

@@ -418,7 +418,7 @@ def test_the_recorder_leaves_nothing_when_a_run_is_given_up(tmp_path):
     from rclpy.context import Context
     from sensor_msgs.msg import Range
 
-    from circumnav_ros.ros.recorder import Recorder
+    from circumnav_ros.demo.recorder import Recorder
     context = Context()
     rclpy.init(context=context, domain_id=os.getpid() % 100 + 100)
     try:

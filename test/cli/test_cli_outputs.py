@@ -275,7 +275,7 @@ INTERRUPT_CASES = [
     ('sim', 'circumnav_ros.cli.sim.write_csv',
      ['--config', PAPER, '--duration', '1', '--csv', '{work}/c.csv', '--plot',
       '{work}/p.png']),
-    ('preflight', 'circumnav_ros.cli.preflight.plot_maps',
+    ('preflight', 'circumnav_ros.figures.outcome_maps',
      ['--config', KHEPERA, '--ranges', '1', '--headings', '2', '--duration', '1',
       '--modes', 'config', '--workers', '1', '--plot', '{work}/p.png']),
 ]
@@ -452,7 +452,7 @@ def test_an_interrupt_while_outputs_move_in_takes_them_all_out(tmp_path, monkeyp
         move(src, dst)
         os.kill(os.getpid(), signal.SIGTERM)  # held until every output has moved
     monkeypatch.setattr(outputs, '_move_new', move_then_signal)
-    from circumnav_ros.interrupts import Interrupted, INTERRUPTS
+    from circumnav_ros.process.interrupts import Interrupted, INTERRUPTS
     with pytest.raises(Interrupted), INTERRUPTS:
         with Outputs([Output('--a', a), Output('--b', b)], force=True) as staged:
             staged['--a'].write_bytes(b'new a')

@@ -11,7 +11,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import Range
 
 from circumnav_ros.nodes.controller import Controller
-from circumnav_ros.nodes.fleet_sim import FleetSim, namespace, neighbours
+from circumnav_ros.core.ring import namespace, neighbours
+from circumnav_ros.nodes.fleet_sim import FleetSim
 from circumnav_ros.sim import fleet
 from conftest import CONFIG
 from node_support import sections

@@ -10,7 +10,7 @@ from circumnav_ros import config
 from circumnav_ros.nodes.controller import Controller
 from circumnav_ros.core.params import ControllerParams, describe, names, specs
 from circumnav_ros.nodes.mocap_range import MocapRange
-from circumnav_ros.ros.options import ControllerOptions, SimRobotOptions
+from circumnav_ros.config.options import ControllerOptions, SimRobotOptions
 from circumnav_ros.nodes.fleet_sim import FleetSim
 from circumnav_ros.nodes.sim_robot import SimRobot
 from circumnav_ros.sim.fleet import Fleet

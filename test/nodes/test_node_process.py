@@ -59,7 +59,7 @@ def test_invalid_params_file_exits_non_zero_with_the_reason(tmp_path):
 def test_a_node_whose_parent_is_already_gone_stops_at_once():
     """stop_with_parent: the pid it was given is not its parent's (the parent died first)."""
     code = ('import os, signal\n'
-            'from circumnav_ros.interrupts import PARENT_ENV, stop_with_parent\n'
+            'from circumnav_ros.process.interrupts import PARENT_ENV, stop_with_parent\n'
             'got = []\n'
             'signal.signal(signal.SIGTERM, lambda *a: got.append(a[0]))\n'
             'print(stop_with_parent({}), got)\n'

@@ -1,10 +1,10 @@
 """
-``make demo`` with a fleet: N controller processes and one fleet_sim process over DDS.
+A fleet over DDS: N controller processes and one fleet_sim process, recorded, summarised.
 
 A params file with a ``fleet_sim`` section (``config/fleet_3.yaml``) runs ``fleet_sim`` and
 one ``controller`` per robot, in the namespace ``robot{i}`` with the remappings
 ``neighbor_ahead/range`` -> ``/robot{i+1}/range`` and ``neighbor_behind/range`` ->
-``/robot{i-1}/range`` (``nodes.fleet_sim``), all in lockstep on fleet_sim's /clock. The
+``/robot{i-1}/range`` (``core.ring``), all in lockstep on fleet_sim's /clock. The
 controllers take the ``controller`` section, fleet_sim the ``fleet_sim`` section and, by
 ``-p``, the ``sim_robot`` section and the controllers' barriers. It records every robot's
 range, cmd_vel, odom, range_ahead and range_behind, the target's pose (``robot0/target_pose``:
@@ -16,15 +16,17 @@ the spacing error and the closest pair are reported, not judged.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import time
 from typing import Any
 
 import numpy as np
 
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.demo import (DemoError, distinct_steps, LOCKSTEP_TIMEOUT, node_command,
-                                Outputs, Plan, read_runs, record_plan, steps, trajectory)
-from circumnav_ros.nodes.fleet_sim import namespace, neighbours
+from circumnav_ros.core.ring import namespace, neighbours
+from circumnav_ros.demo.children import DemoError, node_command
+from circumnav_ros.demo.reading import distinct_steps, read_runs, trajectory
+from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, Plan, record_plan, steps
 
 RECORDED = ('range', 'cmd_vel', 'odom', 'range_ahead', 'range_behind')  # per robot
 TARGET = 'robot0/target_pose'  # every robot's target_pose is the one target's
@@ -67,8 +69,8 @@ def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, An
                        quiet=[f'{namespace(i)}/odom' for i in range(robots)], sim='fleet_sim')
 
 
-def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bool]:
-    """Record a fleet run, write its PNG, commit the outputs; return (summary, success)."""
+def demo(args: argparse.Namespace, bag: Path, png: Path) -> tuple[dict[str, Any], bool]:
+    """Record a fleet run into ``bag``, draw its panels to ``png``; return (summary, success)."""
     from circumnav_ros import config
     from circumnav_ros.figures import fleet_panels
     from circumnav_ros.sim.closed_loop import Trajectory
@@ -79,9 +81,9 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     robots = fleet.robots
     types, run_plan = plan(args, robots, config.read_sections(args.config), params)
     start = time.monotonic()
-    counts = record_plan(args, outputs.staged(outputs.bag), types, run_plan)
+    counts = record_plan(args, bag, types, run_plan)
     wall = time.monotonic() - start
-    recorded_runs = read_runs(outputs.staged(outputs.bag),
+    recorded_runs = read_runs(bag,
                               [f'{namespace(i)}/' for i in range(robots)], f'/{TARGET}')
     trajs = []
     for i, one in enumerate(recorded_runs):
@@ -98,11 +100,10 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
     run = FleetRun.of(trajs)
     shape = run.ring
     fleet_summary = summarize_fleet(run, params)
-    fleet_panels(outputs.staged(outputs.png), t, np.array([traj.x for traj in trajs]),
+    fleet_panels(png, t, np.array([traj.x for traj in trajs]),
                  np.array([traj.y for traj in trajs]), (trajs[0].target_x, trajs[0].target_y),
                  shape.gaps, params,
                  title=f'{args.config.name}: {robots} robots, DDS, lockstep, {args.rate:g} Hz')
-    outputs.commit()
     k = int(np.argmin(shape.min_distance))
     closest = (f'{namespace(shape.closest[k, 0])}, {namespace(shape.closest[k, 1])}: '
                f'{shape.min_distance[k]:.3f} m at t = {t[k]:.2f} s')
@@ -115,8 +116,7 @@ def demo(args: argparse.Namespace, outputs: Outputs) -> tuple[dict[str, Any], bo
         'barrier_held': fleet_summary['barrier_held'],
         'spacing_error_deg': fleet_summary['spacing_error_deg'],
         'min_robot_distance': fleet_summary['min_robot_distance'], 'closest_pair': closest,
-        'simulated_s': float(t[-1]), 'wall_s': round(wall, 2), 'messages': counts,
-        'bag': str(outputs.bag), 'plot': str(outputs.png)})
+        'simulated_s': float(t[-1]), 'wall_s': round(wall, 2), 'messages': counts})
     summary['outcome'] = ', '.join([
         'barrier held for every robot' if summary['barrier_held'] else 'a barrier reached',
         f'spacing error {summary["spacing_error_deg"]:.1f} deg (the largest over the last '

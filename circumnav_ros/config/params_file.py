@@ -1,5 +1,5 @@
 """
-ROS params files (``config/*.yaml``) and ``--ros-args``, read by the same rules as the nodes.
+ROS params files (``config/*.yaml``), read by the same rules as the nodes.
 
 A params file has one section per node (``controller``, ``sim_robot``, ``mocap_range``,
 ``fleet_sim``: the fleet's fields only), each with ``ros__parameters``; the same file
@@ -18,16 +18,15 @@ from dataclasses import fields
 from pathlib import Path
 import re
 import stat
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import yaml
 
-from circumnav_ros.sim.closed_loop import Scenario
+from circumnav_ros.config.options import (ControllerOptions, FleetSimOptions,
+                                          MocapRangeOptions, SimRobotOptions)
+from circumnav_ros.core.params import build, ControllerParams, shown, Spec, specs, suggestion
 from circumnav_ros.sim.fleet import Fleet
-from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, specs, suggestion,
-                                       value_error)
-from circumnav_ros.ros.options import (ControllerOptions, FleetSimOptions, MocapRangeOptions,
-                                       SimRobotOptions)
+from circumnav_ros.sim.scenario import Scenario
 
 # Parameters every node has under ROS; accepted in any section and ignored offline.
 ROS_COMMON = ('use_sim_time', 'start_type_description_service')
@@ -94,7 +93,8 @@ def read_text(path: str | Path) -> str:
     return text
 
 
-def _yaml_problem(exc: yaml.YAMLError) -> str:
+def yaml_problem(exc: yaml.YAMLError) -> str:
+    """Return a YAML error as 'problem at line N'."""
     mark = getattr(exc, 'problem_mark', None)
     where = f' at line {mark.line + 1}' if mark is not None else ''
     problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
@@ -106,7 +106,7 @@ def read_all_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     try:
         doc = parse_yaml(read_text(path))
     except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML ({_yaml_problem(exc)})') from None
+        raise ConfigError(f'{path}: not valid YAML ({yaml_problem(exc)})') from None
     if doc is None:
         return {}
     if not isinstance(doc, dict):
@@ -120,7 +120,8 @@ def read_all_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _last_name(section: str) -> str:
+def section_node(section: str) -> str:
+    """Return the node name a section names (``/robot1/controller`` -> ``controller``)."""
     return section.strip('/').rsplit('/', 1)[-1]
 
 
@@ -137,7 +138,7 @@ def read_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     for section, params in read_all_sections(path).items():
         if '*' in section:
             continue
-        name = _last_name(section)
+        name = section_node(section)
         if name not in NODES:
             hint = suggestion(name, NODES)
             if hint:
@@ -148,7 +149,7 @@ def read_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _allowed(node: str) -> dict[str, Spec]:
+def node_parameters(node: str) -> dict[str, Spec]:
     """Return name -> spec of every ROS parameter of ``node`` (all its groups)."""
     return {n: s for g in NODES[node] for n, s in specs(g).items() if s.ros}
 
@@ -156,7 +157,7 @@ def _allowed(node: str) -> dict[str, Spec]:
 def check_section(node: str, values: Mapping[str, Any], path: str | Path = '') -> None:
     """Raise ConfigError unless ``values`` are valid parameters of ``node`` (every group)."""
     groups = NODES[node]
-    allowed = [*_allowed(node), *ROS_COMMON]
+    allowed = [*node_parameters(node), *ROS_COMMON]
     prefix = f'{path}: {node}' if path else node
     unknown = [k for k in values if k not in allowed]
     if unknown:
@@ -260,108 +261,4 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     try:
         return name.strip(), parse_yaml(raw)
     except yaml.YAMLError as exc:
-        raise ConfigError(f'--set {shown(text)}: not a value ({_yaml_problem(exc)})') from None
-
-
-# --- --ros-args -----------------------------------------------------------------------------
-
-_WITH_ARGUMENT = {'-r', '--remap', '-e', '--enclave', '--log-level', '--log-config-file',
-                  '--log-file-name'}
-
-
-def _section_applies(section: str, fqn: str) -> bool:
-    """
-    Tell whether a params file section names the node ``fqn`` (``/ns/node``), as rcl does.
-
-    A section is ``/ns/node``, ``node``, or a pattern with ``*`` (one name) and ``**``
-    (any number of names), e.g. ``/**`` or ``/*/controller``.
-    """
-    pattern = section.strip('/').split('/')
-    tokens = fqn.strip('/').split('/')
-
-    def match(p: list[str], t: list[str]) -> bool:
-        if not p:
-            return not t
-        if p[0] == '**':
-            return any(match(p[1:], t[k:]) for k in range(len(t) + 1))
-        return bool(t) and (p[0] == '*' or p[0] == t[0]) and match(p[1:], t[1:])
-    return match(pattern, tokens)
-
-
-def _ros_arguments(args: Sequence[str]) -> list[tuple[str, str]]:
-    """Return the (option, argument) pairs inside ``--ros-args`` ... ``--`` of ``args``."""
-    out: list[tuple[str, str]] = []
-    ros = False
-    tokens = list(args)
-    k = 0
-    while k < len(tokens):
-        tok, k = tokens[k], k + 1
-        if tok == '--ros-args':
-            ros = True
-        elif tok == '--':
-            ros = False
-        elif ros and (tok in ('-p', '--param', '--params-file', '-r', '--remap')
-                      or tok in _WITH_ARGUMENT) and k < len(tokens):
-            out.append((tok, tokens[k]))
-            k += 1
-    return out
-
-
-def node_arguments(node: str, args: Sequence[str]) -> dict[str, Any]:
-    """
-    Return the parameters that ``--ros-args`` in ``args`` give the node ``node``, checked.
-
-    Reads every ``--params-file`` (sections that name the node, wildcards included) and
-    every ``-p name:=value`` / ``-p node:name:=value``, in order, as rcl does; honours a
-    ``-r __node:=`` / ``-r __ns:=`` remap. Raises ConfigError (one line) for an unreadable
-    or invalid file, an unknown name (with a did-you-mean) or an invalid value, so that a
-    node can refuse to start before rclpy does with a traceback.
-    """
-    options = _ros_arguments(args)
-    name, namespace = node, ''
-    for option, remap in options:
-        if option in ('-r', '--remap'):
-            key, _, value = remap.partition(':=')
-            if key.rpartition(':')[2] == '__node':
-                name = value
-            elif key.rpartition(':')[2] == '__ns':
-                namespace = '/' + value.strip('/') if value.strip('/') else ''
-    found: list[tuple[str, Any, str]] = []  # (name, value, where)
-    for option, item in options:
-        if option in ('-p', '--param'):
-            key, sep, raw = item.partition(':=')
-            if not sep:
-                raise ConfigError(f'-p {shown(item)}: expected name:=value')
-            target, colon, key = key.rpartition(':')
-            if colon and target not in (node, name):
-                continue
-            try:
-                found.append((key, parse_yaml(raw), f'-p {shown(item)}'))
-            except yaml.YAMLError as exc:
-                raise ConfigError(f'-p {shown(item)}: not a value ({_yaml_problem(exc)})') \
-                    from None
-        elif option == '--params-file':
-            sections = read_all_sections(item)
-            for section in sections:
-                if '*' not in section and _last_name(section) not in NODES:
-                    hint = suggestion(_last_name(section), NODES)
-                    if hint:
-                        raise ConfigError(f'{item}: unknown node section {shown(section)}'
-                                          f'{hint}')
-            found.extend((key, value, item) for section, params in sections.items()
-                         if _section_applies(section, f'{namespace}/{name}')
-                         for key, value in params.items())
-    allowed = _allowed(node)
-    values: dict[str, Any] = {}
-    for key, value, where in found:
-        spec = allowed.get(key)
-        if key in ROS_COMMON:
-            pass
-        elif spec is None:
-            raise ConfigError(f'{where}: {node}: unknown parameter {shown(key)}'
-                              f'{suggestion(key, allowed)}')
-        elif value_error(spec, value):
-            raise ConfigError(f'{where}: {node}: {value_error(spec, value)}')
-        values[key] = value
-    check_section(node, values)
-    return values
+        raise ConfigError(f'--set {shown(text)}: not a value ({yaml_problem(exc)})') from None

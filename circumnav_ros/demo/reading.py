@@ -1,0 +1,103 @@
+"""
+The demo's recording read back (``bags.reader``): each robot's steps, the target, diagnostics.
+
+The simulator may send a step again (lockstep), so a step counts once, at its first stamp
+(``distinct_steps``); ``trajectory`` pairs each step's odometry with the command that
+answered its range and the target pose of the same stamp.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Sequence, TYPE_CHECKING
+
+from circumnav_ros.demo.children import DemoError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from circumnav_ros.sim.closed_loop import Trajectory
+
+
+def read_run(bag: Path) -> dict[str, Any]:
+    """Read a single robot's recorded topics back as arrays (``read_runs``)."""
+    return read_runs(bag, ('',))[0]
+
+
+def read_runs(bag: Path, prefixes: Sequence[str], target: str = '/target_pose'
+              ) -> list[dict[str, Any]]:
+    """
+    Read the recorded topics of each robot (topic prefix, e.g. 'robot0/') back, one pass.
+
+    Every robot's run has the target's poses of the topic ``target`` and every
+    /diagnostics status (one list for all).
+    """
+    import numpy as np
+
+    from circumnav_ros.bags.reader import Bag
+    from circumnav_ros.core.samples import stamp_seconds
+
+    rows: dict[str, list[Any]] = {'target': [], 'diagnostics': []}
+    route = {target: 'target', '/diagnostics': 'diagnostics'}
+    for prefix in prefixes:
+        for kind in ('odom', 'cmd_vel', 'range'):
+            route[f'/{prefix}{kind}'] = f'{prefix}{kind}'
+            rows[f'{prefix}{kind}'] = []
+    with Bag(bag) as recorded:
+        for topic, _, msg in recorded.messages([t for t in route if t in recorded.topics]):
+            kind = route[topic]
+            if kind.endswith('odom'):
+                q = msg.pose.pose.orientation
+                rows[kind].append((stamp_seconds(msg.header.stamp), msg.pose.pose.position.x,
+                                   msg.pose.pose.position.y, 2.0 * math.atan2(q.z, q.w)))
+            elif kind == 'target':
+                rows[kind].append((stamp_seconds(msg.header.stamp), msg.pose.position.x,
+                                   msg.pose.position.y))
+            elif kind.endswith('cmd_vel'):
+                twist = msg.twist if hasattr(msg, 'twist') else msg
+                rows[kind].append((twist.linear.x, twist.angular.z))
+            elif kind.endswith('range'):
+                rows[kind].append(msg.range)
+            else:
+                rows[kind].extend({kv.key: kv.value for kv in s.values} for s in msg.status)
+    return [{'odom': np.array(rows[f'{p}odom']).reshape(-1, 4),
+             'target': np.array(rows['target']).reshape(-1, 3),
+             'cmd': np.array(rows[f'{p}cmd_vel']).reshape(-1, 2),
+             'range': np.array(rows[f'{p}range']), 'diagnostics': rows['diagnostics']}
+            for p in prefixes]
+
+
+def distinct_steps(rows: np.ndarray) -> np.ndarray:
+    """Return the rows (stamp first) of distinct stamps, in order (sim_robot re-sends a step)."""
+    import numpy as np
+
+    _, first = np.unique(rows[:, 0], return_index=True)
+    return rows[np.sort(first)]
+
+
+def trajectory(run: dict[str, Any]) -> Trajectory:
+    """
+    Pair each odom sample with the command answering its range (lockstep order).
+
+    The target's position is its recorded pose of the same stamp (DemoError when one is
+    missing), and the range is the distance to it.
+    """
+    import numpy as np
+
+    from circumnav_ros.sim.closed_loop import Trajectory
+
+    odom = distinct_steps(run['odom'])
+    n = min(len(odom), len(run['cmd']))
+    t, x, y, yaw = odom[:n].T
+    targets = distinct_steps(run['target'])
+    where = dict(zip(targets[:, 0], range(len(targets))))
+    missing = [stamp for stamp in t if stamp not in where]
+    if missing:
+        raise DemoError(f'the recording has no target_pose at {len(missing)} of its {n} steps '
+                        f'(the first at t = {missing[0]:.2f} s): the recorder missed messages')
+    tx, ty = targets[[where[stamp] for stamp in t], 1:].T
+    v, w = run['cmd'][:n].T
+    r = np.hypot(x - tx, y - ty)
+    nan = np.full(n, math.nan)
+    measured = run['range'][:n] if len(run['range']) >= n else r
+    return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan, tx, ty)

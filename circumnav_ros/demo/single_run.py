@@ -1,0 +1,123 @@
+"""
+One robot over DDS: ``sim_robot`` and ``controller`` in lockstep, recorded, summarised.
+
+The simulated robot owns time (/clock) and steps in lockstep with the controller, one DDS
+round trip per range sample: the machine's speed changes the wall time, not the run. The
+recording holds range, cmd_vel, wheel_speeds, odom, target_pose and /diagnostics; the
+summary and the four panels are read back from it (with the target's recorded path when
+it moves).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+import time
+from typing import Any
+
+from circumnav_ros.demo.children import DemoError, node_command
+from circumnav_ros.demo.reading import distinct_steps, read_run, trajectory
+from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, Plan, record_plan, steps
+
+TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', 'target_pose', '/diagnostics')
+# the recorder hears a publisher on each of these before sim_robot may start stepping
+HEARD = ('/range', '/odom', '/target_pose', '/clock', '/cmd_vel', '/wheel_speeds')
+
+
+def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
+    """Run both node processes and record until ``args.duration`` simulated seconds."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import Float64MultiArray
+
+    # the commands go as TwistStamped, stamped with the range they answer: the recording
+    # then pairs each command with its range exactly (``circumnav replay``), however late
+    # the recorder hears either
+    types = dict(zip(TOPICS, (Range, TwistStamped, Float64MultiArray, Odometry, PoseStamped,
+                              DiagnosticArray)))
+    # lockstep starts once the controller, the recorder and run_nodes' gate are subscribed; the
+    # sim stops by itself at the duration and stays up until every message is recorded
+    sim_params = {'publish_clock': True, 'lockstep': True, 'lockstep_subscribers': 3,
+                  'cmd_vel_stamped': True,
+                  'lockstep_timeout': LOCKSTEP_TIMEOUT, 'stop_after': float(args.duration),
+                  'range_rate_hz': float(args.rate)}
+    plan = Plan(nodes=[('controller', node_command('controller', args.config,
+                                                   use_sim_time=True, cmd_vel_stamped=True)),
+                       ('sim_robot', node_command('sim_robot', args.config, **sim_params))],
+                heard=HEARD, gate={'range': types['range'], 'odom': types['odom']},
+                answers={'range': ('cmd_vel', 'wheel_speeds')}, quiet=('odom',))
+    return record_plan(args, bag, types, plan)
+
+
+def demo(args: argparse.Namespace, bag: Path, png: Path) -> tuple[dict[str, Any], bool]:
+    """Record a run into ``bag``, draw its four panels to ``png``; return (summary, success)."""
+    from circumnav_ros import config
+    from circumnav_ros.sim import target as target_motion
+    from circumnav_ros.sim.closed_loop import summarize
+
+    params, scenario = config.load(args.config)  # checked already: this cannot fail
+    start = time.monotonic()
+    counts = record(args, bag)
+    wall = time.monotonic() - start
+    run = read_run(bag)
+    recorded = len(distinct_steps(run['odom']))
+    if recorded < steps(args):
+        first = run['odom'][0, 0] if len(run['odom']) else math.nan
+        raise DemoError(f'the recording has {recorded} of the run\'s {steps(args)} steps (the '
+                        f'first at t = {first:.2f} s): the recorder missed messages')
+    traj = trajectory(run)
+    if len(traj.t) < 2:
+        raise DemoError(f'too short to summarise: {len(traj.t)} step(s), {counts}')
+    summary = summarize(traj, params)
+    last = run['diagnostics'][-1] if run['diagnostics'] else {}
+    low = float(last.get('certified_range_low', 'nan'))
+    high = float(last.get('certified_range_high', 'nan'))
+    # the controller's own estimate, as its last diagnostics said it
+    estimate = float(last.get('target_speed_estimate', 'nan'))
+    summary['target_speed_estimate'] = estimate if math.isfinite(estimate) else None
+    moving = target_motion.motion(scenario).speed > 0.0
+    from circumnav_ros.figures import four_panels
+    four_panels(png, traj.t, traj.range, traj.angular, params,
+                xy=(traj.x, traj.y),
+                target=(traj.target_x, traj.target_y) if moving
+                else (scenario.target_x, scenario.target_y),
+                # the certificate (Theorem 4) is a static target's
+                e_r_bounds=(low - params.desired_radius, high - params.desired_radius)
+                if math.isfinite(low) and not moving else None,
+                title=f'{args.config.name}: DDS, lockstep, {args.rate:g} Hz')
+    summary.update({'target_motion': scenario.target_motion,
+                    'target_end': [round(float(traj.target_x[-1]), 4),
+                                   round(float(traj.target_y[-1]), 4)],
+                    'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
+                    'wall_s': round(wall, 2), 'messages': counts})
+    complete = bool(traj.t[-1] >= args.duration - 1.5 / args.rate)
+    summary['outcome'] = outcome(summary, complete, moving)
+    return summary, bool(summary['barrier_held'] and (summary['converged'] or moving)
+                         and complete)
+
+
+def outcome(summary: dict[str, Any], complete: bool, moving: bool = False) -> str:
+    """
+    Say in one line what the exit status judges: the barrier, convergence, the duration.
+
+    A moving target is not converged to: its run is judged by the barrier and the duration,
+    and the line gives the steady radial error instead.
+    """
+    from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
+                                               RADIAL_ERROR_WINDOW)
+
+    if moving:
+        error = summary.get('radial_error_p95')
+        middle = 'steady radial error ' + (
+            'unknown' if error is None or not math.isfinite(error) else
+            f'{error * 100:.1f} cm (p95 of |r - d| over the last {RADIAL_ERROR_WINDOW:g} s)')
+    elif summary['converged']:
+        middle = 'converged'
+    else:
+        middle = (f'not converged (|r - d| not below {CONVERGED_TOLERANCE:g} m for the last '
+                  f'{CONVERGED_HOLD:g} s)')
+    return ', '.join([
+        'barrier held' if summary['barrier_held'] else 'a barrier reached', middle,
+        'the run complete' if complete else f'stopped at {summary["simulated_s"]:g} s'])
