@@ -25,14 +25,7 @@ from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.reader import Bag, POSE_STAMPED, RANGE
 from circumnav_ros.bags.outputs import Kind, Output, Outputs
 from circumnav_ros.bags.writer import BagWriter
-from circumnav_ros.core.pose_range import PoseSample, range_from_poses
-
-
-def pose_sample(msg: Any) -> PoseSample:
-    """Return the planar position of a PoseStamped, stamped with its header (s)."""
-    p = msg.pose.position
-    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-    return PoseSample(stamp, float(p.x), float(p.y))
+from circumnav_ros.core.pose_range import pose_sample, PoseSample, range_from_poses
 
 
 def match_nearest(t_ref: np.ndarray, t: np.ndarray, window: float) -> np.ndarray:

@@ -30,7 +30,7 @@ from circumnav_ros.bags.outputs import Kind, Output, Outputs
 from circumnav_ros.bags.writer import BagWriter
 from circumnav_ros.core.range_controller import Command, Rejection, RangeController
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.core.samples import RangeSample, Tally
+from circumnav_ros.core.samples import RangeSample, stamp_seconds, Tally
 
 WHEEL_LABELS = ('left', 'right')
 STATE_LABELS = ('range', 'z', 'beta', 'e_r', 'factor', 'angular_nominal', 'stopped', 'boost')
@@ -77,9 +77,8 @@ def range_stream(bag: Bag, topic: str, time: str = 'log', extra: tuple[str, ...]
 
 
 def seconds(ns: int) -> float:
-    """Return ns as seconds the way the node reads a stamp: sec + nanosec * 1e-9."""
-    sec, nsec = divmod(ns, 1_000_000_000)
-    return sec + nsec * 1e-9
+    """Return ns as seconds the way the node reads a stamp (``core.samples.stamp_seconds``)."""
+    return stamp_seconds(*divmod(ns, 1_000_000_000))
 
 
 def recorded_omega(msg: Any) -> float:

@@ -15,7 +15,7 @@ from circumnav_ros.core.params import ControllerParams
 
 def _solve_ivp_seconds(params: ControllerParams, starts, duration: float,
                        limit_wheels: bool) -> float | None:
-    """Time solve_ivp (rtol 1e-8) of ``core.continuous`` per trajectory."""
+    """Time solve_ivp (rtol 1e-8) of ``sim.continuous`` per trajectory."""
     try:
         from scipy.integrate import solve_ivp
     except ImportError:
@@ -52,9 +52,7 @@ def rows(quick: bool) -> list[Row]:
     many = _throughput(params, starts, duration, cpus) if cpus > 1 else one
     pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
     sub = subset(starts, pick)
-    paper = params.with_changes(saturation='none', z_clock='time', z_init='value',
-                                initial_z=0.0, barrier_margin=0.0, max_turn_rate=0.0,
-                                step_guard=0.0, damping_boost=0.0)
+    paper = params.paper()
     ivp = _solve_ivp_seconds(paper, sub, duration, limit_wheels=False)
     ivp_same = _solve_ivp_seconds(params, sub, duration, limit_wheels=True)
     label = f'({len(starts.x)} runs x {duration:g} s, 100 Hz)'

@@ -13,6 +13,7 @@ import numpy as np
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
 from circumnav_ros.cli import add_force, sample_count, UsageError
+from circumnav_ros.core import law
 from circumnav_ros.core.certificate import certificate, initial_v
 from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize, Trajectory
 from circumnav_ros.core.lyapunov import transformed_errors
@@ -48,17 +49,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def true_certificate(params: ControllerParams, scenario: Scenario):
-    """Theorem 3/4 certificate for the simulated start (heading known)."""
-    d = params.desired_radius
+    """
+    Theorem 3/4 certificate for the simulated start (heading known).
+
+    e-bar(0) and r(0) both from the target's position at t = 0 (``target_start``: for a
+    circling target, a point of its circle, not the centre); beta(0) from z(0)
+    (``law.initial_z``), 0 for the range-rate law.
+    """
+    tx, ty = scenario.target_start
     ebx, eby = transformed_errors(scenario.initial_x, scenario.initial_y, scenario.initial_yaw,
-                                  scenario.target_x, scenario.target_y, d)
+                                  tx, ty, params.desired_radius)
     r0 = scenario.initial_range
-    if params.z_init == 'steady':
-        beta0 = 0.0
-    else:
-        beta0 = -params.kappa * params.initial_z + 0.5 * r0 * r0
-    if params.law == 'range_rate':
-        beta0 = 0.0
+    beta0 = 0.0 if params.law == 'range_rate' else \
+        law.beta(law.initial_z(r0, params), law.output(r0), params.kappa)
     return certificate(initial_v(ebx * ebx + eby * eby, r0, beta0, params), params)
 
 

@@ -7,10 +7,9 @@ Every one of them is read-only on the node (set at start-up: params file or ``-p
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass
 
-from circumnav_ros.core.params import ControllerParams, parameter, Parameters
+from circumnav_ros.core.params import ControllerParams, parameter, Parameters, same_as
 
 
 @dataclass(frozen=True)
@@ -71,18 +70,12 @@ class MocapRangeOptions(Parameters):
         return []
 
 
-def controller_parameter(name: str) -> Any:
-    """Return a field declared as the controller's parameter ``name`` (same spec, default)."""
-    same = {f.name: f for f in fields(ControllerParams)}[name]
-    return field(default=same.default, metadata=same.metadata)
-
-
 @dataclass(frozen=True)
 class FleetSimOptions(Parameters):
     """The fleet_sim node's own parameters: the barriers between which the starts are drawn."""
 
-    safe_radius: float = controller_parameter('safe_radius')
-    sensing_radius: float = controller_parameter('sensing_radius')
+    safe_radius: float = same_as(ControllerParams, 'safe_radius')
+    sensing_radius: float = same_as(ControllerParams, 'sensing_radius')
 
     def rules(self) -> list[str]:
         """Return the cross-field rules this set breaks."""

@@ -21,6 +21,11 @@ def wheel_speeds(v: Any, omega: Any, wheel_base: float) -> tuple[Any, Any]:
     return v - half, v + half
 
 
+def peak_wheel_speed(v: Any, omega: Any, wheel_base: float) -> Any:
+    """Return the faster wheel's speed |v| + (L/2)|omega| (m/s) of the command (v, omega)."""
+    return abs(v) + 0.5 * wheel_base * abs(omega)
+
+
 def body_speeds(v_left: Any, v_right: Any, wheel_base: float) -> tuple[Any, Any]:
     """Return (v, omega) from the wheel speeds (inverse of ``wheel_speeds``)."""
     return 0.5 * (v_left + v_right), (v_right - v_left) / wheel_base

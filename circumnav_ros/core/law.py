@@ -16,8 +16,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from circumnav_ros.core.barrier import eta, width_sq
 from circumnav_ros.core.design_function import design_function
-from circumnav_ros.core.kinematics import TURN_RATE_CEILING
+from circumnav_ros.core.kinematics import peak_wheel_speed, TURN_RATE_CEILING
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.xp import SCALAR
 
@@ -43,6 +44,18 @@ def beta(z: Any, y: Any, kappa: float) -> Any:
 def steady_z(y: Any, kappa: float) -> Any:
     """Return z = y / kappa, the z of beta = 0 (``z_init: steady``)."""
     return y / kappa
+
+
+def initial_z(r: Any, p: ControllerParams) -> Any:
+    """
+    Return z(0) for a first range ``r`` (m), a float or an array like ``r``.
+
+    y(0)/kappa for ``z_init: steady`` (beta(0) = 0), else ``initial_z`` (the paper's z(0) =
+    0): the one rule of the controller, the batch, the continuous model and the certificate.
+    """
+    if p.z_init == 'steady':
+        return steady_z(output(r), p.kappa)
+    return p.initial_z + 0.0 * r
 
 
 def z_hold(z: Any, y: Any, kappa: float, h: Any, xp: Any = SCALAR) -> Any:
@@ -91,7 +104,7 @@ class Law:
     """
 
     __slots__ = ('p', 'omega', 'v', 'v_over_d', 'vk1', 'vk2', 'd', 'clamp_low', 'clamp_high',
-                 'delta_a_sq', 'delta_step', 'boost_scale', 'boost_limit', 'half', 'vmax',
+                 'delta_a', 'delta_b', 'boost_scale', 'boost_limit', 'half', 'base', 'vmax',
                  'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa', 'scale', 'linear',
                  'clock', 'vk3', 'floor', 'moving', 'floor_spin')
 
@@ -106,10 +119,10 @@ class Law:
         self.floor = p.speed_floor
         self.kappa = p.kappa
         self.clamp_low, self.clamp_high = -p.delta_a * E_R_CLAMP, p.delta_b * E_R_CLAMP
-        self.delta_a_sq = p.delta_a * p.delta_a
-        self.delta_step = p.delta_b * p.delta_b - self.delta_a_sq  # delta_b^2 - delta_a^2
+        self.delta_a, self.delta_b = p.delta_a, p.delta_b
         self.boost_scale, self.boost_limit = p.boost_scale, p.damping_boost_limit
-        self.half, self.vmax = 0.5 * p.wheel_base, p.max_wheel_speed
+        self.base, self.vmax = p.wheel_base, p.max_wheel_speed
+        self.half = 0.5 * p.wheel_base
         # the turn cap, a hair under it: omega * (cap / |omega|) may round 1 ulp above cap
         self.cap = (p.max_turn_rate or TURN_RATE_CEILING) * (1.0 - 1e-12)
         self.spin = min(self.vmax / self.half, self.cap)
@@ -134,7 +147,7 @@ class Law:
         beyond a law barrier.
         """
         e = xp.clip(e_r, self.clamp_low, self.clamp_high)
-        return e, self.delta_a_sq + self.delta_step * (e_r > 0.0)
+        return e, width_sq(e_r, self.delta_a, self.delta_b)
 
     def turn_rate(self, r: Any, s: Any, xp: Any = SCALAR) -> Any:
         """
@@ -142,18 +155,19 @@ class Law:
 
         omega = v/d + v k1 Omega(s) + v k2 ((r - d)/r) eta(r), with s = r rdot for
         eq. (control_1) and s = lambda beta (the boosted beta) for eq. (control_2a); the
-        barrier term with e_r clamped (``clamped``).
+        barrier term with e_r clamped inside the law's barriers (``E_R_CLAMP``).
         """
         if self.moving:  # escaping: r may be anywhere (even 0) beyond the inner barrier
             r = xp.maximum(r, self.p.safe_radius)
-        e, delta_sq = self.clamped(r - self.d, xp)
-        barrier = self.vk2 * ((e / r) / (delta_sq - e * e))
+        e = xp.clip(r - self.d, self.clamp_low, self.clamp_high)
+        barrier = self.vk2 * (e / r) * eta(e, self.delta_a, self.delta_b, xp)
         if self.moving:
             # moving target: no barrier turn while the error shrinks (e s < 0: moving away
             # from the nearer barrier) in the outer half of the band (inside it the term is
             # small, and switching it with noise in s would make omega chatter), and the
             # radial term k3 (docs/design.md, section 5)
-            away = (e * s < 0.0) & (e * e > GATE_BAND * delta_sq)
+            band = GATE_BAND * width_sq(e, self.delta_a, self.delta_b)
+            away = (e * s < 0.0) & (e * e > band)
             barrier = xp.where(away, 0.0, barrier) + self.vk3 * (e / r)
         return self.v_over_d + self.vk1 * (s if self.linear else self.omega(s, xp)) + barrier
 
@@ -165,9 +179,9 @@ class Law:
         reaches ``damping_boost_limit`` at and beyond a barrier; 1 on the circle and with
         ``damping_boost`` 0 (docs/design.md, section 4).
         """
-        e, delta_sq = self.clamped(r_f - self.d, xp)
-        e2 = e * e
-        return xp.minimum(self.boost_limit, 1.0 + self.boost_scale * e2 / (delta_sq - e2))
+        e = xp.clip(r_f - self.d, self.clamp_low, self.clamp_high)
+        return xp.minimum(self.boost_limit, 1.0 + self.boost_scale * (e * e) * eta(
+            e, self.delta_a, self.delta_b, xp))
 
     def boost_slope(self, r_f: float) -> float:
         """
@@ -203,7 +217,8 @@ class Law:
             limit = self.clip_limit
             return v, xp.clip(omega, -limit, limit), 1.0
         size = abs(omega)
-        factor = xp.minimum(self.vmax / (abs(v) + self.half * size), self.cap / (size + _TINY))
+        factor = xp.minimum(self.vmax / peak_wheel_speed(v, size, self.base),
+                            self.cap / (size + _TINY))
         if self.guard > 0.0:
             gap = xp.maximum(xp.minimum(r - self.lo, self.hi - r), GAP_FLOOR)
             factor = xp.minimum(factor, gap * self.guard / period)

@@ -18,6 +18,8 @@ from functools import cached_property
 import math
 from typing import Any, Iterable, Mapping, NamedTuple, TypeVar
 
+from circumnav_ros.core.barrier import barriers
+
 DESIGN_FUNCTIONS = ('linear', 'power', 'tanh', 'arctan', 'algebraic')
 LAWS = ('range_only', 'range_rate')
 SATURATIONS = ('scale', 'clip', 'none')
@@ -320,12 +322,26 @@ class ControllerParams(Parameters):
     @cached_property
     def delta_a(self) -> float:
         """Inner barrier width d - r_i of the law (eq. barriers), ``law_margin`` included."""
-        return self.desired_radius - self.safe_radius - self.law_margin
+        return self._widths[0]
 
     @cached_property
     def delta_b(self) -> float:
         """Outer barrier width r_o - d of the law (eq. barriers), ``law_margin`` included."""
-        return self.sensing_radius - self.desired_radius - self.law_margin
+        return self._widths[1]
+
+    @cached_property
+    def _widths(self) -> tuple[float, float]:
+        return barriers(self.desired_radius, self.safe_radius, self.sensing_radius,
+                        self.law_margin)
+
+    def paper(self) -> 'ControllerParams':
+        """
+        Return this set with the paper's law as written (``PAPER_DESIGN``).
+
+        Its gains, radii and speed; no saturation, no damping boost, the time z clock,
+        z(0) = 0, no margin, no guards.
+        """
+        return self.with_changes(**PAPER_DESIGN)
 
     @cached_property
     def speed_floor(self) -> float:
@@ -341,6 +357,18 @@ class ControllerParams(Parameters):
     def boost_scale(self) -> float:
         """B kappa k2 / k1: the coefficient of e^2 / (delta^2 - e^2) in the boost lambda."""
         return self.damping_boost * self.kappa * self.k2 / self.k1
+
+
+# The paper's law as written (section III): what ``ControllerParams.paper`` sets.
+PAPER_DESIGN = dict(saturation='none', z_clock='time', z_init='value', initial_z=0.0,
+                    barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0, damping_boost=0.0,
+                    radial_gain=0.0)
+
+
+def same_as(cls: type, name: str) -> Any:
+    """Return a field declared as ``cls``'s parameter ``name``: the same spec and default."""
+    same = {f.name: f for f in fields(cls)}[name]
+    return field(default=same.default, metadata=same.metadata)
 
 
 def describe() -> dict[str, dict[str, Any]]:

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
+
+from circumnav_ros.core.samples import stamp_seconds
 
 
 FLOAT32_MAX = 3.4028234663852886e38  # sensor_msgs/Range carries the range as float32
@@ -14,6 +16,13 @@ class PoseSample(NamedTuple):
     stamp: float
     x: float
     y: float
+
+
+def pose_sample(msg: Any) -> PoseSample:
+    """Return the planar position of a geometry_msgs/PoseStamped, stamped with its header (s)."""
+    p = msg.pose.position
+    return PoseSample(stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec),
+                      float(p.x), float(p.y))
 
 
 def planar_range(robot: PoseSample, target: PoseSample) -> float:

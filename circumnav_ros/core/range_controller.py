@@ -11,6 +11,7 @@ import math
 from typing import NamedTuple
 
 from circumnav_ros.core import law
+from circumnav_ros.core.barrier import inside
 from circumnav_ros.core.kinematics import wheel_speeds
 from circumnav_ros.core.params import ControllerParams
 
@@ -113,8 +114,7 @@ class RangeController:
 
     def initial_z(self, r: float) -> float:
         """Return z(0) for a first range ``r``: y/kappa (beta(0) = 0) or ``initial_z``."""
-        p = self.params
-        return law.steady_z(law.output(r), p.kappa) if p.z_init == 'steady' else p.initial_z
+        return law.initial_z(r, self.params)
 
     def update(self, stamp: float, r: float, range_rate: float | None = None,
                min_range: float = 0.0, max_range: float = 0.0,
@@ -149,7 +149,7 @@ class RangeController:
             return Rejection(stamp, r, reason)
         self.source = source
         p = self.params
-        escape = not (p.safe_radius < r < p.sensing_radius)
+        escape = not inside(r, p.safe_radius, p.sensing_radius)
         if escape and not self.law.moving:
             self.reset()
             self.last_stamp = stamp

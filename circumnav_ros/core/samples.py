@@ -91,6 +91,6 @@ class Tally:
         }
 
 
-def stamp_seconds(stamp: Any) -> float:
-    """Return a builtin_interfaces/Time (``sec``, ``nanosec``) in s, as the node reads it."""
-    return stamp.sec + stamp.nanosec * 1e-9
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """Return a stamp (builtin_interfaces/Time's sec, nanosec) in s: sec + nanosec * 1e-9."""
+    return sec + nanosec * 1e-9

@@ -37,6 +37,9 @@ def read_runs(bag: Path, prefixes: Sequence[str], target: str = '/target_pose'
     from circumnav_ros.bags.reader import Bag
     from circumnav_ros.core.samples import stamp_seconds
 
+    def seconds(msg: Any) -> float:
+        return stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+
     rows: dict[str, list[Any]] = {'target': [], 'diagnostics': []}
     route = {target: 'target', '/diagnostics': 'diagnostics'}
     for prefix in prefixes:
@@ -48,11 +51,10 @@ def read_runs(bag: Path, prefixes: Sequence[str], target: str = '/target_pose'
             kind = route[topic]
             if kind.endswith('odom'):
                 q = msg.pose.pose.orientation
-                rows[kind].append((stamp_seconds(msg.header.stamp), msg.pose.pose.position.x,
+                rows[kind].append((seconds(msg), msg.pose.pose.position.x,
                                    msg.pose.pose.position.y, 2.0 * math.atan2(q.z, q.w)))
             elif kind == 'target':
-                rows[kind].append((stamp_seconds(msg.header.stamp), msg.pose.position.x,
-                                   msg.pose.position.y))
+                rows[kind].append((seconds(msg), msg.pose.position.x, msg.pose.position.y))
             elif kind.endswith('cmd_vel'):
                 twist = msg.twist if hasattr(msg, 'twist') else msg
                 rows[kind].append((twist.linear.x, twist.angular.z))

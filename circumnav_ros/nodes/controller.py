@@ -32,6 +32,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.core.range_controller import Command
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.samples import stamp_seconds
 from circumnav_ros.core.status import summary
 from circumnav_ros.core.supervisor import Supervisor
 from circumnav_ros.ros.diagnostics import status_array
@@ -48,11 +49,6 @@ WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 WATCHDOG_PERIOD = 0.05  # s (wall clock): the watchdog, the preflight poll, the diagnostics
 DIAGNOSTICS_PERIOD = 1.0  # s of the node clock, and at least this often in wall time
 HALT_ACK_TIMEOUT = Duration(seconds=0.5)  # wait for subscribers to take the zero twist
-
-
-def seconds(stamp) -> float:
-    """Return the seconds of a builtin_interfaces/Time (0.0 when unset)."""
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class Controller(Node):
@@ -166,7 +162,9 @@ class Controller(Node):
     def _neighbour_callback(self, kind: str, side: str):
         def on_neighbour(msg: Range) -> None:
             """Convert a fleet neighbour's Range and hand it to the supervisor."""
-            if not self.supervisor.on_neighbour(kind, side, seconds(msg.header.stamp),
+            stamp = msg.header.stamp
+            if not self.supervisor.on_neighbour(kind, side,
+                                                stamp_seconds(stamp.sec, stamp.nanosec),
                                                 msg.range, self._now()[0]):
                 self.get_logger().warn(f'{kind} of the neighbour {side} ignored: '
                                        f'{msg.range!r}', throttle_duration_sec=1.0)
@@ -174,7 +172,8 @@ class Controller(Node):
 
     def on_range(self, msg: Range) -> None:
         """Convert, hand to the supervisor, publish the command (or nothing if rejected)."""
-        result = self.supervisor.on_range(seconds(msg.header.stamp), msg.range,
+        stamp = msg.header.stamp
+        result = self.supervisor.on_range(stamp_seconds(stamp.sec, stamp.nanosec), msg.range,
                                           msg.min_range, msg.max_range,
                                           msg.header.frame_id, *self._now())
         if isinstance(result, Command):

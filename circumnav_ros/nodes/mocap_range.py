@@ -17,18 +17,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import Range
 
 from circumnav_ros.ros import parameters as ros_params
-from circumnav_ros.core.pose_range import PoseSample, range_from_poses
+from circumnav_ros.core.pose_range import pose_sample, PoseSample, range_from_poses
 from circumnav_ros.ros.diagnostics import status_array
 from circumnav_ros.config.options import MocapRangeOptions
 from circumnav_ros.ros.executor import run
 
 REASONS = ('no_target', 'stale_target', 'bad_pose')
-
-
-def pose_sample(msg: PoseStamped) -> PoseSample:
-    """Convert a PoseStamped to a planar ``PoseSample`` (stamp in s)."""
-    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-    return PoseSample(stamp, msg.pose.position.x, msg.pose.position.y)
 
 
 class MocapRange(Node):

@@ -12,6 +12,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from circumnav_ros.core import law
+from circumnav_ros.core.barrier import inside
+from circumnav_ros.core.kinematics import peak_wheel_speed
 from circumnav_ros.sim import plant, target
 from circumnav_ros.core.range_controller import Command, RangeController
 from circumnav_ros.core.params import ControllerParams
@@ -134,8 +136,7 @@ def converged_time(t: np.ndarray, r: np.ndarray, d: float,
 def summarize(traj: Trajectory, params: ControllerParams) -> dict[str, Any]:
     """Summary of a run: the keys of ``circumnav sim --json``."""
     d = params.desired_radius
-    L = params.wheel_base
-    wheels = np.abs(traj.linear) + 0.5 * L * np.abs(traj.angular)
+    wheels = peak_wheel_speed(traj.linear, traj.angular, params.wheel_base)
     t_conv = converged_time(traj.t, traj.range, d)
     converged = bool(math.isfinite(t_conv) and traj.t[-1] - t_conv >= CONVERGED_HOLD)
     return {
@@ -145,8 +146,8 @@ def summarize(traj: Trajectory, params: ControllerParams) -> dict[str, Any]:
         'max_range': float(traj.range.max()),
         'max_abs_omega': float(np.abs(traj.angular).max()),
         'max_wheel_speed': float(wheels.max()),
-        'barrier_held': bool(np.all((traj.range > params.safe_radius)
-                                    & (traj.range < params.sensing_radius))),
+        'barrier_held': bool(np.all(inside(traj.range, params.safe_radius,
+                                           params.sensing_radius))),
         'converged': converged,
         'converged_time': t_conv if converged else None,
         'samples': int(len(traj.t)),

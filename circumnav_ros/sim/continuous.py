@@ -70,7 +70,7 @@ def model(params: ControllerParams, scenario: Scenario) -> Model:
         return [lin * c, lin * s, ang, z_dot, rf_dot]
 
     r0 = scenario.initial_range
-    z0 = law.steady_z(law.output(r0), kappa) if p.z_init == 'steady' else p.initial_z
+    z0 = law.initial_z(r0, p)
     return Model(rhs, [scenario.initial_x, scenario.initial_y, scenario.initial_yaw, z0, r0])
 
 

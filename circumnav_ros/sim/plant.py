@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from circumnav_ros.core.kinematics import arc, SPEED_CEILING, TURN_RATE_CEILING, wheel_limit
+from circumnav_ros.core.kinematics import (arc, peak_wheel_speed, SPEED_CEILING,
+                                           TURN_RATE_CEILING, wheel_limit)
 from circumnav_ros.core.xp import SCALAR
 
 __all__ = ['arc', 'executed', 'heading', 'noise_streams', 'pose', 'range_rate', 'sensed_range',
@@ -44,7 +45,7 @@ def executed(v: Any, omega: Any, limit_wheels: bool, wheel_base: float,
     absurd, makes the pose non-finite.
     """
     if limit_wheels:
-        over = abs(v) + (0.5 * wheel_base) * abs(omega) > max_wheel_speed
+        over = peak_wheel_speed(v, omega, wheel_base) > max_wheel_speed
         if xp.any(over):
             lv, lw = wheel_limit(v, omega, wheel_base, max_wheel_speed, xp)
             v, omega = xp.where(over, lv, v), xp.where(over, lw, omega)

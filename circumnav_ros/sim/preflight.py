@@ -27,9 +27,6 @@ from circumnav_ros.core.params import ControllerParams
 DESIGN_FIELDS = ('saturation', 'z_clock', 'z_init', 'initial_z', 'barrier_margin',
                  'max_turn_rate', 'step_guard', 'damping_boost', 'damping_boost_limit',
                  'damping_boost_filter', 'radial_gain')
-_PAPER = dict(saturation='none', z_clock='time', z_init='value', initial_z=0.0,
-              barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0, damping_boost=0.0,
-              radial_gain=0.0)
 DEFAULT_MODE = 'guarded'
 MODES = ('paper', 'clip', 'scale', DEFAULT_MODE, 'config')
 # m: starts span [r_i + 2 cm, r_o - 2 cm], the grid of docs/design.md section 0
@@ -54,9 +51,9 @@ def mode_params(base: ControllerParams, mode: str) -> tuple[ControllerParams, bo
         defaults = ControllerParams()
         return base.with_changes(**{f: getattr(defaults, f) for f in DESIGN_FIELDS}), True
     if mode == 'paper':
-        return base.with_changes(**_PAPER), False
+        return base.paper(), False
     if mode in ('clip', 'scale'):
-        return base.with_changes(**dict(_PAPER, saturation=mode)), True
+        return base.paper().with_changes(saturation=mode), True
     raise ValueError(f'mode: must be one of {", ".join(MODES)} (got {mode!r})')
 
 

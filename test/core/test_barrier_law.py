@@ -100,3 +100,27 @@ def test_z_hold_composes():
 
 def test_z_hold_large_dt_reaches_steady_state():
     assert z_hold(5.0, 0.8, 7.0, 1e3) == pytest.approx(0.8 / 7.0, rel=1e-15)
+
+
+def test_eta_and_inside_take_arrays_with_the_floats_answers():
+    e_r = np.array([0.0, 1e-12, -0.1, 0.3, -DA, DB, -0.3, 0.7])
+    with np.errstate(divide='ignore'):
+        got = eta(e_r, DA, DB, np)
+    np.testing.assert_array_equal(got, [eta(float(e), DA, DB) for e in e_r])
+    r = np.array([0.5, 0.50001, 0.75, 1.39999, 1.4, math.nan])
+    np.testing.assert_array_equal(inside(r, 0.5, 1.4), [False, True, True, True, False, False])
+
+
+def test_the_law_and_the_parameters_take_the_barrier_from_core_barrier():
+    """
+    Take delta_a, delta_b from eq. (barriers) with the law's margin, and eta from eq. (eta).
+
+    The turn's barrier term is v k2 ((r - d)/r) eta(r - d) of those widths.
+    """
+    p = ControllerParams(k1=14.0, k2=0.5, kappa=7.0, barrier_margin=0.02)
+    assert (p.delta_a, p.delta_b) == barriers(0.75, 0.5, 1.4, 0.02)
+    law = Law(p)
+    for r in (0.55, 0.75, 1.2):
+        e = r - p.desired_radius
+        expected = 0.5 / 0.75 + 0.5 * 0.5 * (e / r) * eta(e, p.delta_a, p.delta_b)
+        assert law.turn_rate(r, 0.0) == pytest.approx(expected, rel=1e-14)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from circumnav_ros.sim import plant
-from circumnav_ros.core.kinematics import body_speeds, TURN_RATE_CEILING, wheel_limit, wheel_speeds
+from circumnav_ros.core.kinematics import (body_speeds, peak_wheel_speed, TURN_RATE_CEILING,
+                                           wheel_limit, wheel_speeds)
 from circumnav_ros.core.law import Law
 from circumnav_ros.core.params import ControllerParams
 
@@ -111,3 +112,21 @@ def test_arc_step_is_continuous_as_omega_goes_to_zero():
 def test_full_circle_returns_home():
     x, y, th = arc_step(1.0, 0.0, math.pi / 2, 0.5, 0.5, 2 * math.pi / 0.5)
     assert (x, y) == pytest.approx((1.0, 0.0), abs=1e-12)
+
+
+@pytest.mark.parametrize('v, omega, expected', [
+    (0.5, 0.0, 0.5), (-0.5, 2.0, 0.5 + 0.1054), (0.0, -10.0, 0.527), (0.3, 5.0, 0.3 + 0.2635)])
+def test_peak_wheel_speed_is_the_faster_wheel(v, omega, expected):
+    left, right = wheel_speeds(v, omega, 0.1054)
+    assert peak_wheel_speed(v, omega, 0.1054) == pytest.approx(max(abs(left), abs(right)))
+    assert peak_wheel_speed(v, omega, 0.1054) == pytest.approx(expected)
+
+
+def test_the_wheel_limit_saturation_and_the_plant_agree_on_the_peak():
+    """The law scales a command to the limit, the plant leaves it alone: one peak in both."""
+    p = ControllerParams(max_turn_rate=0.0, step_guard=0.0)
+    lin, ang, factor = Law(p).saturate(40.0, 0.75, 0.01)
+    assert factor < 1.0
+    assert peak_wheel_speed(lin, ang, p.wheel_base) == pytest.approx(p.max_wheel_speed)
+    assert plant.executed(lin, ang, True, p.wheel_base, p.max_wheel_speed) == pytest.approx(
+        (lin, ang), rel=1e-12)

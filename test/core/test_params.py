@@ -7,7 +7,8 @@ import re
 import pytest
 
 from circumnav_ros import config
-from circumnav_ros.core.params import ControllerParams, describe, from_mapping, names
+from circumnav_ros.core.params import (ControllerParams, describe, from_mapping, names,
+                                       PAPER_DESIGN)
 from conftest import CONFIG
 
 
@@ -177,3 +178,28 @@ def test_set_of_a_long_value_is_cut_in_the_message():
     with pytest.raises(config.ConfigError) as info:
         config.parse_assignment('k1' + '=[' * 100_000)
     assert len(str(info.value)) < 300
+
+
+def test_paper_is_the_law_as_written_on_the_same_gains():
+    base = ControllerParams(k1=14.0, k2=0.5, kappa=7.0, linear_speed=0.4)
+    paper = base.paper()
+    assert {k: getattr(paper, k) for k in PAPER_DESIGN} == PAPER_DESIGN
+    assert (paper.k1, paper.k2, paper.kappa, paper.linear_speed) == (14.0, 0.5, 7.0, 0.4)
+    assert (paper.saturation, paper.z_clock, paper.damping_boost) == ('none', 'time', 0.0)
+    assert paper.delta_a == 0.25 and paper.delta_b == pytest.approx(0.65)  # no margin
+    assert paper.boost_scale == 0.0
+
+
+def test_config_paper_sim_is_the_paper_law():
+    """config/paper_sim.yaml (section V.A) is ControllerParams.paper() of its gains."""
+    from conftest import CONFIG
+    p = config.load(CONFIG / 'paper_sim.yaml')[0]
+    assert all(getattr(p, k) == v for k, v in PAPER_DESIGN.items() if k != 'radial_gain')
+
+
+def test_the_core_exports_the_controller_api():
+    import circumnav_ros.core as core
+    from circumnav_ros.core.range_controller import Command, Rejection
+    assert core.Command is Command and core.Rejection is Rejection
+    result = core.RangeController(core.ControllerParams()).update(0.0, float('nan'))
+    assert isinstance(result, core.Rejection) and result.reason == 'nan'

@@ -21,3 +21,18 @@ def test_range_from_poses(robot, target, age, expected):
     assert got[1] == expected[1]
     if expected[0] is not None:
         assert got[0] == pytest.approx(expected[0])
+
+
+def test_a_stamp_and_a_pose_convert_once_for_the_node_and_the_bags():
+    """Read a header stamp as sec + nanosec * 1e-9: in the node, and in the bag replay too."""
+    from types import SimpleNamespace as NS
+
+    from circumnav_ros.bags.replay import seconds
+    from circumnav_ros.core.pose_range import pose_sample
+    from circumnav_ros.core.samples import stamp_seconds
+
+    assert stamp_seconds(12, 345_000_000) == 12 + 345_000_000 * 1e-9
+    assert seconds(12_345_000_000) == stamp_seconds(12, 345_000_000)
+    msg = NS(header=NS(stamp=NS(sec=3, nanosec=500_000_000)),
+             pose=NS(position=NS(x=1, y=-2.5, z=9.0)))
+    assert pose_sample(msg) == PoseSample(3.5, 1.0, -2.5)

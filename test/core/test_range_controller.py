@@ -218,3 +218,19 @@ def test_the_issues_overflowing_set_gives_a_bounded_command():
     cmd = RangeController(p).update(1.0, 0.8)
     assert abs(cmd.angular) == TURN_RATE_CEILING
     assert all(math.isfinite(v) and abs(v) < 1e3 for v in (cmd.wheel_left, cmd.wheel_right))
+
+
+@pytest.mark.parametrize('z_init, initial, r', [
+    ('steady', 0.0, 0.9), ('value', 0.3, 1.2), ('value', 0.0, 0.6)])
+def test_z_init_is_one_rule_for_floats_and_arrays(z_init, initial, r):
+    """``law.initial_z``: the controller's first z and the batch's, for every run at once."""
+    import numpy as np
+
+    from circumnav_ros.core import law
+
+    p = ControllerParams(z_init=z_init, initial_z=initial)
+    first = RangeController(p)
+    first.update(0.0, r)
+    expected = 0.5 * r * r / p.kappa if z_init == 'steady' else initial
+    assert first.z == pytest.approx(expected, rel=1e-15) == law.initial_z(r, p)
+    np.testing.assert_array_equal(law.initial_z(np.array([r, r]), p), [first.z, first.z])

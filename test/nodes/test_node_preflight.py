@@ -7,14 +7,12 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.params import ControllerParams, PAPER_DESIGN
 from circumnav_ros.ros.preflight_monitor import (InlineRunner, PreflightMonitor,
                                                  ProcessRunner, SAMPLES)
 from node_support import connect
 
-PAPER_LAW = dict(k1=14.0, k2=0.5, kappa=7.0, saturation='clip', z_clock='time',
-                 z_init='value', barrier_margin=0.0, max_turn_rate=0.0, step_guard=0.0,
-                 damping_boost=0.0)
+PAPER_LAW = dict(PAPER_DESIGN, k1=14.0, k2=0.5, kappa=7.0, saturation='clip')
 
 
 def _feed(ros, ctrl, peer, n: int = 30, period_ns: int = 10_000_000) -> None:

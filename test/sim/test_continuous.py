@@ -9,11 +9,10 @@ import pytest
 
 from circumnav_ros.sim.closed_loop import Scenario, simulate
 from circumnav_ros.sim.continuous import integrate, model
-from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.params import ControllerParams, PAPER_DESIGN
 
 PAPER_GAINS = dict(k1=14.0, k2=0.5, kappa=7.0)
-PAPER_LAW = dict(PAPER_GAINS, saturation='none', z_clock='time', z_init='value', initial_z=0.0,
-                 barrier_margin=0.0, max_turn_rate=0.0, damping_boost=0.0)
+PAPER_LAW = dict(PAPER_GAINS, **PAPER_DESIGN)
 START = dict(initial_x=1.3, initial_y=0.25, initial_yaw=math.radians(25.0))
 
 
