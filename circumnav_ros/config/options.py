@@ -27,8 +27,6 @@ class ControllerOptions(Parameters):
 class SimRobotOptions(Parameters):
     """The sim_robot node's own parameters (time, lockstep, frames), besides ``Scenario``."""
 
-    cmd_timeout: float = parameter(1.0, 'stop when no command arrives for this long', 's',
-                                   0.001, 60.0)
     cmd_vel_stamped: bool = parameter(False, 'subscribe geometry_msgs/TwistStamped on cmd_vel')
     publish_clock: bool = parameter(False, 'own simulated time: publish /clock (use_sim_time '
                                     'on the other nodes)')

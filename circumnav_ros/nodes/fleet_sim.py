@@ -10,7 +10,8 @@ and dropout from the seed ``seed + i``) and publishes what sim_robot publishes: 
 ``cmd_vel``. Besides, every step it publishes the inter-robot ranges ``range_ahead`` (to
 robot i + 1 mod N) and ``range_behind`` (to i - 1 mod N): sensor_msgs/Range, the true
 distance plus Gaussian noise ``inter_noise_std``, each lost with probability
-``inter_dropout`` (the stream of ``fleet_seed``). A controller i in namespace ``robot{i}``
+``inter_dropout`` (``sim.fleet.Radio``: the offline loop's ranges for the same
+``fleet_seed``). A controller i in namespace ``robot{i}``
 hears its neighbours' target ranges by remapping ``neighbor_ahead/range`` to
 ``/robot{i+1}/range`` and ``neighbor_behind/range`` to ``/robot{i-1}/range``. A failed
 radio (``radio_failure_robot`` over [``radio_failure_start``, ``radio_failure_end``) s of
@@ -28,19 +29,17 @@ and its two neighbours': 3, plus e.g. a recorder) and its ``cmd_vel`` a publishe
 """
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
-import numpy as np
 from sensor_msgs.msg import Range
 
-from circumnav_ros.core.ring import namespace, neighbours
+from circumnav_ros.config.options import FleetSimOptions
+from circumnav_ros.core.ring import namespace
 from circumnav_ros.nodes.sim_robot import range_message, SimRobot
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.ros.executor import run
-from circumnav_ros.config.options import FleetSimOptions
-from circumnav_ros.sim import fleet, plant
-from circumnav_ros.sim.robot import Robot
+from circumnav_ros.sim import fleet
+from circumnav_ros.sim.world import World
 
 SIDES = ('ahead', 'behind')
 
@@ -52,22 +51,14 @@ class FleetSim(SimRobot):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self._inter: tuple[np.ndarray, np.ndarray] | None = None  # the step's draws
-        self.inter_rng = np.random.default_rng(np.random.SeedSequence([self.fleet.fleet_seed,
-                                                                       1]))
         self.inter_pubs = [[self.create_publisher(Range, f'{namespace(i)}/range_{side}', 10)
                             for side in SIDES] for i in range(self.fleet.robots)]
 
-    def make_robots(self) -> list[Robot]:
-        """Return the fleet's robots at ``sim.fleet.starts``, around the target's start."""
+    def make_world(self) -> World:
+        """Return the fleet's world (``sim.fleet.world``): the offline loop's, for a seed."""
         self.fleet = ros_params.declare(self, fleet.Fleet, read_only=True)
         self.annulus = ros_params.declare(self, FleetSimOptions, read_only=True)
-        start = fleet.starts(self.annulus, self.fleet)  # type: ignore[arg-type]
-        tx, ty = self.target_pose[:2]
-        s = self.scenario
-        return [Robot(s, self.cmd_timeout,
-                      plant.pose(tx + start.x[i], ty + start.y[i], start.yaw[i]), s.seed + i)
-                for i in range(self.fleet.robots)]
+        return fleet.world(self.annulus, self.scenario, self.fleet)  # type: ignore[arg-type]
 
     def prefixes(self) -> list[str]:
         """Return ``robot{i}/`` for each robot."""
@@ -79,20 +70,12 @@ class FleetSim(SimRobot):
 
     def publish_more(self, stamp, redraw: bool) -> None:
         """Publish the inter-robot ranges of the step (before the robots' own ranges)."""
-        n, f = self.fleet.robots, self.fleet
-        if redraw or self._inter is None:
-            self._inter = (self.inter_rng.standard_normal((n, 2)) * f.inter_noise_std,
-                           self.inter_rng.random((n, 2)) < f.inter_dropout)
-        noise, lost = self._inter
-        lost = lost | fleet.links_down(f, self.t)  # a failed radio (radio_failure_robot)
-        for i, robot in enumerate(self.robots):
-            for side, j in enumerate(neighbours(i, n)):
-                if lost[i, side]:
-                    continue
-                other = self.robots[j].pose
-                d = math.hypot(robot.pose[0] - other[0], robot.pose[1] - other[1])
-                self.inter_pubs[i][side].publish(range_message(
-                    stamp, d + float(noise[i, side]), f.inter_noise_std ** 2, self.frame_id))
+        variance = self.fleet.inter_noise_std ** 2
+        for i, row in enumerate(self.world.distances(redraw).tolist()):
+            for side, d in enumerate(row):
+                if d == d:  # NaN: lost, or a radio down
+                    self.inter_pubs[i][side].publish(range_message(stamp, d, variance,
+                                                                   self.frame_id))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -1,16 +1,16 @@
 """
 ``sim_robot`` node: a simulated differential-drive robot that senses its range to a target.
 
-Integrates the unicycle exactly (``sim.plant.step``) with the held command, clips
-each wheel as motor hardware does (``wheel_limit``), stops after ``cmd_timeout`` without a
-command, and moves the target by ``sim.target`` (static, constant, circle, random: the
-same path as ``sim.closed_loop.simulate`` for the same scenario and seed). Every step it
-publishes odometry, the target's and its own true pose (``target_pose``, ``robot_pose``:
-simulated MoCap for ``mocap_range``), the range to the target (noise, dropout, latency as
-in ``sim.closed_loop``), the true range rate and, when ``tf2_msgs`` is importable, the
-odom -> base_link TF. It can own simulated time
-(``publish_clock``) and step in lockstep with the controller. The robot is a
-``sim.robot.Robot``; ``fleet_sim`` is this node with N of them (``make_robots``).
+The node is message glue around the closed-loop step of ``sim.world.World``, the same step
+as ``sim.closed_loop.simulate``: the unicycle integrated exactly with the command in force,
+each wheel clipped as motor hardware does, a stop after ``cmd_timeout`` without a command,
+the target moved by ``sim.target``, the range with the same noise and dropout draws for the
+same seed. Every step it publishes odometry, the target's and its own true pose
+(``target_pose``, ``robot_pose``: simulated MoCap for ``mocap_range``), the range to the
+target, the true range rate and, when ``tf2_msgs`` is importable, the odom -> base_link
+TF. It can own simulated time (``publish_clock``) and step in lockstep with the controller
+(``sim.lockstep.Lockstep`` decides when). ``fleet_sim`` is this node with N robots
+(``make_world``).
 """
 from __future__ import annotations
 
@@ -26,12 +26,14 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Range
 from std_msgs.msg import Float64
 
+from circumnav_ros.config.options import SimRobotOptions
 from circumnav_ros.ros import parameters as ros_params
-from circumnav_ros.sim import plant, target
+from circumnav_ros.ros.executor import run
+from circumnav_ros.sim import plant
+from circumnav_ros.sim.lockstep import Lockstep, RESEND, START, STEP
 from circumnav_ros.sim.robot import Robot
 from circumnav_ros.sim.scenario import Scenario
-from circumnav_ros.config.options import SimRobotOptions
-from circumnav_ros.ros.executor import run
+from circumnav_ros.sim.world import World
 
 try:  # not a wheel here; present on a real Jazzy install
     from geometry_msgs.msg import TransformStamped
@@ -39,7 +41,7 @@ try:  # not a wheel here; present on a real Jazzy install
 except ImportError:  # pragma: no cover - depends on the install
     TFMessage = None
 
-START_SETTLE_NS = 300_000_000  # lockstep: wait this long (wall) after the controller connects
+START_SETTLE = 0.3  # s (wall): lockstep starts once the listeners stayed connected this long
 LOCKSTEP_POLL = 0.05  # s (wall): lockstep's start and overdue checks at least this often
 
 
@@ -134,49 +136,33 @@ class SimRobot(Node):
     """
     Simulated unicycle robot with a range sensor to a (possibly moving) target.
 
-    The node steps ``self.robots`` (``sim.robot.Robot``; here one, with the scenario's start
-    pose and seed) together around one target; a subclass gives more (``make_robots``,
-    ``prefixes``: one topic prefix each) and publishes more per step (``publish_more``).
-    In lockstep a step waits for a command from every robot whose range went out.
+    The node is message glue around ``sim.world.World`` (the robots, the target, the step)
+    and, in lockstep, ``sim.lockstep.Lockstep`` (when to step). Here the world has one
+    robot at the scenario's start with the scenario's seed; a subclass gives more
+    (``make_world``, ``prefixes``: one topic prefix each) and publishes more per step
+    (``publish_more``).
     """
 
     NAME = 'sim_robot'
-    EVENTS_EXECUTOR = True  # its lockstep recovers a message taken late (spin.run)
+    EVENTS_EXECUTOR = True  # its lockstep recovers a message taken late (ros.executor.run)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(self.NAME, **kwargs)
         self.scenario = ros_params.declare(self, Scenario, read_only=True)
         options = ros_params.declare(self, SimRobotOptions, read_only=True)
-        s = self.scenario
-        self.cmd_timeout = options.cmd_timeout
         self.publish_clock = options.publish_clock
-        self.lockstep = options.lockstep
-        self.lockstep_timeout = options.lockstep_timeout
+        self.lockstep = Lockstep(options.lockstep_timeout, START_SETTLE) \
+            if options.lockstep else None
         self.lockstep_subscribers = options.lockstep_subscribers
-        stop_after = options.stop_after
         self.frame_id = options.frame_id
         self.odom_frame = options.odom_frame
         self.base_frame = options.base_frame
-        stamped = options.cmd_vel_stamped
         self.halted = ''
-
-        self.dt = 1.0 / s.range_rate_hz
-        self.mover = target.motion(s)
-        self.target_pose = self.mover.pose  # (x, y, cos, sin), as the robot's
-        # the same per-step draws as core.closed_loop.simulate for the same seed
-        self.robots = self.make_robots()
-        # one draw per step from the run's target stream (random), as simulate's
-        self.target_rng = target.target_stream(s.seed) if self.mover.kind == 'random' else None
-        self.step_index = 0
+        self.world = self.make_world()
         # the last step published: t = stop_steps * dt (None: run on)
-        self.stop_steps = int(round(stop_after * s.range_rate_hz)) if stop_after > 0.0 else None
-        self._answered = False
-        self._waiting: set[int] = set()  # robots whose range is out, not answered yet
-        self._pending: tuple[int, int] | None = None  # stamp of the range in wait
-        self._started = False
-        self._connected_at: Time | None = None
+        self.stop_steps = int(round(options.stop_after * self.scenario.range_rate_hz)) \
+            if options.stop_after > 0.0 else None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._published_at = self._steady.now()
         self._t0 = 0.0 if self.publish_clock else self.get_clock().now().nanoseconds * 1e-9
 
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) \
@@ -186,25 +172,28 @@ class SimRobot(Node):
             if TFMessage and prefixes == [''] else None
         self.topics = [RobotTopics(self, prefix, tf_pub) for prefix in prefixes]
         for i, prefix in enumerate(prefixes):
-            self.create_subscription(TwistStamped if stamped else Twist, prefix + 'cmd_vel',
-                                     self._cmd_callback(i), 10)
-        if self.lockstep:
-            self.create_timer(min(self.lockstep_timeout / 4.0, LOCKSTEP_POLL),
-                              self.on_lockstep_timer,
-                              clock=self._steady)
+            self.create_subscription(TwistStamped if options.cmd_vel_stamped else Twist,
+                                     prefix + 'cmd_vel', self._cmd_callback(i), 10)
+        if self.lockstep is not None:
+            self.create_timer(min(options.lockstep_timeout / 4.0, LOCKSTEP_POLL),
+                              self.on_lockstep_timer, clock=self._steady)
         else:
             clock = self._steady if self.publish_clock else None
-            self.create_timer(self.dt, self.on_step_timer, clock=clock)
+            self.create_timer(self.world.dt, self.on_step_timer, clock=clock)
+        self._started = False  # free-running: the first step is published
 
-    def make_robots(self) -> list[Robot]:
-        """Return the simulated robots: one, at the scenario's start, with its seed."""
-        s = self.scenario
-        return [Robot(s, self.cmd_timeout, plant.pose(s.initial_x, s.initial_y, s.initial_yaw),
-                      s.seed)]
+    def make_world(self) -> World:
+        """Return the simulated world: one robot at the scenario's start, with its seed."""
+        return World.single(self.scenario)
 
     def prefixes(self) -> list[str]:
         """Return each robot's topic prefix (one robot: its topics are the node's)."""
         return ['']
+
+    @property
+    def robots(self) -> list[Robot]:
+        """Return the simulated robots."""
+        return self.world.robots
 
     @property
     def pose(self):
@@ -227,30 +216,31 @@ class SimRobot(Node):
         return sum(robot.commands for robot in self.robots)
 
     @property
+    def step_index(self) -> int:
+        """Return the index of the current step."""
+        return self.world.k
+
+    @property
     def t(self) -> float:
-        """Return the simulated time of the current step (s)."""
-        return self._t0 + self.step_index * self.dt
+        """Return the time of the current step (s): simulated, or from the node's start."""
+        return self._t0 + self.world.t
+
+    def _wall(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
 
     def _cmd_callback(self, i: int):
         def on_cmd_vel(msg: Twist | TwistStamped) -> None:
-            """Hold the command (wheel-limited); in lockstep, step once all answered."""
-            twist = msg.twist if isinstance(msg, TwistStamped) else msg
-            if not self.robots[i].command(twist.linear.x, twist.angular.z, self.t):
+            """Take the command (wheel-limited); in lockstep, step once all answered."""
+            stamped = isinstance(msg, TwistStamped)
+            twist = msg.twist if stamped else msg
+            if not self.world.command(i, twist.linear.x, twist.angular.z):
                 self.get_logger().warn(f'non-finite {self.topics[i].prefix}cmd_vel ignored',
                                        throttle_duration_sec=1.0)
                 return
-            if self.lockstep and i in self._waiting and self._answers(msg):
-                self._answered = True
-                self._waiting.discard(i)
-                if not self._waiting:
-                    self.advance()
+            stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec) if stamped else None
+            if self.lockstep is not None and self.lockstep.answer(i, stamp):
+                self.advance()
         return on_cmd_vel
-
-    def _answers(self, msg: Twist | TwistStamped) -> bool:
-        """Tell whether a command answers the range in wait (a TwistStamped carries its stamp)."""
-        if not isinstance(msg, TwistStamped) or self._pending is None:
-            return True
-        return (msg.header.stamp.sec, msg.header.stamp.nanosec) == self._pending
 
     def connected(self) -> bool:
         """Tell whether the controller and the other listeners are connected: lockstep starts."""
@@ -258,23 +248,15 @@ class SimRobot(Node):
         return all(t.connected(wanted, wanted - 1) for t in self.topics)
 
     def on_lockstep_timer(self) -> None:
-        """Start once the controller is connected; step if a command is overdue."""
-        if not self._started:
-            if not self.connected():
-                self._connected_at = None
-            elif self._connected_at is None:
-                self._connected_at = self._steady.now()
-            elif (self._steady.now() - self._connected_at).nanoseconds > START_SETTLE_NS:
-                self._started = True  # discovery settled: other listeners hear step 0 too
-                if not self.publish_step():
-                    self.advance()  # step 0's range dropped: nothing to wait for
-            return
-        waited = (self._steady.now() - self._published_at).nanoseconds * 1e-9
-        if self._waiting and waited > self.lockstep_timeout:
-            if self._answered:
-                self.advance()      # the command was lost or the range rejected: hold
-            else:
-                self.publish_step(redraw=False)  # first range not heard yet: send it again
+        """Do what the lockstep says: start, step on, send the step again, or wait."""
+        action = self.lockstep.poll(self._wall(), self.lockstep.started or self.connected())
+        if action == START:
+            if not self.publish_step():
+                self.advance()  # step 0's ranges dropped: nothing to wait for
+        elif action == RESEND:
+            self.publish_step(redraw=False)
+        elif action == STEP:
+            self.advance()  # the command was lost or the range rejected: the held one
 
     def on_step_timer(self) -> None:
         """Free-running: one step per timer period."""
@@ -285,33 +267,29 @@ class SimRobot(Node):
         self.advance()
 
     def halt(self, reason: str) -> None:
-        """Stop stepping for good (called by ``spin.run`` before the node is destroyed)."""
+        """Stop stepping for good (called by ``ros.executor.run`` before the node is destroyed)."""
         self.halted = reason
 
     def advance(self) -> None:
         """
-        Integrate over one step with the held commands, then sense and publish.
+        Step the world with the commands in force, then sense and publish.
 
         In lockstep a step whose ranges were all dropped has no answer to wait for: the
-        robots step on with the held commands at once, as they would in real time.
+        world steps on with the held commands at once, as it would in real time.
         """
-        self._waiting = set()
         while not self.halted:
-            if self.stop_steps is not None and self.step_index >= self.stop_steps:
+            if self.stop_steps is not None and self.world.k >= self.stop_steps:
                 return  # stop_after reached: hold still, publish nothing
-            for robot in self.robots:
-                robot.step(self.t, self.dt)
-            draw = 0.0 if self.target_rng is None else float(self.target_rng.standard_normal())
-            self.target_pose = target.step(self.mover, self.target_pose, self.dt, draw)
-            self.step_index += 1
-            if self.publish_step() or not self.lockstep:
+            self.world.advance()
+            if self.publish_step() or self.lockstep is None:
                 return
 
     def publish_step(self, redraw: bool = True) -> bool:
         """
         Publish /clock, then per robot odom, TF, target_pose, range rate and range.
 
-        A dropped range is not published. Return whether any range went out.
+        A dropped range is not published. Return whether any range went out (in lockstep:
+        whether there is an answer to wait for).
         """
         if self.halted or not self.context.ok():
             return True
@@ -319,23 +297,20 @@ class SimRobot(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
         self.publish_more(stamp, redraw)
-        s = self.scenario
-        tx, ty = self.target_pose[:2]
-        sent = False
-        for i, (robot, topics) in enumerate(zip(self.robots, self.topics)):
+        world = self.world
+        sent = []
+        for i, (robot, reading, topics) in enumerate(zip(world.robots, world.sense(redraw),
+                                                         self.topics)):
             topics.publish_odom(stamp, robot, self.odom_frame, self.base_frame)
-            topics.publish_poses(stamp, self.target_pose, robot.pose, self.odom_frame)
-            r, measured = robot.sense(tx, ty, redraw)
-            rate = robot.range_rate(self.target_pose, self.mover.speed, r)
-            topics.rate_pub.publish(Float64(data=rate))
-            if measured is not None:
-                sent = True
-                if self.lockstep:
-                    self._waiting.add(i)
-                self._pending = (stamp.sec, stamp.nanosec)
-                topics.publish_range(stamp, measured, s.noise_std ** 2, self.frame_id)
-        self._published_at = self._steady.now()
-        return sent
+            topics.publish_poses(stamp, world.target, robot.pose, self.odom_frame)
+            topics.rate_pub.publish(Float64(data=reading.rate))
+            if reading.measured is not None:
+                sent.append(i)
+                topics.publish_range(stamp, reading.measured, self.scenario.noise_std ** 2,
+                                     self.frame_id)
+        if self.lockstep is not None:
+            return self.lockstep.sent(sent, (stamp.sec, stamp.nanosec), self._wall())
+        return bool(sent)
 
     def publish_more(self, stamp, redraw: bool) -> None:
         """Publish what a subclass adds to each step, before the robots' topics (nothing)."""

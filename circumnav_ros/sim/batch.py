@@ -13,12 +13,15 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from circumnav_ros.core import law
-from circumnav_ros.sim import plant, target
-from circumnav_ros.sim.processes import map_processes
-from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
-                                           RADIAL_ERROR_WINDOW, steps)
+from circumnav_ros.core.barrier import inside
+from circumnav_ros.core.kinematics import peak_wheel_speed
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.sim import plant, target
+from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
+                                           RADIAL_ERROR_WINDOW)
+from circumnav_ros.sim.processes import map_processes
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.streams import Draws, DROPOUT, NOISE, stream, target_stream
 
 
 class Starts(NamedTuple):
@@ -100,80 +103,32 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
                       for f in Outcomes._fields[:-1]), steps)
 
 
-class _Draws:
-    """
-    Per-run noise and dropout streams, drawn in blocks of steps (as ``noise_streams``).
-
-    Each run's draws fill a row of a (runs x block) buffer that is allocated once (fresh
-    pages cost more than the draws on a VM); a step reads a column of it.
-    """
-
-    def __init__(self, seeds: np.ndarray, s: Scenario, n_steps: int,
-                 block: int = 256) -> None:
-        self.s, self.n_steps, self.block = s, n_steps, block
-        self.noise = None if s.noise_std == 0.0 else []
-        self.drop = None if s.dropout == 0.0 else []
-        self.turns = [] if s.target_motion == 'random' and s.target_speed > 0.0 else None
-        for seed in seeds:
-            noise_rng, drop_rng = plant.noise_streams(int(seed))
-            if self.noise is not None:
-                self.noise.append(noise_rng)
-            if self.drop is not None:
-                self.drop.append(drop_rng)
-            if self.turns is not None:
-                self.turns.append(target.target_stream(int(seed)))
-        m = len(seeds)
-        self.noise_block = None if self.noise is None else np.empty((m, block))
-        self.drop_raw = None if self.drop is None else np.empty((m, block))
-        self.drop_block = None if self.drop is None else np.empty((m, block), dtype=bool)
-        self.turn_block = None if self.turns is None else np.empty((m, block))
-        self.start = -block
-
-    @staticmethod
-    def _fill(generators: list, draw: str, out: np.ndarray, size: int) -> np.ndarray:
-        for i, g in enumerate(generators):
-            getattr(g, draw)(size, out=out[i, :size])
-        return out[:, :size]
-
-    def at(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-        """Return (noise, dropped, target turn draw) of step k per run (None when absent)."""
-        if k >= self.start + self.block:
-            self.start = k
-            size = min(self.block, self.n_steps - k)
-            if self.noise is not None:
-                raw = self._fill(self.noise, 'standard_normal', self.noise_block, size)
-                np.multiply(raw, self.s.noise_std, out=raw)
-            if self.drop is not None:
-                raw = self._fill(self.drop, 'random', self.drop_raw, size)
-                np.less(raw, self.s.dropout, out=self.drop_block[:, :size])
-            if self.turns is not None:
-                self._fill(self.turns, 'standard_normal', self.turn_block, size)
-        i = k - self.start
-        return (None if self.noise_block is None else self.noise_block[:, i],
-                None if self.drop_block is None else self.drop_block[:, i],
-                None if self.turn_block is None else self.turn_block[:, i])
-
-
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
     """
-    Run the vector form of ``RangeController.update`` and ``closed_loop.simulate``.
+    Run the vector form of ``closed_loop.simulate_world`` for one robot per run.
 
-    The equations are ``core.law``'s and ``core.plant``'s, evaluated on arrays; only the
-    per-sample state machine (accepted, fresh, at a barrier, held) is written here again,
-    with a fast path for steps where every run is live at a uniform period.
+    The equations are ``core.law``'s and ``sim.plant``'s, evaluated on arrays, the draws
+    ``sim.streams``' (each run's own seed); only the per-sample state machine (accepted,
+    fresh, at a barrier, held, the watchdog, the robot's command timeout) is written here
+    again, with a fast path for steps where every run is live at a uniform period.
     """
-    n_steps = steps(s)
+    n_steps = s.steps
     dt = 1.0 / s.range_rate_hz
     m = len(starts.x)
-    draws = _Draws(starts.seed, s, n_steps)
+    seeds = [int(seed) for seed in starts.seed]
+    noises = None if s.noise_std == 0.0 else Draws(
+        [stream(k, NOISE) for k in seeds], 'standard_normal', scale=s.noise_std)
+    drops = None if s.dropout == 0.0 else Draws([stream(k, DROPOUT) for k in seeds], 'random')
+    turns = Draws([target_stream(k) for k in seeds], 'standard_normal') \
+        if s.target_motion == 'random' and s.target_speed > 0.0 else None
     lw = law.Law(p)
-    d, v, kappa = p.desired_radius, p.linear_speed, p.kappa
+    d, kappa = p.desired_radius, p.kappa
     r_i, r_o = p.safe_radius, p.sensing_radius
     rate_law = p.law == 'range_rate'
     timeout = p.range_timeout
+    cmd_timeout = s.cmd_timeout
     boost = not rate_law and p.boost_scale > 0.0
     tau = p.damping_boost_filter
-    hw_half = 0.5 * s.wheel_base
     mover = target.motion(s, starts.target_heading, np)
     ones = np.ones(m)
     goal = tuple(ones * a for a in mover.pose)
@@ -191,8 +146,11 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     last_lam: Any = np.ones(m)
     lam: Any = 1.0
     last_ok = np.zeros(m)
+    last_cmd: Any = np.zeros(m)  # when the robot last took a command (its cmd_timeout)
     v_held: Any = np.zeros(m)
     w_held: Any = np.zeros(m)
+    v_cmd: Any = np.zeros(m)
+    w_cmd: Any = np.zeros(m)
     r_min = np.full(m, np.inf)
     r_max = np.full(m, -np.inf)
     last_out = np.full(m, -1)
@@ -212,11 +170,11 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             np.copyto(last_out, k, where=error >= CONVERGED_TOLERANCE)
             if k >= tail_from:
                 tail[k - tail_from] = error
-            noise, dropped, turn = draws.at(k)
-            meas = r if noise is None else r + noise
+            meas = r if noises is None else r + noises.next()
+            dropped = None if drops is None else drops.next() < s.dropout
             accepted = meas >= 0.0 if dropped is None else (meas >= 0.0) & ~dropped
             # a moving target's law runs on at and beyond a barrier (escape)
-            live = accepted if lw.moving else accepted & (meas > r_i) & (meas < r_o)
+            live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
             all_live = bool(live.all())
             at_barrier = accepted & ~live
             # steady: every run was live at the previous sample, (k - 1) dt ago
@@ -226,11 +184,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
             fresh = None if steady else ~started | (dtk > timeout)
             if fresh is not None and fresh.any():
-                z0 = law.steady_z(y_out, kappa) if p.z_init == 'steady' \
-                    else np.full(m, p.initial_z)
-                z_new = np.where(fresh, z0, z_new)
+                z_new = np.where(fresh, law.initial_z(meas, p), z_new)
             if rate_law:
-                b = arg = meas * plant.range_rate(x, y, c, sn, v, tx, ty, r,
+                b = arg = meas * plant.range_rate(x, y, c, sn, v_held, tx, ty, r,
                                                   mover.speed * tc, mover.speed * ts)
             else:
                 b = law.beta(z_new, y_out, kappa)
@@ -247,6 +203,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     arg = lam * b
             period = dtk if fresh is None else np.where(fresh, timeout, dtk)
             lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
+            # the robot takes each command wheel-limited (plant.executed, as Robot.command)
+            lin, ang = plant.executed(lin, ang, s.limit_wheels, s.wheel_base,
+                                      s.max_wheel_speed, np)
             prev_all_live = all_live
             if all_live:
                 z, last_y, last_clock = z_new, y_out, clock
@@ -255,8 +214,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if not steady:
                     started = np.ones(m, dtype=bool)
                     last_stamp = np.full(m, t)
-                v_new, w_new = lin, ang
-                last_ok = t
+                v_cmd, w_cmd = lin, ang
+                last_ok = last_cmd = t
             else:
                 if steady:
                     last_stamp = np.full(m, (k - 1) * dt)
@@ -270,18 +229,23 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     last_lam = np.where(live, lam, np.where(at_barrier, 1.0, last_lam))
                 lin = np.where(at_barrier, 0.0, lin)
                 ang = np.where(at_barrier, 0.0, ang)
-                v_new = law.hold(accepted, lin, v_held, t - last_ok, timeout, np)
-                w_new = law.hold(accepted, ang, w_held, t - last_ok, timeout, np)
+                # a rejected range sends nothing; the watchdog a zero twist (as simulate_world)
+                watchdog = ~accepted & (t - last_ok > timeout)
+                v_cmd = law.hold(accepted, lin, v_cmd, t - last_ok, timeout, np)
+                w_cmd = law.hold(accepted, ang, w_cmd, t - last_ok, timeout, np)
+                last_cmd = np.where(accepted | watchdog, t, last_cmd)
                 last_ok = np.where(accepted, t, last_ok)
-            v_new, w_new = plant.executed(v_new, w_new, s.limit_wheels, s.wheel_base,
-                                          s.max_wheel_speed, np)
-            abs_w = np.abs(w_new)
-            np.maximum(max_wheel, np.abs(v_new) + hw_half * abs_w, out=max_wheel)
+            if cmd_timeout < (k + 1) * dt:  # the robot stops without commands (Robot.executing)
+                stale = t - last_cmd > cmd_timeout
+                if np.any(stale):
+                    v_cmd, w_cmd = np.where(stale, 0.0, v_cmd), np.where(stale, 0.0, w_cmd)
+            abs_w = np.abs(w_cmd)
+            np.maximum(max_wheel, peak_wheel_speed(v_cmd, w_cmd, s.wheel_base), out=max_wheel)
             np.maximum(max_w, abs_w, out=max_w)
-            x, y, c, sn = plant.step((x, y, c, sn), (v_held, w_held), (v_new, w_new), dt,
+            x, y, c, sn = plant.step((x, y, c, sn), (v_held, w_held), (v_cmd, w_cmd), dt,
                                      s.latency, np)
-            goal = target.step(mover, goal, dt, turn, np)
-            v_held, w_held = v_new, w_new
+            goal = target.step(mover, goal, dt, None if turns is None else turns.next(), np)
+            v_held, w_held = v_cmd, w_cmd
     finally:
         np.seterr(**old)
     t_conv = np.where(last_out < n_steps - 1, (last_out + 1) * dt, np.nan)

@@ -1,8 +1,10 @@
 """
-Scalar sampled-data closed loop: the controller and a unicycle robot, as on hardware.
+The scalar sampled-data closed loop: the controller and the simulated robots, as on hardware.
 
-The range is sampled at ``range_rate_hz`` (with optional Gaussian noise, dropouts and latency),
-each command is held until the next, and the unicycle is integrated exactly over each hold.
+The range is sampled at ``range_rate_hz`` (with the scenario's noise, dropouts and
+latency), each command is held until the next, and the unicycle is integrated exactly over
+each hold: the closed-loop step of ``sim.world.World``, which the simulator nodes step too.
+``simulate_world`` steps one robot (``simulate``) or a fleet (``sim.fleet.simulate_fleet``).
 """
 from __future__ import annotations
 
@@ -11,14 +13,16 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core import law
 from circumnav_ros.core.barrier import inside
 from circumnav_ros.core.kinematics import peak_wheel_speed
-from circumnav_ros.sim import plant, target
-from circumnav_ros.core.range_controller import Command, RangeController
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.range_controller import Command, RangeController
+from circumnav_ros.core.ring import neighbours, Spacing
 from circumnav_ros.core.target_speed import speed_over_last_turn
+from circumnav_ros.sim import plant
+from circumnav_ros.sim.robot import Reading
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.world import World
 
 CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
 CONVERGED_HOLD = 5.0        # s: ... for the last this long counts as converged
@@ -44,78 +48,85 @@ class Trajectory(NamedTuple):
     target_y: np.ndarray
 
 
-def steps(scenario: Scenario) -> int:
-    """Return the number of samples of a run (t = 0 to ``duration`` at ``range_rate_hz``)."""
-    return int(round(scenario.duration * scenario.range_rate_hz)) + 1
-
-
 def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
     """
-    Run the sampled-data closed loop and return its samples.
+    Run the sampled-data closed loop of one robot and return its samples.
 
-    Row k holds the state at t_k = k / range_rate_hz, the range measured then, and the command the
-    controller computed from it (held over [t_k + latency, t_{k+1} + latency)). Noise and
-    dropouts come from the two streams of ``plant.noise_streams(seed)``; the robot is
-    ``plant``'s, as in the batch simulator and the ``sim_robot`` node.
+    Row k holds the state at t_k = k / range_rate_hz, the range measured then, and the
+    command in force after it (held over [t_k + latency, t_{k+1} + latency)): the world of
+    ``World.single(scenario)``, stepped by ``simulate_world`` as every simulator steps it.
     """
-    n = steps(scenario)
-    dt = 1.0 / scenario.range_rate_hz
-    noise_rng, drop_rng = plant.noise_streams(scenario.seed)
-    noise = noise_rng.standard_normal(n) * scenario.noise_std
-    dropped = drop_rng.random(n) < scenario.dropout
-    mover = target.motion(scenario)
-    turns = target.target_stream(scenario.seed).standard_normal(n) \
-        if mover.kind == 'random' else None
-    ctrl = RangeController(params)
-    out = np.empty((n, 14))
-    pose = plant.pose(scenario.initial_x, scenario.initial_y, scenario.initial_yaw)
-    goal = mover.pose
-    held = (0.0, 0.0)
-    last_ok = 0.0
-    for k in range(n):
-        t = k * dt
-        x, y, c, s = pose
-        tx, ty, tc, ts = goal
-        r = plant.sensed_range(x, y, tx, ty)
-        meas = r + float(noise[k])  # a Python float, as from a ROS message
-        cmd = None
-        if not dropped[k]:
-            rdot = plant.range_rate(x, y, c, s, params.linear_speed, tx, ty, r,
-                                    mover.speed * tc, mover.speed * ts)
-            result = ctrl.update(t, meas, rdot)
-            if isinstance(result, Command):
-                cmd = result
-                last_ok = t
-        new = in_force(cmd, held, t - last_ok, params, scenario)
-        out[k] = sample_row(t, pose, r, meas, new, ctrl, cmd, tx, ty)
-        pose = plant.step(pose, held, new, dt, scenario.latency)
-        goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))
-        held = new
-    return Trajectory(*out.T)
+    return simulate_world(params, World.single(scenario), scenario.steps)[0]
 
 
-def in_force(cmd: Command | None, held: tuple[float, float], silent: float,
-             params: ControllerParams, scenario: Scenario) -> tuple[float, float]:
+def simulate_world(params: ControllerParams, world: World, steps: int,
+                   spacing: bool = False) -> list[Trajectory]:
     """
-    Return the (v, omega) the robot executes over the next period (m/s, rad/s).
+    Run the closed loop on ``world`` for ``steps`` samples; return one Trajectory per robot.
 
-    The new command, or the held one until the watchdog (``law.hold``) zeroes it ``silent``
-    s after the last accepted range; then the hardware's wheel limit (``plant.executed``).
+    One step: every robot's reading (``World.sense``); with ``spacing``, each robot's
+    ``core.ring.Spacing`` takes its neighbours' published target ranges and its radio's
+    ranges to them (``World.distances``) and gives the speed factor; each controller
+    (``RangeController``) answers its range, and the robot takes the command. A controller
+    whose ranges stop sends a zero twist once none was accepted for ``range_timeout``
+    (its watchdog, as the node's); between, it sends nothing and the robot keeps the last
+    command. Then the world advances one period.
     """
-    if cmd is not None:
-        new = (cmd.linear, cmd.angular)
-    else:
-        new = tuple(law.hold(False, 0.0, h, silent, params.range_timeout) for h in held)
-    return plant.executed(*new, scenario.limit_wheels, scenario.wheel_base,
-                          scenario.max_wheel_speed)
+    n_rob = len(world.robots)
+    controllers = [RangeController(params) for _ in range(n_rob)]
+    rings = [Spacing(params) for _ in range(n_rob)] if spacing else []
+    last_ok = [0.0] * n_rob
+    timeout = params.range_timeout
+    out = np.empty((n_rob, steps, len(Trajectory._fields)))
+    for k in range(steps):
+        t = world.t
+        readings = world.sense()
+        if rings:
+            hear(rings, readings, world.distances(), t)
+        tx, ty = world.target[:2]
+        for i, (robot, reading, ctrl) in enumerate(zip(world.robots, readings, controllers)):
+            cmd = None
+            if reading.measured is not None:
+                speed = rings[i].factor(reading.measured, t) if rings else 1.0
+                result = ctrl.update(t, reading.measured, reading.rate, speed=speed)
+                if isinstance(result, Command):
+                    cmd, last_ok[i] = result, t
+            if cmd is not None:
+                world.command(i, cmd.linear, cmd.angular)
+            elif t - last_ok[i] > timeout:
+                world.command(i, 0.0, 0.0)  # the controller's watchdog
+            out[i, k] = sample_row(t, robot.pose, reading, robot.executing(t), ctrl, cmd, tx,
+                                   ty)
+        world.advance()
+    return [Trajectory(*out[i].T) for i in range(n_rob)]
 
 
-def sample_row(t: float, pose: tuple[float, float, float, float], r: float, meas: float,
-               new: tuple[float, float], ctrl: RangeController, cmd: Command | None,
+def hear(rings: list[Spacing], readings: list[Reading], distances: np.ndarray,
+         t: float) -> None:
+    """
+    Give each robot's spacing what it hears at ``t`` (s).
+
+    Its neighbours' published target ranges (a dropped one is not heard) and its radio's
+    ranges to them (NaN: lost), in m.
+    """
+    n_rob = len(rings)
+    for i, ring in enumerate(rings):
+        for side, j in zip(Spacing.SIDES, neighbours(i, n_rob)):
+            heard = readings[j].measured
+            if heard is not None:
+                ring.neighbour_range(side, t, heard)
+        for side, d in zip(Spacing.SIDES, distances[i].tolist()):
+            if d == d:
+                ring.inter_range(side, t, d)
+
+
+def sample_row(t: float, pose: tuple[float, float, float, float], reading: Reading,
+               in_force: tuple[float, float], ctrl: RangeController, cmd: Command | None,
                tx: float, ty: float) -> tuple[float, ...]:
     """Return one ``Trajectory`` row: the state at t, the range, the command in force."""
     x, y, c, s = pose
-    return (t, x, y, plant.heading(c, s), r, meas, *new,
+    measured = math.nan if reading.measured is None else reading.measured
+    return (t, x, y, plant.heading(c, s), reading.range, measured, *in_force,
             ctrl.z if cmd is None else cmd.z,
             math.nan if cmd is None else cmd.beta,
             math.nan if cmd is None else cmd.factor,

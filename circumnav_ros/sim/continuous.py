@@ -7,9 +7,10 @@ with the damping boost lambda(r_f) (r_f low-passed as a state, or the range itse
 and the turn cap; the step guard vanishes as the sample period goes to 0), clipped
 (``clip``) or as written (``none``), the z clock of ``z_clock`` and the ratchet as the
 extra z clock (d ln lambda / dt)^+ / kappa (docs/design.md, sections 1 and 4); the robot's
-wheel limit as ``plant.executed``. Noise, dropouts and latency are sampled-data effects
-and are not modelled. ``integrate`` is a fixed-step RK4; the benchmark hands ``rhs`` to
-scipy's solve_ivp.
+wheel limit as ``plant.executed``. The range-rate law's r rdot is taken at the nominal
+speed v (the sampled loop measures it at the speed in force: the same while no limit slows
+the robot). Noise, dropouts and latency are sampled-data effects and are not modelled.
+``integrate`` is a fixed-step RK4; the benchmark hands ``rhs`` to scipy's solve_ivp.
 """
 from __future__ import annotations
 

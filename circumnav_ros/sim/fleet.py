@@ -22,16 +22,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from circumnav_ros.core.params import ControllerParams, parameter, Parameters
-from circumnav_ros.core.range_controller import Command, RangeController
-from circumnav_ros.core.ring import Spacing
 from circumnav_ros.sim import plant, target
-from circumnav_ros.sim.closed_loop import in_force, sample_row, summarize, Trajectory
+from circumnav_ros.sim.closed_loop import simulate_world, summarize, Trajectory
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.streams import Draws, inter_streams, start_stream
+from circumnav_ros.sim.world import World
 
 SPACED_WINDOW = 10.0  # s: spacing_error_deg is the largest gap error over the last this long
 SPACED_DEG = 5.0  # deg: a fleet is spaced when every gap is within this of 360/N
@@ -93,7 +93,7 @@ def starts(params: ControllerParams, fleet: Fleet, seed: int | None = None) -> S
     ring order, each robot facing roughly the way it will circle, so that the transient
     keeps the order the spacing relies on (docs/design.md, section 6; pi: any heading).
     """
-    rng = np.random.default_rng(fleet.fleet_seed if seed is None else seed)
+    rng = start_stream(fleet.fleet_seed if seed is None else seed)
     low = params.safe_radius + fleet.start_margin
     high = params.sensing_radius - fleet.start_margin
     xs: list[float] = []
@@ -133,6 +133,45 @@ def links_down(fleet: Fleet, t: Any) -> np.ndarray:
                                                  & (t < fleet.radio_failure_end))
     return radio[..., None] | np.stack([np.roll(radio, -1, axis=-1),
                                         np.roll(radio, 1, axis=-1)], axis=-1)
+
+
+class Radio:
+    """
+    A fleet's inter-robot ranging between ring neighbours: noise, loss, the radio failure.
+
+    Each step robot i measures its range to robot i + 1 (ahead) and i - 1 (behind): the true
+    distance plus Gaussian noise ``inter_noise_std``, lost with probability
+    ``inter_dropout`` (the streams of ``fleet_seed``: ``sim.streams.inter_streams``), and
+    lost while the radio at either end has failed (``links_down``). The offline loop and the
+    fleet_sim node measure here, so a seed gives the same ranges in both.
+    """
+
+    def __init__(self, fleet: Fleet) -> None:
+        self.fleet = fleet
+        noise, loss = inter_streams(fleet.fleet_seed)
+        shape = (fleet.robots, 2)
+        self._noise = Draws([noise], 'standard_normal', shape, fleet.inter_noise_std)
+        self._loss = Draws([loss], 'random', shape)
+        ids = np.arange(fleet.robots)
+        self._ahead, self._behind = (ids + 1) % fleet.robots, (ids - 1) % fleet.robots
+
+    def ranges(self, poses: Sequence[tuple[float, float, float, float]], t: float,
+               redraw: bool = True) -> np.ndarray:
+        """
+        Return the step's measured ranges to (ahead, behind), m, shape (robots, 2).
+
+        NaN where lost.
+
+        ``redraw=False`` reuses the step's draws (a step sent again).
+        """
+        fresh = redraw or self._noise.last is None
+        noise = (self._noise.next() if fresh else self._noise.last)[0]
+        loss = (self._loss.next() if fresh else self._loss.last)[0]
+        xy = np.array([p[:2] for p in poses])
+        true = np.stack([np.hypot(*(xy - xy[self._ahead]).T),
+                         np.hypot(*(xy - xy[self._behind]).T)], axis=1)
+        lost = (loss < self.fleet.inter_dropout) | links_down(self.fleet, t)
+        return np.where(lost, np.nan, true + noise)
 
 
 class Ring(NamedTuple):
@@ -190,65 +229,29 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     """
     Run the fleet's sampled-data closed loop (each robot as ``closed_loop.simulate``).
 
-    Each robot's target range has the scenario's noise and dropout (its own streams); each
-    inter-robot range its own noise (``inter_noise_std``) and loss (``inter_dropout``),
-    drawn per robot and neighbour; a radio failure loses both, and the target ranges heard
-    from a neighbour, over the links it breaks (``links_down``). The target moves as
+    The world of ``world(params, scenario, fleet)``, stepped by ``closed_loop.simulate_world`` with
+    spacing: each robot's target range with the scenario's noise and dropout (its own
+    streams), the inter-robot ranges of the fleet's ``Radio``; the target moves as
     ``sim.target`` says.
     """
+    steps = scenario.steps
+    return FleetRun.of(simulate_world(params, world(params, scenario, fleet, start), steps,
+                                      spacing=True))
+
+
+def world(params: ControllerParams, scenario: Scenario, fleet: Fleet,
+          start: Start | None = None) -> World:
+    """
+    Return the fleet's world: its robots at ``start`` (``starts``) around the target's start.
+
+    Robot i has the seed ``scenario.seed + i``; the fleet_sim node steps the same world.
+    """
     start = start if start is not None else starts(params, fleet)
-    n_rob = fleet.robots
-    n = int(round(scenario.duration * scenario.range_rate_hz)) + 1
-    dt = 1.0 / scenario.range_rate_hz
-    mover = target.motion(scenario)
-    turns = target.target_stream(scenario.seed).standard_normal(n) \
-        if mover.kind == 'random' else None
-    goal = mover.pose
-    streams = [plant.noise_streams(scenario.seed + i) for i in range(n_rob)]
-    noise = np.array([s[0].standard_normal(n) for s in streams]) * scenario.noise_std
-    lost = np.array([s[1].random(n) for s in streams]) < scenario.dropout
-    inter = np.random.default_rng(np.random.SeedSequence([fleet.fleet_seed, 1]))
-    inter_noise = inter.standard_normal((n, n_rob, 2)) * fleet.inter_noise_std
-    inter_lost = inter.random((n, n_rob, 2)) < fleet.inter_dropout
-    down = links_down(fleet, np.arange(n) * dt)
-    inter_lost |= down
-    ids = np.arange(n_rob)  # heard_lost[k, i, side]: robot i misses that neighbour's range
-    heard_lost = down | np.stack([lost[(ids + 1) % n_rob].T, lost[(ids - 1) % n_rob].T],
-                                 axis=2)
-    ctrls = [RangeController(params) for _ in range(n_rob)]
-    spacing = [Spacing(params) for _ in range(n_rob)]
-    poses = [plant.pose(goal[0] + start.x[i], goal[1] + start.y[i], start.yaw[i])
-             for i in range(n_rob)]
-    held = [(0.0, 0.0)] * n_rob
-    last_ok = [0.0] * n_rob
-    out = np.empty((n_rob, n, 14))
-    for k in range(n):
-        t = k * dt
-        tx, ty = goal[0], goal[1]
-        xy = np.array([p[:2] for p in poses])
-        r = plant.sensed_range(xy[:, 0], xy[:, 1], tx, ty, np)
-        meas = r + noise[:, k]
-        pair = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-        for i in range(n_rob):
-            for side, (j, which) in enumerate((((i + 1) % n_rob, 'ahead'),
-                                               ((i - 1) % n_rob, 'behind'))):
-                if not heard_lost[k, i, side]:  # heard: the neighbour's own target range
-                    spacing[i].neighbour_range(which, t, float(meas[j]))
-                if not inter_lost[k, i, side]:
-                    spacing[i].inter_range(which, t, float(pair[i, j] + inter_noise[k, i, side]))
-        for i in range(n_rob):
-            cmd = None
-            if not lost[i, k]:
-                result = ctrls[i].update(t, float(meas[i]),
-                                         speed=spacing[i].factor(float(meas[i]), t))
-                if isinstance(result, Command):
-                    cmd, last_ok[i] = result, t
-            new = in_force(cmd, held[i], t - last_ok[i], params, scenario)
-            out[i, k] = sample_row(t, poses[i], r[i], meas[i], new, ctrls[i], cmd, tx, ty)
-            poses[i] = plant.step(poses[i], held[i], new, dt, scenario.latency)
-            held[i] = new
-        goal = target.step(mover, goal, dt, 0.0 if turns is None else float(turns[k]))
-    return FleetRun.of([Trajectory(*out[i].T) for i in range(n_rob)])
+    tx, ty = target.motion(scenario).pose[:2]
+    poses = [plant.pose(tx + start.x[i], ty + start.y[i], start.yaw[i])
+             for i in range(fleet.robots)]
+    return World(scenario, poses, [scenario.seed + i for i in range(fleet.robots)],
+                 Radio(fleet))
 
 
 def summarize_fleet(run: FleetRun, params: ControllerParams) -> dict[str, Any]:

@@ -15,14 +15,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 
 from circumnav_ros.core.kinematics import (arc, peak_wheel_speed, SPEED_CEILING,
                                            TURN_RATE_CEILING, wheel_limit)
 from circumnav_ros.core.xp import SCALAR
 
-__all__ = ['arc', 'executed', 'heading', 'noise_streams', 'pose', 'range_rate', 'sensed_range',
-           'step']
+__all__ = ['arc', 'executed', 'heading', 'pose', 'range_rate', 'sensed_range', 'step']
 
 
 def step(pose: tuple[Any, Any, Any, Any], held: tuple[Any, Any], new: tuple[Any, Any],
@@ -78,9 +76,3 @@ def heading(c: Any, s: Any, xp: Any = SCALAR) -> Any:
 def pose(x: float, y: float, yaw: float) -> tuple[float, float, float, float]:
     """Return (x, y, cos yaw, sin yaw), the plant pose of a start pose."""
     return x, y, math.cos(yaw), math.sin(yaw)
-
-
-def noise_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """Return the independent (noise, dropout) generators of a run's seed."""
-    a, b = np.random.SeedSequence(seed).spawn(2)
-    return np.random.default_rng(a), np.random.default_rng(b)

@@ -1,20 +1,31 @@
 """
-One simulated robot of a node: the held command, the command timeout, the step, the range.
+One simulated robot: its pose, the command in force, what its range sensor gives.
 
-Shared by the ``sim_robot`` node (one robot) and the ``fleet_sim`` node (N robots around one
-target): each command is wheel-limited as motor hardware does (``plant.executed``), a
-non-finite one is refused, the robot stops after ``cmd_timeout`` without a command, steps
-with ``plant.step`` (the scenario's latency), and draws one noise and one dropout value per
-published step from its own streams (``plant.noise_streams``), as ``sim.closed_loop`` does.
+A command is wheel-limited as motor hardware does (``plant.executed``); a non-finite one is
+refused. It takes effect ``latency`` after it arrives within the step (``plant.step``), and
+the robot stops once no command arrived for ``cmd_timeout``. The sensor gives the true range
+and range rate to the target and the measured range (noise and dropout from the robot's own
+streams, ``sim.streams``; None when dropped). ``sim.world.World`` steps one robot (the scalar
+loop, ``sim_robot``) or several (the fleet, ``fleet_sim``) around one target.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from circumnav_ros.sim import plant
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.streams import Draws, DROPOUT, NOISE, stream
 
 Pose = tuple[float, float, float, float]  # (x, y, cos yaw, sin yaw)
+
+
+class Reading(NamedTuple):
+    """What a robot's range sensor gives at one step (m, m/s)."""
+
+    range: float  # the true range to the target
+    measured: float | None  # the range it publishes; None: dropped
+    rate: float  # the true range rate (the robot moving at its command in force)
 
 
 class Robot:
@@ -24,9 +35,7 @@ class Robot:
     Parameters
     ----------
     scenario : Scenario
-        Sensing (noise, dropout), latency and wheels; the start pose is ``pose``.
-    cmd_timeout : float
-        Stop when no command arrived for this long (s, simulated).
+        Sensing (noise, dropout), latency, wheels and ``cmd_timeout``.
     pose : Pose
         Start pose (x, y, cos yaw, sin yaw), m.
     seed : int
@@ -34,16 +43,15 @@ class Robot:
 
     """
 
-    def __init__(self, scenario: Scenario, cmd_timeout: float, pose: Pose, seed: int) -> None:
+    def __init__(self, scenario: Scenario, pose: Pose, seed: int) -> None:
         self.scenario = scenario
-        self.cmd_timeout = cmd_timeout
         self.pose = pose
-        self.noise_rng, self.drop_rng = plant.noise_streams(seed)
-        self.v_held = self.w_held = 0.0  # applied over the current step
-        self.v_cmd = self.w_cmd = 0.0    # latest command (wheel-limited)
+        self.v_held = self.w_held = 0.0  # in force at the start of the current step
+        self.v_cmd = self.w_cmd = 0.0    # the latest command (wheel-limited)
         self.commands = 0
         self.last_cmd_t = 0.0
-        self._draw: tuple[float, float] | None = None  # (noise, dropout) of the step
+        self._noise = Draws([stream(seed, NOISE)], 'standard_normal', scale=scenario.noise_std)
+        self._drop = Draws([stream(seed, DROPOUT)], 'random')
 
     def command(self, v: float, w: float, t: float) -> bool:
         """Take a command at simulated time ``t`` (m/s, rad/s, s); False if non-finite: ignored."""
@@ -56,35 +64,31 @@ class Robot:
         self.last_cmd_t = t
         return True
 
-    def step(self, t: float, dt: float) -> None:
-        """Integrate over one step from ``t`` (s) with the command in force (stopped if stale)."""
-        if t - self.last_cmd_t > self.cmd_timeout:
-            self.v_cmd = self.w_cmd = 0.0
-        new = (self.v_cmd, self.w_cmd)
+    def executing(self, t: float) -> tuple[float, float]:
+        """Return the command the robot executes from ``t`` on: zero once it is stale."""
+        if t - self.last_cmd_t > self.scenario.cmd_timeout:
+            return 0.0, 0.0
+        return self.v_cmd, self.w_cmd
+
+    def advance(self, t: float, dt: float) -> None:
+        """Integrate one step from ``t`` (s): the held command for the latency, then the new."""
+        new = self.v_cmd, self.w_cmd = self.executing(t)
         self.pose = plant.step(self.pose, (self.v_held, self.w_held), new, dt,
                                self.scenario.latency)
         self.v_held, self.w_held = new
 
-    def sense(self, target_x: float, target_y: float, redraw: bool = True
-              ) -> tuple[float, float | None]:
+    def sense(self, target: Pose, target_speed: float, redraw: bool = True) -> Reading:
         """
-        Return (true range, measured range or None when dropped) to the target (m).
+        Return the reading of the range to ``target`` (moving at ``target_speed``, m/s).
 
         ``redraw=False`` reuses the step's noise and dropout (a step sent again).
         """
-        x, y = self.pose[:2]
-        r = plant.sensed_range(x, y, target_x, target_y)
-        if redraw or self._draw is None:
-            self._draw = (self.noise_rng.standard_normal() * self.scenario.noise_std,
-                          self.drop_rng.random())
-        noise, u = self._draw
-        return r, (None if u < self.scenario.dropout else r + noise)
-
-    def range_rate(self, target: Pose, target_speed: float, r: float) -> float:
-        """Return the true range rate (m/s) to a target moving at ``target_speed`` (m/s)."""
-        if not r > 0.0:
-            return 0.0
         x, y, c, s = self.pose
         tx, ty, tc, ts = target
-        return plant.range_rate(x, y, c, s, self.v_held, tx, ty, r, target_speed * tc,
-                                target_speed * ts)
+        r = plant.sensed_range(x, y, tx, ty)
+        noise = self._noise.next() if redraw or self._noise.last is None else self._noise.last
+        drop = self._drop.next() if redraw or self._drop.last is None else self._drop.last
+        rate = plant.range_rate(x, y, c, s, self.v_held, tx, ty, r, target_speed * tc,
+                                target_speed * ts) if r > 0.0 else 0.0
+        measured = None if drop[0] < self.scenario.dropout else r + float(noise[0])
+        return Reading(r, measured, rate)

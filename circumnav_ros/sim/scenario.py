@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from circumnav_ros.core.params import parameter, Parameters
+from circumnav_ros.core.params import ControllerParams, parameter, Parameters, same_as
 from circumnav_ros.sim.target import MOTIONS, motion
 
 
@@ -13,7 +13,9 @@ class Scenario(Parameters):
     """
     Start pose, target, sensing and wheels of one closed-loop run (SI units, radians).
 
-    Field names are the ``sim_robot`` node's parameter names (``duration`` is offline only).
+    Field names are the ``sim_robot`` node's parameter names (``duration`` is offline only);
+    the robot's hardware (``wheel_base``, ``max_wheel_speed``) is declared once, as the
+    controller's parameters.
     """
 
     initial_x: float = parameter(1.3, 'initial x position', 'm', -1e3, 1e3)
@@ -38,10 +40,12 @@ class Scenario(Parameters):
                                0.0, 0.99)
     latency: float = parameter(0.0, 'delay before a command takes effect within a step '
                                '(< 1/range_rate_hz)', 's', 0.0, 1.0)
+    cmd_timeout: float = parameter(1.0, 'stop when no command arrives for this long', 's',
+                                   0.001, 60.0)
     limit_wheels: bool = parameter(True, 'clip each wheel to max_wheel_speed as hardware '
                                    'does')
-    wheel_base: float = parameter(0.1054, 'distance between the wheels', 'm', 1e-3, 10.0)
-    max_wheel_speed: float = parameter(0.814, 'wheel speed limit', 'm/s', 1e-3, 100.0)
+    wheel_base: float = same_as(ControllerParams, 'wheel_base')
+    max_wheel_speed: float = same_as(ControllerParams, 'max_wheel_speed')
     seed: int = parameter(0, 'seed of the noise and dropout streams', '', 0, 2 ** 31 - 1)
     duration: float = parameter(60.0, 'simulated time of an offline run', 's', 1e-3, 1e7,
                                 ros=False)
@@ -52,6 +56,11 @@ class Scenario(Parameters):
             return [f'latency: must be < 1/range_rate_hz ({1.0 / self.range_rate_hz:g} s) '
                     f'(got {self.latency!r})']
         return []
+
+    @property
+    def steps(self) -> int:
+        """Return the samples of a run: t = 0 to ``duration`` at ``range_rate_hz``, both ends."""
+        return int(round(self.duration * self.range_rate_hz)) + 1
 
     @property
     def initial_range(self) -> float:

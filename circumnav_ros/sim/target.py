@@ -87,8 +87,3 @@ def path(m: Motion, n: int, dt: float, draws: np.ndarray | None = None
         xs[k], ys[k] = pose[0], pose[1]
         pose = step(m, pose, dt, 0.0 if draws is None else float(draws[k]))
     return xs, ys
-
-
-def target_stream(seed: int) -> np.random.Generator:
-    """Return the generator of a run's random-walk draws (independent of noise and dropout)."""
-    return np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])

@@ -439,3 +439,31 @@ def test_an_independent_closed_loop_agrees_with_the_moving_target_preflight():
             assert np.percentile(tail, 95) == pytest.approx(o.radial_error_p95[i], abs=5e-3)
             settled += 1
     assert compared >= 12 and settled >= 6
+
+
+@pytest.mark.parametrize('changes, scenario', [
+    (dict(law='range_rate'), {}),                              # the rate at the speed in force
+    ({}, dict(latency=0.004)),                                 # commands take effect late
+    (dict(range_timeout=2.0), dict(dropout=0.9, cmd_timeout=0.15)),  # the robot's own stop
+    ({}, dict(dropout=0.6)),                                   # the controller's watchdog
+    (dict(max_target_speed=0.05), dict(target_motion='random', target_speed=0.05)),
+])
+def test_batch_agrees_with_the_scalar_loop_in_every_part_of_the_step(changes, scenario):
+    """The batch is the one closed-loop step in vector form: run by run, every rule of it."""
+    params = ControllerParams(**EXPERIMENT_GAINS, **changes)
+    starts = grid_starts(0.56, 1.34, 2, 3)
+    sensing = Scenario(noise_std=0.002, duration=8.0, **scenario)
+    batch = simulate_batch(params, starts, sensing, chunk=6)
+    stopped = 0
+    for i in range(len(starts.x)):
+        sc = replace(sensing, initial_x=float(starts.x[i]), initial_y=0.0,
+                     initial_yaw=float(starts.yaw[i]), seed=int(starts.seed[i]))
+        traj = simulate(params, sc)
+        s = summarize(traj, params)
+        stopped += int(np.sum((traj.linear == 0.0) & (traj.angular == 0.0)))
+        assert batch.inner_margin[i] == pytest.approx(s['min_range'] - 0.5, abs=1e-9)
+        assert batch.outer_margin[i] == pytest.approx(1.4 - s['max_range'], abs=1e-9)
+        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-9)
+        assert batch.max_wheel_speed[i] == pytest.approx(s['max_wheel_speed'], rel=1e-9)
+    if sensing.dropout > 0.5:
+        assert stopped > 0  # the stop rules were exercised

@@ -137,9 +137,11 @@ def test_noise_and_dropouts_are_seeded():
     p = ControllerParams()
     sc = Scenario(range_rate_hz=100.0, duration=5.0, noise_std=0.01, dropout=0.2, seed=3)
     a, b = simulate(p, sc), simulate(p, sc)
-    assert np.array_equal(a.measured, b.measured)
+    np.testing.assert_array_equal(a.measured, b.measured)
+    dropped = np.isnan(a.measured)  # a dropped range is not measured
+    assert 0.1 < dropped.mean() < 0.3 and np.all(np.isfinite(a.range))
     c = simulate(p, replace(sc, seed=4))
-    assert not np.array_equal(a.measured, c.measured)
+    assert not np.array_equal(a.measured, c.measured, equal_nan=True)
 
 
 @pytest.mark.parametrize('changes, message', [

@@ -29,7 +29,9 @@ def _ranges(params, scenario):
     (dict(z_clock='arc_length'), START),
     (dict(z_clock='time', damping_boost_filter=0.0), START),
     (dict(design_function='tanh', saturation='clip', linear_speed=0.3), START),
-    (dict(law='range_rate'), START),
+    # the ODE's r rdot is at the nominal speed, the sampled robot's at the speed in force:
+    # the same while no limit slows the robot
+    (dict(law='range_rate', saturation='none'), dict(START, limit_wheels=False)),
     (dict(z_init='value', initial_z=0.1, max_turn_rate=0.0), START),
 ])
 def test_the_continuous_model_honours_every_option(changes, start):

@@ -9,6 +9,7 @@ import pytest
 
 from circumnav_ros.sim import target
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.streams import target_stream
 
 DT = 0.01
 
@@ -46,7 +47,7 @@ def test_a_random_target_never_exceeds_its_speed_and_depends_on_the_seed():
     s = Scenario(target_motion='random', target_speed=0.1, seed=3)
     m = target.motion(s)
     n = 6001
-    paths = [target.path(m, n, DT, target.target_stream(seed).standard_normal(n))
+    paths = [target.path(m, n, DT, target_stream(seed).standard_normal(n))
              for seed in (3, 3, 4)]
     steps = np.hypot(np.diff(paths[0][0]), np.diff(paths[0][1]))
     assert steps.max() <= 0.1 * DT * (1 + 1e-12)

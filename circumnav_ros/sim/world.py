@@ -1,0 +1,91 @@
+"""
+The simulated world of one closed-loop step: robots around one target, stepped together.
+
+Every simulator steps this: the scalar loop (``sim.closed_loop``: one robot), the fleet
+loop (``sim.fleet``), and the ``sim_robot`` and ``fleet_sim`` nodes. A step is: ``sense``
+(each robot's reading, and in a fleet the inter-robot ranges of its radio), then the
+commands that arrive (``command``), then ``advance`` (every robot over one period with the
+command in force, then the target). The step count, the time and the target's random walk
+live here; each robot's draws live in its ``Robot``. ``sim.batch`` is the vector form of the
+same step for many single-robot runs, held equal run by run.
+"""
+from __future__ import annotations
+
+from typing import Protocol, Sequence
+
+import numpy as np
+
+from circumnav_ros.sim import plant, target
+from circumnav_ros.sim.robot import Pose, Reading, Robot
+from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.streams import Draws, target_stream
+
+
+class Radio(Protocol):
+    """Inter-robot ranging between ring neighbours (``sim.fleet.Radio``)."""
+
+    def ranges(self, poses: Sequence[Pose], t: float, redraw: bool = True) -> np.ndarray:
+        """Return the (robots, 2) measured ranges to (ahead, behind); NaN where lost."""
+
+
+class World:
+    """
+    Robots around one target: the plant side of the closed-loop step.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The target's motion, the sample period, each robot's sensing and wheels.
+    poses : sequence of Pose
+        Each robot's start pose (x, y, cos yaw, sin yaw).
+    seeds : sequence of int
+        Each robot's seed (its noise and dropout streams).
+    radio : Radio, optional
+        A fleet's inter-robot ranging (``distances``).
+
+    """
+
+    def __init__(self, scenario: Scenario, poses: Sequence[Pose], seeds: Sequence[int],
+                 radio: Radio | None = None) -> None:
+        self.scenario = scenario
+        self.dt = 1.0 / scenario.range_rate_hz
+        self.motion = target.motion(scenario)
+        self.target: Pose = self.motion.pose
+        self.robots = [Robot(scenario, pose, seed) for pose, seed in zip(poses, seeds)]
+        self.radio = radio
+        self.k = 0
+        self._turns = Draws([target_stream(scenario.seed)], 'standard_normal') \
+            if self.motion.kind == 'random' else None
+
+    @classmethod
+    def single(cls, scenario: Scenario) -> 'World':
+        """Return the world of one robot at the scenario's start, with the scenario's seed."""
+        s = scenario
+        return cls(s, [plant.pose(s.initial_x, s.initial_y, s.initial_yaw)], [s.seed])
+
+    @property
+    def t(self) -> float:
+        """Return the simulated time of the current step (s)."""
+        return self.k * self.dt
+
+    def sense(self, redraw: bool = True) -> list[Reading]:
+        """Return each robot's reading of the step (``redraw=False``: the step sent again)."""
+        return [robot.sense(self.target, self.motion.speed, redraw) for robot in self.robots]
+
+    def distances(self, redraw: bool = True) -> np.ndarray:
+        """Return the step's inter-robot ranges (robots, 2): to (ahead, behind); NaN where lost."""
+        assert self.radio is not None, 'a world without a radio has no inter-robot ranges'
+        return self.radio.ranges([robot.pose for robot in self.robots], self.t, redraw)
+
+    def command(self, i: int, v: float, w: float) -> bool:
+        """Take a command for robot ``i`` now (m/s, rad/s); False if non-finite: ignored."""
+        return self.robots[i].command(v, w, self.t)
+
+    def advance(self) -> None:
+        """Advance every robot over one period with its command in force, then the target."""
+        t, dt = self.t, self.dt
+        for robot in self.robots:
+            robot.advance(t, dt)
+        turn = 0.0 if self._turns is None else float(self._turns.next()[0])
+        self.target = target.step(self.motion, self.target, dt, turn)
+        self.k += 1

@@ -1,0 +1,120 @@
+"""The one closed-loop step's world (``sim.world``, ``sim.robot``, ``sim.fleet.Radio``)."""
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+import numpy as np
+import pytest
+
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.sim import plant
+from circumnav_ros.sim.closed_loop import simulate
+from circumnav_ros.sim.fleet import Fleet, links_down, Radio
+from circumnav_ros.sim.robot import Robot
+from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.streams import (DROPOUT, inter_streams, NOISE, stream,
+                                       target_stream)
+from circumnav_ros.sim.world import World
+
+SCENARIO = Scenario(noise_std=0.01, dropout=0.3, seed=11, duration=1.0)
+
+
+def test_a_robots_draws_are_its_seeds_streams_one_per_step():
+    """The scalar loop, the batch and the nodes draw from these streams, step by step."""
+    world = World.single(SCENARIO)
+    n = 600  # past a block of draws
+    noise = stream(11, NOISE).standard_normal(n) * 0.01
+    drop = stream(11, DROPOUT).random(n) < 0.3
+    for k in range(n):
+        reading = world.sense()[0]
+        assert (reading.measured is None) == drop[k]
+        if reading.measured is not None:
+            assert reading.measured == reading.range + noise[k]
+        world.advance()
+
+
+def test_a_step_sent_again_reads_the_same_draws():
+    world = World.single(SCENARIO)
+    first = world.sense()
+    assert world.sense(redraw=False) == first
+    assert world.sense() != first  # the next draws
+
+
+def test_a_command_takes_effect_after_the_latency_within_the_step():
+    s = Scenario(latency=0.004, range_rate_hz=100.0, initial_x=1.0, initial_y=0.0,
+                 initial_yaw=math.pi / 2)
+    world = World.single(s)
+    assert world.command(0, 0.5, 0.0)
+    world.advance()
+    x, y = world.robots[0].pose[:2]
+    assert (x, y) == pytest.approx((1.0, 0.5 * (0.01 - 0.004)))  # still for 4 ms, then 6 ms
+
+
+def test_the_robot_limits_its_wheels_refuses_non_finite_commands_and_stops_when_stale():
+    robot = Robot(Scenario(cmd_timeout=0.05), plant.pose(1.0, 0.0, 0.0), seed=0)
+    assert robot.command(2.0, 0.0, t=0.0)
+    assert (robot.v_cmd, robot.w_cmd) == (0.814, 0.0)  # each wheel at its limit
+    assert not robot.command(math.nan, 0.0, t=0.01) and robot.commands == 1
+    assert robot.executing(0.05) == (0.814, 0.0)
+    assert robot.executing(0.0501) == (0.0, 0.0)  # no command for cmd_timeout: stop
+    robot.advance(0.06, 0.01)
+    assert (robot.v_held, robot.v_cmd) == (0.0, 0.0)
+
+
+def test_the_range_rate_is_at_the_speed_in_force():
+    """At rest the range does not change, whatever the law would command."""
+    world = World.single(Scenario(initial_x=1.0, initial_y=0.0, initial_yaw=0.0))
+    assert world.sense()[0].rate == 0.0
+    world.command(0, 0.4, 0.0)
+    world.advance()
+    assert world.sense()[0].rate == pytest.approx(0.4)  # heading straight away from it
+
+
+def test_the_radio_ranges_are_the_distances_with_the_fleets_noise_and_loss():
+    fleet = Fleet(robots=3, fleet_seed=5, inter_noise_std=0.02, inter_dropout=0.25,
+                  radio_failure_robot=1, radio_failure_start=0.02, radio_failure_end=0.04)
+    poses = [plant.pose(math.cos(a), math.sin(a), 0.0) for a in (0.0, 2.0, 4.0)]
+    radio = Radio(fleet)
+    noise_rng, loss_rng = inter_streams(5)
+    for k in range(300):
+        t = k * 0.01
+        got = radio.ranges(poses, t)
+        noise = noise_rng.standard_normal((3, 2)) * 0.02
+        lost = (loss_rng.random((3, 2)) < 0.25) | links_down(fleet, t)
+        for i in range(3):
+            for side, j in enumerate(((i + 1) % 3, (i - 1) % 3)):
+                true = math.hypot(poses[i][0] - poses[j][0], poses[i][1] - poses[j][1])
+                if lost[i, side]:
+                    assert math.isnan(got[i, side])
+                else:
+                    assert got[i, side] == pytest.approx(true + noise[i, side], abs=1e-15)
+    assert np.isnan(radio.ranges(poses, 0.03)[1]).all()  # robot 1's radio down
+
+
+def test_the_target_walks_on_its_own_stream():
+    s = Scenario(target_motion='random', target_speed=0.1, seed=7, duration=0.5)
+    world = World.single(s)
+    turns = target_stream(7).standard_normal(50)
+    pose = world.target
+    from circumnav_ros.sim import target
+    for k in range(50):
+        pose = target.step(world.motion, pose, world.dt, float(turns[k]))
+        world.advance()
+        assert world.target == pose
+
+
+def test_the_scalar_loop_is_the_world_stepped_with_the_controller():
+    """simulate: each step the world's reading, the controller's command, then advance."""
+    from circumnav_ros.core.range_controller import Command, RangeController
+    params = ControllerParams()
+    s = replace(SCENARIO, dropout=0.0)
+    traj = simulate(params, s)
+    world, ctrl = World.single(s), RangeController(params)
+    for k in range(s.steps):
+        reading = world.sense()[0]
+        cmd = ctrl.update(world.t, reading.measured, reading.rate)
+        assert isinstance(cmd, Command)
+        world.command(0, cmd.linear, cmd.angular)
+        assert (traj.x[k], traj.y[k]) == world.robots[0].pose[:2]
+        world.advance()
