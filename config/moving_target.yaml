@@ -21,7 +21,7 @@ controller:
     z_clock: adaptive
     barrier_margin: 0.005
     saturation: scale
-    wheel_base: 0.1054
+    wheel_base: 0.1054      # the robot's hardware: the simulators take it from here
     max_wheel_speed: 0.814
     max_turn_rate: 2.0
     step_guard: 0.3
@@ -51,6 +51,4 @@ sim_robot:
     dropout: 0.0
     latency: 0.0
     limit_wheels: true
-    wheel_base: 0.1054
-    max_wheel_speed: 0.814
     seed: 0

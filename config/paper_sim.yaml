@@ -17,7 +17,7 @@ controller:
     z_clock: time
     barrier_margin: 0.0
     saturation: none
-    wheel_base: 0.1054
+    wheel_base: 0.1054      # the robot's hardware: the simulators take it from here
     max_wheel_speed: 0.814
     max_turn_rate: 0.0
     step_guard: 0.0
@@ -39,11 +39,9 @@ sim_robot:
     initial_yaw: 0.4363323129985824  # 25 deg
     target_x: 0.0
     target_y: 0.0
-    range_rate_hz: 1000.0
+    range_rate_hz: 100.0  # the Khepera IV's; --rate 1000: the paper-exact run
     noise_std: 0.0
     dropout: 0.0
     latency: 0.0
     limit_wheels: false
-    wheel_base: 0.1054
-    max_wheel_speed: 0.814
     seed: 0

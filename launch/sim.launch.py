@@ -5,18 +5,23 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from circumnav_ros.config import read_sections
+from circumnav_ros.config import read_sections, simulator_parameters
 
 
 def nodes(context: LaunchContext) -> list[Node]:
-    """Return the two nodes with their sections of the params file (namespace-proof)."""
+    """
+    Return the two nodes with their sections of the params file (namespace-proof).
+
+    sim_robot also takes the robot's hardware from the controller section (declared once).
+    """
     sections = read_sections(LaunchConfiguration('params_file').perform(context))
     namespace = LaunchConfiguration('namespace').perform(context)
     lockstep = LaunchConfiguration('lockstep').perform(context).lower() == 'true'
     return [
         Node(package='circumnav_ros', executable='sim_robot', name='sim_robot',
              namespace=namespace, output='screen',
-             parameters=[sections['sim_robot'], {'publish_clock': True, 'lockstep': lockstep}]),
+             parameters=[simulator_parameters('sim_robot', sections),
+                         {'publish_clock': True, 'lockstep': lockstep}]),
         Node(package='circumnav_ros', executable='controller', name='controller',
              namespace=namespace, output='screen',
              parameters=[sections['controller'], {'use_sim_time': True}]),

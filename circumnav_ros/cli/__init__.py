@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import pkgutil
 import signal
 import sys
@@ -25,17 +24,19 @@ class UsageError(Exception):
     """A problem with the user's input: printed as one line, exit status 2."""
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``circumnav CMD: error: ...``), exit 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        """Print the error in one line, without the usage, and exit with status 2."""
+        self.exit(2, f'{self.prog}: error: {message}\n')
+
+
 def add_force(parser: argparse.ArgumentParser) -> None:
     """Add ``--force``, the one way to replace existing outputs."""
     parser.add_argument('--force', action='store_true',
                         help='replace existing outputs (atomically; never a symbolic link, '
                              'never an input)')
-
-
-def sample_count(duration: float, rate: float) -> float:
-    """Return the samples of a run of ``duration`` s at ``rate`` Hz, as the core counts them."""
-    n = duration * rate
-    return float(round(n) + 1) if math.isfinite(n) else math.inf
 
 
 def _subcommands() -> list:
@@ -51,8 +52,8 @@ def _subcommands() -> list:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the ``circumnav`` argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(
-        prog='circumnav', description='Range-only target circumnavigation tools (offline).')
+    parser = Parser(prog='circumnav',
+                    description='Range-only target circumnavigation tools (offline).')
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
     for mod in _subcommands():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
@@ -66,7 +67,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     name = 'circumnav'
     try:
         with INTERRUPTS:
-            args = build_parser().parse_args(argv)
+            try:
+                args = build_parser().parse_args(argv)
+            except SystemExit as exc:  # --help (0), or a usage error: its one line (2)
+                return int(exc.code or 0)
             name = f'circumnav {args.command}'
             return int(args.run(args))
     except (UsageError, ValueError, OSError) as exc:

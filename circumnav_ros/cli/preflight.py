@@ -9,28 +9,26 @@ from __future__ import annotations
 
 import argparse
 import csv
-from dataclasses import replace
 import json
 import math
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import add_force, sample_count, UsageError
+from circumnav_ros.cli import add_force, UsageError
+from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim import fleet_preflight, preflight, target
 from circumnav_ros.sim.fleet import Fleet, SPACED_DEG, SPACED_WINDOW
-from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.sim.closed_loop import Scenario
+from circumnav_ros.sim.scenario import Scenario
 
 NAME = 'preflight'
 HELP = ('simulate a grid of starts (range x heading) per design mode and report safety '
         '(a fleet file: seeded random fleet starts)')
 
-TARGET_FIELDS = ('target_x', 'target_y', 'target_vx', 'target_vy', 'target_orbit_radius',
-                 'target_speed')
 MAX_RUNS = 1_000_000
 """Starts per mode (--ranges x --headings): their outcomes stay within ~100 MB a mode."""
 MAX_STEPS = 1_000_000
@@ -68,27 +66,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--runs', type=int, default=None,
                    help='fleet file: seeded random fleet runs, fleet_seed onwards '
                         f'({FLEET_DEFAULTS["runs"]})')
-    p.add_argument('--rate', type=float, default=100.0, help='range sample rate, Hz (100)')
-    p.add_argument('--noise', type=float, default=0.001,
-                   help='range noise sigma, m (0.001; a fleet: of the target ranges, the '
-                        'inter-robot ones are fleet_sim\'s inter_noise_std)')
-    p.add_argument('--dropout', type=float, default=0.0,
-                   help='dropout probability (0; a fleet: of the target ranges, the '
-                        'inter-robot ones are fleet_sim\'s inter_dropout)')
+    p.add_argument('--rate', type=float, default=None,
+                   help='range sample rate, Hz (not given: the file\'s range_rate_hz)')
+    p.add_argument('--noise', type=float, default=None,
+                   help='range noise sigma, m (not given: the file\'s noise_std; a fleet: of '
+                        'the target ranges, the inter-robot ones are fleet_sim\'s '
+                        'inter_noise_std)')
+    p.add_argument('--dropout', type=float, default=None,
+                   help='dropout probability (not given: the file\'s dropout; a fleet: of the '
+                        'target ranges, the inter-robot ones are fleet_sim\'s inter_dropout)')
     p.add_argument('--duration', type=float, default=None,
                    help='simulated time per run, s (default 60, or 120 when k1 < 10; '
                         f'a fleet: {FLEET_DURATION:g})')
     p.add_argument('--modes', default=None,
                    help=f'comma-separated modes ({", ".join(preflight.MODES)})')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='override a controller parameter of the file (repeatable; the '
-                        '`config` mode runs it as given, the other modes replace the design; a '
-                        'fleet file: also its fleet_sim parameters)')
+                   help='override a parameter of the file: the controller\'s (the `config` '
+                        'mode runs it as given, the other modes replace the design), the '
+                        'sim_robot section\'s or (a fleet file) the fleet_sim section\'s '
+                        '(repeatable; an explicit flag overrides it in turn)')
     p.add_argument('--target-motion', choices=target.MOTIONS, default=None,
-                   help='how the target moves (default: the file\'s sim_robot target_motion)')
+                   help='how the target moves (not given: the file\'s target_motion)')
     p.add_argument('--target-speed', type=float, default=None,
                    help='target speed, m/s (constant: along each direction; circle, random: '
-                        'target_speed; default: the file\'s)')
+                        'target_speed; not given: the file\'s)')
     p.add_argument('--target-directions', type=int, default=None,
                    help='constant: directions of the target velocity per start (8)')
     p.add_argument('--workers', type=int, default=usable_cores(),
@@ -105,23 +106,32 @@ def _fmt(value, spec: str) -> str:
     return '-'.rjust(int(spec.split('.')[0])) if value is None else format(value, spec)
 
 
-def target_scenario(args: argparse.Namespace, scenario: Scenario, base: ControllerParams,
-                    duration: float) -> Scenario:
-    """Return the grid's scenario: the flags' sensing and target over the file's target."""
-    motion = args.target_motion or scenario.target_motion
-    values = dict(target_motion=motion)
+def sensing_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """Return the flags that set the simulated sensing over the file (``--set`` first)."""
+    return config.command_overrides(args.set, {
+        '--rate': ('range_rate_hz', args.rate), '--noise': ('noise_std', args.noise),
+        '--dropout': ('dropout', args.dropout), '--target-motion': ('target_motion',
+                                                                    args.target_motion)})
+
+
+def sensing(args: argparse.Namespace, scenario: Scenario, duration: float) -> Scenario:
+    """
+    Return the runs' scenario: the file's, after ``--set`` and the flags, for ``duration`` s.
+
+    ``--target-speed`` is the speed of the file's (or ``--target-motion``'s) target: along
+    each direction for a ``constant`` one (``target_vx``), ``target_speed`` otherwise.
+    """
+    flags = {'--duration': ('duration', duration)}
     if args.target_speed is not None:
-        if not 0.0 <= args.target_speed <= 10.0:
-            raise UsageError(f'--target-speed must be in [0, 10] m/s (got {args.target_speed})')
-        values.update(target_vx=args.target_speed, target_vy=0.0,
-                      target_speed=args.target_speed)
-    elif motion == 'constant' and scenario.target_motion != 'constant':
+        flags['--target-speed'] = ('target_speed', args.target_speed)
+    changes = config.command_overrides([], flags)
+    if args.target_speed is not None:
+        changes.update(target_vx=args.target_speed, target_vy=0.0)
+    elif scenario.target_motion == 'constant' and args.target_motion == 'constant' \
+            and math.hypot(scenario.target_vx, scenario.target_vy) == 0.0:
         raise UsageError('--target-motion constant needs --target-speed (the file has no '
                          'constant target velocity)')
-    sensing = Scenario(range_rate_hz=args.rate, noise_std=args.noise, dropout=args.dropout,
-                       duration=duration, wheel_base=base.wheel_base,
-                       max_wheel_speed=base.max_wheel_speed)
-    return replace(sensing, **{**{f: getattr(scenario, f) for f in TARGET_FIELDS}, **values})
+    return scenario.with_changes(**changes)
 
 
 def _cm(value: float | None) -> float | None:
@@ -156,12 +166,6 @@ def _refuse(args: argparse.Namespace, names, why: str) -> None:
         raise UsageError(f'{", ".join(given)}: {why}')
 
 
-def check_sensing(args: argparse.Namespace) -> None:
-    """Raise UsageError for a --rate, --noise or --dropout that cannot run."""
-    if not args.rate > 0.0 or not args.noise >= 0.0 or not 0.0 <= args.dropout < 1.0:
-        raise UsageError('--rate must be > 0, --noise >= 0, --dropout in [0, 1)')
-
-
 def check_workers(args: argparse.Namespace) -> None:
     """Raise UsageError for --workers < 1."""
     if args.workers < 1:
@@ -170,10 +174,8 @@ def check_workers(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the grid (a fleet file: the fleet runs); exit 0 when 100 % safe, else 1."""
-    fleet_overrides, overrides = config.split_fleet(
-        dict(config.parse_assignment(s) for s in args.set))
-    base, scenario = config.load(args.config, overrides)
-    fleet = config.load_fleet(args.config, fleet_overrides)
+    run_config = config.load_run(args.config, sensing_overrides(args))
+    base, scenario, fleet = run_config.params, run_config.scenario, run_config.fleet
     if fleet is not None:
         return run_fleet(args, base, scenario, fleet)
     _refuse(args, [*FLEET_DEFAULTS, 'out'], f'only for a fleet file (a fleet_sim section); '
@@ -189,24 +191,20 @@ def run(args: argparse.Namespace) -> int:
                          f'choose from {", ".join(preflight.MODES)}')
     if args.ranges < 1 or args.headings < 1:
         raise UsageError('--ranges and --headings must be >= 1')
-    check_sensing(args)
-    duration = args.duration or (60.0 if base.k1 >= 10.0 else 120.0)
-    if not duration > 0.0:
-        raise UsageError('--duration must be > 0')
+    duration = (60.0 if base.k1 >= 10.0 else 120.0) if args.duration is None else args.duration
     half = 0.5 * (base.sensing_radius - base.safe_radius)
     if not 0.0 <= args.start_margin < half:
         raise UsageError(f'--start-margin must be in [0, {half:g}) m (got {args.start_margin})')
     check_workers(args)
-    sensing = target_scenario(args, scenario, base, duration)
-    directions = args.target_directions if sensing.target_motion == 'constant' else 1
-    check_size(args.ranges * args.headings * directions, sample_count(duration, args.rate),
-               len(modes))
+    sensed = sensing(args, scenario, duration)
+    directions = args.target_directions if sensed.target_motion == 'constant' else 1
+    check_size(args.ranges * args.headings * directions, sensed.steps, len(modes))
     outputs = Outputs([Output('--plot', args.plot)], [('--config', args.config)], args.force)
     if args.plot:
         from circumnav_ros.figures import image_format
         image_format(args.plot)
     with outputs as staged:
-        results = preflight.run(base, modes, args.ranges, args.headings, sensing,
+        results = preflight.run(base, modes, args.ranges, args.headings, sensed,
                                 workers=min(args.workers, usable_cores()),
                                 directions=directions if directions > 1 else 0,
                                 margin=args.start_margin)
@@ -217,20 +215,21 @@ def run(args: argparse.Namespace) -> int:
     default_params, _ = preflight.mode_params(base, preflight.DEFAULT_MODE)
     starts = preflight.start_grid(base, args.ranges, 1, margin=args.start_margin)
     env = preflight.envelopes(default_params, starts.x)
-    report = {'config': str(args.config), 'rate': args.rate, 'noise': args.noise,
-              'dropout': args.dropout, 'duration': duration, 'ranges': args.ranges,
-              'headings': args.headings, 'default_mode': preflight.DEFAULT_MODE,
-              'target_motion': sensing.target_motion, 'target_speed': _speed(sensing),
+    report = {'config': str(args.config), 'rate': sensed.range_rate_hz,
+              'noise': sensed.noise_std, 'dropout': sensed.dropout, 'duration': duration,
+              'ranges': args.ranges, 'headings': args.headings,
+              'default_mode': preflight.DEFAULT_MODE,
+              'target_motion': sensed.target_motion, 'target_speed': _speed(sensed),
               'target_directions': directions, 'start_margin': args.start_margin,
               'rows': rows, 'certified_envelope': env}
     if args.json:
         print(json.dumps(report))
     else:
-        print(f'{args.config}: {args.ranges} x {args.headings} starts, {args.rate:g} Hz, '
-              f'noise {args.noise * 1000:g} mm, {duration:g} s')
-        if sensing.target_motion != 'static':
+        print(f'{args.config}: {args.ranges} x {args.headings} starts, '
+              f'{sensed.range_rate_hz:g} Hz, noise {sensed.noise_std * 1000:g} mm, {duration:g} s')
+        if sensed.target_motion != 'static':
             spread = f', {directions} directions per start' if directions > 1 else ''
-            print(f'target {sensing.target_motion} at {_speed(sensing):g} m/s{spread}')
+            print(f'target {sensed.target_motion} at {_speed(sensed):g} m/s{spread}')
         print(f'{"mode":<8} {"safe":>7} {"conv.":>7} {"worst margin":>13} '
               f'{"worst start (r, hdg)":>21} {"t50":>6} {"t95":>6} {"max wheel":>10} '
               f'{"err p95":>8}')
@@ -255,10 +254,10 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
     """
     Run ``--runs`` seeded fleets of a params file's ``fleet_sim``; exit 1 unless all safe.
 
-    Sensing as the grid's (--rate, --noise, --dropout, the target flags) on the file's
-    target; the file's noise seed, latency and wheel limit, so that each run is ``circumnav
-    sim --config F --set fleet_seed=S`` with that sensing. Inter-robot noise and loss are the
-    ``fleet_sim`` section's (``--set inter_noise_std=...``).
+    The file's scenario after ``--set`` and the flags (--rate, --noise, --dropout, the target
+    flags), as the grid's, so that each run is ``circumnav sim --config F --set
+    fleet_seed=S`` with the same sensing. Inter-robot noise and loss are the ``fleet_sim``
+    section's (``--set inter_noise_std=...``).
     """
     from circumnav_ros.cli.sim import check_fleet_memory
 
@@ -273,14 +272,9 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
     if last > 2 ** 31 - 1:
         raise UsageError(f'--runs {runs} from fleet_seed {fleet.fleet_seed}: the last seed '
                          f'{last} is beyond 2**31 - 1')
-    check_sensing(args)
     check_workers(args)
-    duration = FLEET_DURATION if args.duration is None else args.duration
-    if not duration > 0.0:
-        raise UsageError('--duration must be > 0')
-    sensing = replace(target_scenario(args, scenario, base, duration), seed=scenario.seed,
-                      latency=scenario.latency, limit_wheels=scenario.limit_wheels)
-    steps = sample_count(duration, args.rate)
+    sensed = sensing(args, scenario, FLEET_DURATION if args.duration is None else args.duration)
+    steps = sensed.steps
     if steps > MAX_STEPS:
         raise UsageError(f'--duration x --rate: {steps:.3g} samples per run; the limit is '
                          f'{MAX_STEPS:,}')
@@ -288,11 +282,11 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
         raise UsageError(f'{runs:,} runs x {steps:.3g} samples x {fleet.robots} robots = '
                          f'{runs * steps * fleet.robots:.3g} robot-samples; the limit is '
                          f'{MAX_FLEET_ROBOT_STEPS:.3g} (about an hour)')
-    check_fleet_memory(sensing, fleet.robots)
+    check_fleet_memory(sensed, fleet.robots)
     outputs = Outputs([Output('--out', args.out)], [('--config', args.config)], args.force)
     with outputs as staged:
         try:
-            outcomes = fleet_preflight.run(base, sensing, fleet, runs,
+            outcomes = fleet_preflight.run(base, sensed, fleet, runs,
                                            workers=min(args.workers, usable_cores()))
         except ValueError as exc:
             raise UsageError(f'{args.config}: fleet_sim: {exc}') from None
@@ -303,13 +297,14 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
                 w.writerows(outcomes)
     result = fleet_preflight.summarize(outcomes)
     report = {'config': str(args.config), 'robots': fleet.robots,
-              'first_seed': fleet.fleet_seed, 'rate': args.rate, 'noise': args.noise,
-              'dropout': args.dropout, 'inter_noise': fleet.inter_noise_std,
-              'inter_dropout': fleet.inter_dropout, 'duration': duration,
+              'first_seed': fleet.fleet_seed, 'rate': sensed.range_rate_hz,
+              'noise': sensed.noise_std, 'dropout': sensed.dropout,
+              'inter_noise': fleet.inter_noise_std, 'inter_dropout': fleet.inter_dropout,
+              'duration': sensed.duration,
               'radio_failure_robot': fleet.radio_failure_robot,
               'radio_failure_start': fleet.radio_failure_start,
               'radio_failure_end': fleet.radio_failure_end,
-              'target_motion': sensing.target_motion, 'target_speed': _speed(sensing),
+              'target_motion': sensed.target_motion, 'target_speed': _speed(sensed),
               'spaced_deg': SPACED_DEG, 'collision_distance': fleet_preflight.COLLISION_DISTANCE,
               **result}
     if args.json:

@@ -5,14 +5,13 @@ import argparse
 import csv
 import json
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import add_force, sample_count, UsageError
+from circumnav_ros.cli import add_force, UsageError
 from circumnav_ros.core import law
 from circumnav_ros.core.certificate import certificate, initial_v
 from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize, Trajectory
@@ -38,9 +37,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--config', required=True, help='params file (config/*.yaml)')
     p.add_argument('--duration', type=float, default=60.0, help='simulated time, s (60)')
     p.add_argument('--rate', type=float, default=None,
-                   help='range sample rate, Hz (default: the file\'s range_rate_hz)')
+                   help='range sample rate, Hz (not given: the file\'s range_rate_hz)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='override a controller parameter (repeatable)')
+                   help='override a parameter of the file: the controller\'s, the sim_robot '
+                        'section\'s or (a fleet file) the fleet_sim section\'s (repeatable; '
+                        'an explicit flag overrides it in turn)')
     p.add_argument('--csv', type=Path, help='write the samples to this CSV file')
     p.add_argument('--plot', type=Path, help='write the four-panel PNG here (a fleet file: '
                    'paths, ranges and gaps)')
@@ -76,7 +77,7 @@ def write_csv(path: Path, traj: Trajectory) -> None:
 
 def check_memory(scenario: Scenario, plot: bool) -> None:
     """Raise UsageError when the run would need more than ``MEMORY_LIMIT`` bytes."""
-    n = sample_count(scenario.duration, scenario.range_rate_hz)
+    n = scenario.steps
     need = n * (BYTES_PER_SAMPLE + (PLOT_BYTES_PER_SAMPLE if plot else 0))
     if need > MEMORY_LIMIT:
         raise UsageError(f'--duration {scenario.duration:g} s at --rate '
@@ -87,7 +88,7 @@ def check_memory(scenario: Scenario, plot: bool) -> None:
 
 def check_fleet_memory(scenario: Scenario, robots: int, plot: bool = False) -> None:
     """Raise UsageError when one fleet run would need more than ``MEMORY_LIMIT`` bytes."""
-    n = sample_count(scenario.duration, scenario.range_rate_hz) * robots
+    n = scenario.steps * robots
     if n * (BYTES_PER_SAMPLE + (PLOT_BYTES_PER_SAMPLE if plot else 0)) > MEMORY_LIMIT:
         raise UsageError(f'--duration {scenario.duration:g} s at --rate '
                          f'{scenario.range_rate_hz:g} Hz for {robots} robots: too many '
@@ -148,12 +149,9 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit 1: a barrier crossed, or a static target not converged."""
-    fleet_overrides, overrides = config.split_fleet(
-        dict(config.parse_assignment(s) for s in args.set))
-    params, scenario = config.load(args.config, overrides)
-    scenario = replace(scenario, duration=args.duration,
-                       range_rate_hz=args.rate or scenario.range_rate_hz)
-    fleet = config.load_fleet(args.config, fleet_overrides)
+    run_config = config.load_run(args.config, config.command_overrides(args.set, {
+        '--rate': ('range_rate_hz', args.rate), '--duration': ('duration', args.duration)}))
+    params, scenario, fleet = run_config.params, run_config.scenario, run_config.fleet
     if fleet is not None:
         return run_fleet(args, params, scenario, fleet)
     check_memory(scenario, args.plot is not None)

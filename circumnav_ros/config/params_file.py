@@ -18,13 +18,14 @@ from dataclasses import fields
 from pathlib import Path
 import re
 import stat
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import yaml
 
 from circumnav_ros.config.options import (ControllerOptions, FleetSimOptions,
                                           MocapRangeOptions, SimRobotOptions)
-from circumnav_ros.core.params import build, ControllerParams, shown, Spec, specs, suggestion
+from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, specs, suggestion,
+                                       value_error)
 from circumnav_ros.sim.fleet import Fleet
 from circumnav_ros.sim.scenario import Scenario
 
@@ -40,6 +41,10 @@ NODES: dict[str, tuple[type, ...]] = {
     'fleet_sim': (Fleet, Scenario, SimRobotOptions, FleetSimOptions),
 }
 MAX_FILE_BYTES = 1 << 20  # a params file is a few kB; refuse more than 1 MiB unread
+
+# what a simulator takes from the controller section: declared once (``shared``)
+SHARED = {'sim_robot': ('wheel_base', 'max_wheel_speed'),
+          'fleet_sim': ('wheel_base', 'max_wheel_speed', 'safe_radius', 'sensing_radius')}
 
 # controller / sim_robot parameters that only the ROS node has (derived from the groups).
 CONTROLLER_NODE_ONLY = tuple(specs(ControllerOptions))
@@ -187,10 +192,43 @@ def controller_params(sections: Mapping[str, Mapping[str, Any]], path: str | Pat
         raise ConfigError(f'{path}: controller: {exc}') from None
 
 
+def shared(node: str, sections: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """
+    Return what ``node`` (a simulator) takes from the controller section: ``SHARED[node]``.
+
+    The robot's hardware (and, for fleet_sim, the barriers its starts lie between) is
+    declared once, as the controller's parameters; a simulator's own section may still
+    give its own value (a simulated robot unlike the controller's model of it).
+    """
+    ctrl = sections.get('controller', {})
+    defaults = specs(ControllerParams)
+    return {name: ctrl.get(name, defaults[name].default) for name in SHARED.get(node, ())}
+
+
+def simulator_parameters(node: str, sections: Mapping[str, Mapping[str, Any]]
+                         ) -> dict[str, Any]:
+    """
+    Return the parameters a params file gives the simulator ``node`` (the demo, launch).
+
+    ``sim_robot``: its section over the values it shares with the controller section
+    (``shared``); ``fleet_sim``: the sim_robot section's too, and its own section.
+    """
+    own = ('sim_robot',) if node == 'sim_robot' else ('sim_robot', 'fleet_sim')
+    values = shared(node, sections)
+    for section in own:
+        values.update(_strip_common(sections.get(section, {})))
+    return values
+
+
 def scenario(sections: Mapping[str, Mapping[str, Any]], path: str | Path = '',
              **overrides: Any) -> Scenario:
-    """Read the ``sim_robot`` section (+ overrides) as a closed-loop ``Scenario``."""
-    values = _strip_common(sections.get('sim_robot', {}))
+    """
+    Read the ``sim_robot`` section (+ overrides) as a closed-loop ``Scenario``.
+
+    The robot's hardware comes from the controller section where the sim_robot section
+    does not give it (``shared``).
+    """
+    values = {**shared('sim_robot', sections), **_strip_common(sections.get('sim_robot', {}))}
     known = {f.name for f in fields(Scenario)}
     args = {k: v for k, v in values.items() if k in known}
     args.update({k: v for k, v in overrides.items() if v is not None})
@@ -200,40 +238,51 @@ def scenario(sections: Mapping[str, Mapping[str, Any]], path: str | Path = '',
         raise ConfigError(f'{path}: sim_robot: {exc}') from None
 
 
-def load(path: str | Path, overrides: Mapping[str, Any] | None = None
-         ) -> tuple[ControllerParams, Scenario]:
-    """
-    Read a params file: (controller parameters, simulated robot scenario).
+class Run(NamedTuple):
+    """What a params file and a command line's overrides give an offline tool or the demo."""
 
-    ``overrides`` (``--set``) name controller parameters or scenario parameters (the
-    ``sim_robot`` section's, e.g. ``target_motion``); a name in both groups
-    (``wheel_base``, ``max_wheel_speed``) is the controller's. Any other name is an error.
+    params: ControllerParams
+    scenario: Scenario
+    fleet: Fleet | None  # the fleet_sim section, None without one
+    sections: dict[str, dict[str, Any]]
+
+
+def overridable() -> dict[str, Spec]:
+    """Return name -> spec of every name ``--set`` takes (controller, scenario, fleet)."""
+    return {**specs(Fleet), **specs(Scenario), **specs(ControllerParams)}
+
+
+def load_run(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Run:
+    """
+    Read a params file under one override rule: the file, then ``overrides``.
+
+    ``overrides`` are a command line's ``--set`` and then its explicit flags
+    (``command_overrides``), by parameter name: a controller parameter, a scenario
+    parameter (the sim_robot section's, e.g. ``target_motion``; ``duration``) or, for a
+    file with a fleet_sim section, a fleet parameter (``fleet_seed``). The robot's
+    hardware (``wheel_base``, ``max_wheel_speed``) is the controller's and the simulated
+    robot's at once. Any other name is an error with a did-you-mean over all of them.
     """
     sections = read_sections(path)
     overrides = dict(overrides or {})
-    mine = specs(ControllerParams)
-    theirs = {n for n in specs(Scenario) if n not in mine}
-    unknown = [k for k in overrides if k not in mine and k not in theirs]
+    known = overridable()
+    unknown = [k for k in overrides if k not in known]
     if unknown:
-        allowed = [*mine, *theirs]
         raise ConfigError('; '.join(f'--set: unknown parameter {shown(k)}'
-                                    f'{suggestion(str(k), allowed)}' for k in unknown))
-    to_scenario = {k: overrides.pop(k) for k in list(overrides) if k in theirs}
-    return (controller_params(sections, path, overrides),
-            scenario(sections, path, **to_scenario))
+                                    f'{suggestion(str(k), known)}' for k in unknown))
+    mine, theirs, fleet = specs(ControllerParams), specs(Scenario), specs(Fleet)
+    to_fleet = {k: v for k, v in overrides.items() if k in fleet}
+    if to_fleet and 'fleet_sim' not in sections:
+        raise ConfigError(f'--set {", ".join(to_fleet)}: {path} has no fleet_sim section')
+    return Run(controller_params(sections, path, {k: v for k, v in overrides.items()
+                                                  if k in mine}),
+               scenario(sections, path, **{k: v for k, v in overrides.items() if k in theirs}),
+               _fleet(sections, path, to_fleet), sections)
 
 
-def load_fleet(path: str | Path, overrides: Mapping[str, Any] | None = None
-               ) -> Fleet | None:
-    """
-    Return the ``fleet_sim`` section of a params file as a ``Fleet`` (None without one).
-
-    ``overrides`` (``--set``) may name its fields (e.g. ``fleet_seed``).
-    """
-    sections = read_sections(path)
+def _fleet(sections: Mapping[str, Mapping[str, Any]], path: str | Path,
+           overrides: Mapping[str, Any]) -> Fleet | None:
     if 'fleet_sim' not in sections:
-        if overrides:
-            raise ConfigError(f'--set {", ".join(overrides)}: {path} has no fleet_sim section')
         return None
     values = _strip_common(sections['fleet_sim'])
     elsewhere = [k for k in values if k not in specs(Fleet)]
@@ -241,16 +290,43 @@ def load_fleet(path: str | Path, overrides: Mapping[str, Any] | None = None
         raise ConfigError(f'{path}: fleet_sim: {", ".join(elsewhere)}: set in the sim_robot or '
                           'controller section (the fleet_sim node is given them by -p)')
     try:
-        return build(Fleet, {**values, **(overrides or {})})
+        return build(Fleet, {**values, **overrides})
     except ValueError as exc:
         raise ConfigError(f'{path}: fleet_sim: {exc}') from None
 
 
-def split_fleet(overrides: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split ``--set`` overrides into (the fleet's fields, the rest)."""
-    fleet = set(specs(Fleet))
-    return ({k: v for k, v in overrides.items() if k in fleet},
-            {k: v for k, v in overrides.items() if k not in fleet})
+def load(path: str | Path, overrides: Mapping[str, Any] | None = None
+         ) -> tuple[ControllerParams, Scenario]:
+    """Read a params file: (controller parameters, simulated robot scenario); ``load_run``."""
+    run = load_run(path, overrides)
+    return run.params, run.scenario
+
+
+def load_fleet(path: str | Path, overrides: Mapping[str, Any] | None = None
+               ) -> Fleet | None:
+    """Return the ``fleet_sim`` section of a params file as a ``Fleet`` (None without one)."""
+    return load_run(path, overrides).fleet
+
+
+def command_overrides(sets: Sequence[str], flags: Mapping[str, tuple[str, Any]]
+                      ) -> dict[str, Any]:
+    """
+    Return a command line's overrides: its ``--set name=value``, then its explicit flags.
+
+    ``flags``: flag -> (parameter name, value), None for a flag not given (it keeps the
+    file's value). A flag's value is checked against its parameter's rule at once, so that
+    the error names the flag (``--rate: must be in [0.1, 10000] Hz (got 0.0)``).
+    """
+    out = dict(parse_assignment(text) for text in sets)
+    known = overridable()
+    for flag, (name, value) in flags.items():
+        if value is None:
+            continue
+        problem = value_error(known[name], value)
+        if problem:
+            raise ConfigError(f'{flag}: {problem.split(": ", 1)[1]}')
+        out[name] = value
+    return out
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

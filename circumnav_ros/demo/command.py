@@ -12,8 +12,6 @@ from circumnav_ros.demo.children import DemoError
 from circumnav_ros.demo.recording import START_TIMEOUT
 from circumnav_ros.process.interrupts import Interrupted, INTERRUPTS
 
-DEFAULT_RATE_HZ = 100.0
-
 
 def positive(text: str) -> float:
     """Parse a finite number > 0 (argparse type)."""
@@ -29,10 +27,14 @@ def parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--config', type=Path, default=Path('config/paper_sim.yaml'))
     p.add_argument('--out', type=Path, default=Path('demo_out'))
-    p.add_argument('--duration', type=positive, default=60.0, help='simulated s (60)')
-    p.add_argument('--rate', type=positive, default=DEFAULT_RATE_HZ,
-                   help='range rate = simulation steps per simulated s, Hz (default '
-                        f'{DEFAULT_RATE_HZ:g}; 1000: paper_sim.yaml\'s own rate, paper-exact)')
+    p.add_argument('--duration', type=float, default=60.0, help='simulated s (60)')
+    p.add_argument('--rate', type=float, default=None,
+                   help='range rate = simulation steps per simulated s, Hz (not given: the '
+                        'file\'s range_rate_hz; paper_sim.yaml\'s 100; 1000: paper-exact)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='override a parameter of the file, as circumnav sim does: the '
+                        'controller\'s, the sim_robot section\'s or the fleet_sim section\'s '
+                        '(repeatable; --rate and --duration override it in turn)')
     p.add_argument('--stall-timeout', type=positive, default=30.0,
                    help='fail when no new range is recorded for this long, wall s (30; '
                         f'the start-up until the first range has at least {START_TIMEOUT:g} s)')
@@ -71,22 +73,25 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser().parse_args(argv)
             bag, png = args.out / args.config.stem, args.out / f'{args.config.stem}.png'
             try:
-                config.load(args.config)
-                fleet = config.load_fleet(args.config)
+                run = config.load_run(args.config, config.command_overrides(args.set, {
+                    '--rate': ('range_rate_hz', args.rate),
+                    '--duration': ('duration', args.duration)}))
+                fleet = run.fleet
                 with INTERRUPTS.held():
                     created = made_directories(args.out)
                 outputs = Outputs([Output('bag', bag, Kind.BAG), Output('plot', png)],
                                   [('--config', args.config)], args.force)
                 nodes = ('sim_robot and controller' if fleet is None else
                          f'fleet_sim and {fleet.robots} controllers')
-                print(f'demo: {args.config} at {args.rate:g} Hz for {args.duration:g} simulated '
-                      f's, {nodes} in lockstep over DDS', flush=True)
+                print(f'demo: {args.config} at {run.scenario.range_rate_hz:g} Hz for '
+                      f'{run.scenario.duration:g} simulated s, {nodes} in lockstep over DDS',
+                      flush=True)
                 with outputs as staged:
                     if fleet is None:
                         from circumnav_ros.demo.single_run import demo
                     else:
                         from circumnav_ros.demo.fleet_run import demo
-                    summary, success = demo(args, staged['bag'], staged['plot'])
+                    summary, success = demo(args, run, staged['bag'], staged['plot'])
                 written = True
             except (config.ConfigError, DemoError, OutputError, OSError) as exc:
                 remove_empty(created)

@@ -18,49 +18,49 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
-from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.ring import namespace, neighbours
 from circumnav_ros.demo.children import DemoError, node_command
 from circumnav_ros.demo.reading import distinct_steps, read_runs, trajectory
-from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, Plan, record_plan, steps
+from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, node_parameters, Plan, record_plan
+
+if TYPE_CHECKING:
+    from circumnav_ros.config import Run
 
 RECORDED = ('range', 'cmd_vel', 'odom', 'range_ahead', 'range_behind')  # per robot
 TARGET = 'robot0/target_pose'  # every robot's target_pose is the one target's
 LISTENERS = 5  # of each robot's range: three controllers (own, both neighbours), recorder, gate
 
 
-def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, Any]],
-         params: ControllerParams) -> tuple[dict[str, Any], Plan]:
+def plan(args: argparse.Namespace, run: Run) -> tuple[dict[str, Any], Plan]:
     """Return the recorded topics (name -> type) and the node processes of a fleet run."""
-    from circumnav_ros import config
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Range
 
+    assert run.fleet is not None
+    robots = run.fleet.robots
     kinds = dict(zip(RECORDED, (Range, TwistStamped, Odometry, Range, Range)))
     types = {f'{namespace(i)}/{kind}': kinds[kind] for i in range(robots) for kind in RECORDED}
     types.update({TARGET: PoseStamped, '/diagnostics': DiagnosticArray})
-    controller = {k: v for k, v in sections['controller'].items() if k not in config.ROS_COMMON}
+    controller = node_parameters(run.params, use_sim_time=True, cmd_vel_stamped=True)
     nodes = []
     for i in range(robots):
         ahead, behind = neighbours(i, robots)
-        cmd = node_command('controller', args.config,
-                           **dict(controller, use_sim_time=True, cmd_vel_stamped=True))
+        cmd = node_command('controller', args.config, **controller)
         cmd += ['-r', f'__ns:=/{namespace(i)}',
                 '-r', f'neighbor_ahead/range:=/{namespace(ahead)}/range',
                 '-r', f'neighbor_behind/range:=/{namespace(behind)}/range']
         nodes.append((f'{namespace(i)}/controller', cmd))
-    sim = {k: v for k, v in sections.get('sim_robot', {}).items() if k not in config.ROS_COMMON}
-    sim.update(safe_radius=params.safe_radius, sensing_radius=params.sensing_radius,
-               publish_clock=True, lockstep=True, lockstep_subscribers=LISTENERS,
-               cmd_vel_stamped=True,
-               lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=float(args.duration),
-               range_rate_hz=float(args.rate))
+    sim = node_parameters(run.scenario, **node_parameters(run.fleet),
+                          safe_radius=run.params.safe_radius,
+                          sensing_radius=run.params.sensing_radius, publish_clock=True,
+                          lockstep=True, lockstep_subscribers=LISTENERS, cmd_vel_stamped=True,
+                          lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=run.scenario.duration)
     nodes.append(('fleet_sim', node_command('fleet_sim', args.config, **sim)))
     heard = ['/clock', *(f'/{t}' for t in types if t != '/diagnostics')]
     ranges = [f'{namespace(i)}/range' for i in range(robots)]
@@ -69,27 +69,27 @@ def plan(args: argparse.Namespace, robots: int, sections: dict[str, dict[str, An
                        quiet=[f'{namespace(i)}/odom' for i in range(robots)], sim='fleet_sim')
 
 
-def demo(args: argparse.Namespace, bag: Path, png: Path) -> tuple[dict[str, Any], bool]:
-    """Record a fleet run into ``bag``, draw its panels to ``png``; return (summary, success)."""
-    from circumnav_ros import config
+def demo(args: argparse.Namespace, run: Run, bag: Path, png: Path
+         ) -> tuple[dict[str, Any], bool]:
+    """Record a fleet ``run`` into ``bag``, draw its panels to ``png``; (summary, success)."""
     from circumnav_ros.figures import fleet_panels
     from circumnav_ros.sim.closed_loop import Trajectory
     from circumnav_ros.sim.fleet import FleetRun, SPACED_WINDOW, summarize_fleet
 
-    params, _ = config.load(args.config)
-    fleet = config.load_fleet(args.config)
-    robots = fleet.robots
-    types, run_plan = plan(args, robots, config.read_sections(args.config), params)
+    params, scenario = run.params, run.scenario
+    assert run.fleet is not None
+    robots = run.fleet.robots
+    types, run_plan = plan(args, run)
     start = time.monotonic()
-    counts = record_plan(args, bag, types, run_plan)
+    counts = record_plan(args, bag, types, run_plan, scenario)
     wall = time.monotonic() - start
     recorded_runs = read_runs(bag,
                               [f'{namespace(i)}/' for i in range(robots)], f'/{TARGET}')
     trajs = []
     for i, one in enumerate(recorded_runs):
         recorded = len(distinct_steps(one['odom']))
-        if recorded < steps(args):
-            raise DemoError(f'the recording has {recorded} of the run\'s {steps(args)} steps '
+        if recorded < scenario.steps:
+            raise DemoError(f'the recording has {recorded} of the run\'s {scenario.steps} steps '
                             f'of {namespace(i)}: the recorder missed messages')
         trajs.append(trajectory(one))
     n = min(len(traj.t) for traj in trajs)
@@ -97,13 +97,14 @@ def demo(args: argparse.Namespace, bag: Path, png: Path) -> tuple[dict[str, Any]
     if n < 2 or any(not np.array_equal(traj.t, trajs[0].t) for traj in trajs):
         raise DemoError(f'the robots\' recorded steps differ (or fewer than 2): {counts}')
     t = trajs[0].t
-    run = FleetRun.of(trajs)
-    shape = run.ring
-    fleet_summary = summarize_fleet(run, params)
+    ring_run = FleetRun.of(trajs)
+    shape = ring_run.ring
+    fleet_summary = summarize_fleet(ring_run, params)
     fleet_panels(png, t, np.array([traj.x for traj in trajs]),
                  np.array([traj.y for traj in trajs]), (trajs[0].target_x, trajs[0].target_y),
                  shape.gaps, params,
-                 title=f'{args.config.name}: {robots} robots, DDS, lockstep, {args.rate:g} Hz')
+                 title=f'{args.config.name}: {robots} robots, DDS, lockstep, '
+                       f'{scenario.range_rate_hz:g} Hz')
     k = int(np.argmin(shape.min_distance))
     closest = (f'{namespace(shape.closest[k, 0])}, {namespace(shape.closest[k, 1])}: '
                f'{shape.min_distance[k]:.3f} m at t = {t[k]:.2f} s')
@@ -111,7 +112,7 @@ def demo(args: argparse.Namespace, bag: Path, png: Path) -> tuple[dict[str, Any]
     for i, s in enumerate(fleet_summary['robots']):
         summary[namespace(i)] = (f'range {s["min_range"]:.3f} .. {s["max_range"]:.3f} m, '
                                  + ('barrier held' if s['barrier_held'] else 'a barrier reached'))
-    complete = bool(t[-1] >= args.duration - 1.5 / args.rate)
+    complete = bool(t[-1] >= scenario.duration - 1.5 / scenario.range_rate_hz)
     summary.update({
         'barrier_held': fleet_summary['barrier_held'],
         'spacing_error_deg': fleet_summary['spacing_error_deg'],

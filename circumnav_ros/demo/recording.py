@@ -12,10 +12,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import time
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, NamedTuple, Sequence, TYPE_CHECKING
 
 from circumnav_ros.demo.children import Child, DemoError, ros_environment
 from circumnav_ros.process.interrupts import INTERRUPTS
+
+if TYPE_CHECKING:
+    from circumnav_ros.sim.scenario import Scenario
 
 PROGRESS_PERIOD = 1.0  # wall s between progress lines
 QUIET = 0.25  # wall s without a new range or odom once every range is answered: recorded
@@ -116,21 +119,31 @@ class Progress:
             print(f't = {t:.1f} / {self.duration:g} s', flush=True)
 
 
-def steps(args: argparse.Namespace) -> int:
-    """Return the number of simulation steps of the run, 0 and the last included."""
-    return int(round(args.duration * args.rate)) + 1
+def node_parameters(group: Any, **more: Any) -> dict[str, Any]:
+    """
+    Return a parameter set as a node's ``-p`` values: every ROS parameter of it, resolved.
+
+    The demo resolves the params file, ``--set`` and its flags once (``config.load_run``)
+    and hands the nodes the result, so that they run exactly what the summary judges.
+    """
+    from circumnav_ros.core.params import specs
+
+    values = {name: getattr(group, name) for name, spec in specs(type(group)).items()
+              if spec.ros}
+    values.update(more)
+    return values
 
 
-def record_plan(args: argparse.Namespace, bag: Path, types: dict[str, Any], plan: Plan
-                ) -> dict[str, int]:
-    """Record ``types`` (topic -> message type) while the ``plan``'s nodes run."""
+def record_plan(args: argparse.Namespace, bag: Path, types: dict[str, Any], plan: Plan,
+                scenario: Scenario) -> dict[str, int]:
+    """Record ``types`` (topic -> message type) while the ``plan``'s nodes run ``scenario``."""
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
     from circumnav_ros.demo.recorder import Recorder
 
-    expected = steps(args)  # lockstep: one range per step
+    expected = scenario.steps  # lockstep: one range per step
     # held: an interrupt is raised where the run checks for it, not inside a callback, and
     # never between starting a process and knowing it, nor while stopping the processes
     with ros_environment() as env, INTERRUPTS.held():
@@ -141,7 +154,7 @@ def record_plan(args: argparse.Namespace, bag: Path, types: dict[str, Any], plan
         try:
             recorder = Recorder(bag, types, context=context,
                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
-            return run_nodes(args, recorder, env, plan, expected)
+            return run_nodes(args, recorder, env, plan, expected, scenario.duration)
         finally:
             if recorder is not None:
                 recorder.destroy_node()
@@ -149,7 +162,7 @@ def record_plan(args: argparse.Namespace, bag: Path, types: dict[str, Any], plan
 
 
 def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str], plan: Plan,
-              expected: int) -> dict[str, int]:
+              expected: int, duration: float) -> dict[str, int]:
     """
     Start the node processes, record ``expected`` ranges (of each range topic), stop them.
 
@@ -168,7 +181,7 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str], plan
 
     children: list[Child] = []
     gates: list[Any] = []
-    progress = Progress(recorder.get_clock(), args.duration)
+    progress = Progress(recorder.get_clock(), duration)
     ranges = tuple(plan.answers)
     watch = Watch(recorder, children, args.stall_timeout, progress, ranges, plan.sim,
                   plan.answers[ranges[0]][0])
@@ -193,7 +206,7 @@ def run_nodes(args: argparse.Namespace, recorder: Any, env: dict[str, str], plan
             watch.poll()
             return all(recorder.counts[r] >= expected for r in ranges) or (
                 watch.since(*ranges) > 4 * QUIET
-                and recorder.get_clock().now().nanoseconds * 1e-9 >= args.duration)
+                and recorder.get_clock().now().nanoseconds * 1e-9 >= duration)
         spin_nodes([recorder], until=ended, timeout_sec=0.05, events=True)
         progress(now_due=True)
 

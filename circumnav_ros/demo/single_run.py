@@ -13,19 +13,22 @@ import argparse
 import math
 from pathlib import Path
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from circumnav_ros.demo.children import DemoError, node_command
 from circumnav_ros.demo.reading import distinct_steps, read_run, trajectory
-from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, Plan, record_plan, steps
+from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, node_parameters, Plan, record_plan
+
+if TYPE_CHECKING:
+    from circumnav_ros.config import Run
 
 TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', 'target_pose', '/diagnostics')
 # the recorder hears a publisher on each of these before sim_robot may start stepping
 HEARD = ('/range', '/odom', '/target_pose', '/clock', '/cmd_vel', '/wheel_speeds')
 
 
-def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
-    """Run both node processes and record until ``args.duration`` simulated seconds."""
+def plan(args: argparse.Namespace, run: Run) -> tuple[dict[str, Any], Plan]:
+    """Return the recorded topics (name -> type) and the node processes of a single run."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry
@@ -39,39 +42,39 @@ def record(args: argparse.Namespace, bag: Path) -> dict[str, int]:
                               DiagnosticArray)))
     # lockstep starts once the controller, the recorder and run_nodes' gate are subscribed; the
     # sim stops by itself at the duration and stays up until every message is recorded
-    sim_params = {'publish_clock': True, 'lockstep': True, 'lockstep_subscribers': 3,
-                  'cmd_vel_stamped': True,
-                  'lockstep_timeout': LOCKSTEP_TIMEOUT, 'stop_after': float(args.duration),
-                  'range_rate_hz': float(args.rate)}
-    plan = Plan(nodes=[('controller', node_command('controller', args.config,
-                                                   use_sim_time=True, cmd_vel_stamped=True)),
-                       ('sim_robot', node_command('sim_robot', args.config, **sim_params))],
-                heard=HEARD, gate={'range': types['range'], 'odom': types['odom']},
-                answers={'range': ('cmd_vel', 'wheel_speeds')}, quiet=('odom',))
-    return record_plan(args, bag, types, plan)
+    sim = node_parameters(run.scenario, publish_clock=True, lockstep=True,
+                          lockstep_subscribers=3, cmd_vel_stamped=True,
+                          lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=run.scenario.duration)
+    controller = node_parameters(run.params, use_sim_time=True, cmd_vel_stamped=True)
+    return types, Plan(nodes=[('controller', node_command('controller', args.config,
+                                                          **controller)),
+                              ('sim_robot', node_command('sim_robot', args.config, **sim))],
+                       heard=HEARD, gate={'range': types['range'], 'odom': types['odom']},
+                       answers={'range': ('cmd_vel', 'wheel_speeds')}, quiet=('odom',))
 
 
-def demo(args: argparse.Namespace, bag: Path, png: Path) -> tuple[dict[str, Any], bool]:
-    """Record a run into ``bag``, draw its four panels to ``png``; return (summary, success)."""
-    from circumnav_ros import config
+def demo(args: argparse.Namespace, run: Run, bag: Path, png: Path
+         ) -> tuple[dict[str, Any], bool]:
+    """Record ``run`` into ``bag``, draw its four panels to ``png``; return (summary, success)."""
     from circumnav_ros.sim import target as target_motion
     from circumnav_ros.sim.closed_loop import summarize
 
-    params, scenario = config.load(args.config)  # checked already: this cannot fail
+    params, scenario = run.params, run.scenario
     start = time.monotonic()
-    counts = record(args, bag)
+    types, run_plan = plan(args, run)
+    counts = record_plan(args, bag, types, run_plan, scenario)
     wall = time.monotonic() - start
-    run = read_run(bag)
-    recorded = len(distinct_steps(run['odom']))
-    if recorded < steps(args):
-        first = run['odom'][0, 0] if len(run['odom']) else math.nan
-        raise DemoError(f'the recording has {recorded} of the run\'s {steps(args)} steps (the '
-                        f'first at t = {first:.2f} s): the recorder missed messages')
-    traj = trajectory(run)
+    recording = read_run(bag)
+    recorded = len(distinct_steps(recording['odom']))
+    if recorded < scenario.steps:
+        first = recording['odom'][0, 0] if len(recording['odom']) else math.nan
+        raise DemoError(f'the recording has {recorded} of the run\'s {scenario.steps} steps '
+                        f'(the first at t = {first:.2f} s): the recorder missed messages')
+    traj = trajectory(recording)
     if len(traj.t) < 2:
         raise DemoError(f'too short to summarise: {len(traj.t)} step(s), {counts}')
     summary = summarize(traj, params)
-    last = run['diagnostics'][-1] if run['diagnostics'] else {}
+    last = recording['diagnostics'][-1] if recording['diagnostics'] else {}
     low = float(last.get('certified_range_low', 'nan'))
     high = float(last.get('certified_range_high', 'nan'))
     # the controller's own estimate, as its last diagnostics said it
@@ -86,13 +89,13 @@ def demo(args: argparse.Namespace, bag: Path, png: Path) -> tuple[dict[str, Any]
                 # the certificate (Theorem 4) is a static target's
                 e_r_bounds=(low - params.desired_radius, high - params.desired_radius)
                 if math.isfinite(low) and not moving else None,
-                title=f'{args.config.name}: DDS, lockstep, {args.rate:g} Hz')
+                title=f'{args.config.name}: DDS, lockstep, {scenario.range_rate_hz:g} Hz')
     summary.update({'target_motion': scenario.target_motion,
                     'target_end': [round(float(traj.target_x[-1]), 4),
                                    round(float(traj.target_y[-1]), 4)],
                     'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
                     'wall_s': round(wall, 2), 'messages': counts})
-    complete = bool(traj.t[-1] >= args.duration - 1.5 / args.rate)
+    complete = bool(traj.t[-1] >= scenario.duration - 1.5 / scenario.range_rate_hz)
     summary['outcome'] = outcome(summary, complete, moving)
     return summary, bool(summary['barrier_held'] and (summary['converged'] or moving)
                          and complete)

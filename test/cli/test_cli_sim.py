@@ -44,7 +44,12 @@ def test_sim_overrides_and_failure_status(capsys):
     (['--config', str(CONFIG / 'paper_sim.yaml'), '--set', 'k1=-2.0'],
      'k1: must be in [0.001, 10000]'),
     (['--config', str(CONFIG / 'paper_sim.yaml'), '--set', 'bogus=1'], 'unknown parameter'),
-    (['--config', str(CONFIG / 'paper_sim.yaml'), '--rate', '-5'], 'range_rate_hz'),
+    (['--config', str(CONFIG / 'paper_sim.yaml'), '--rate', '-5'], '--rate: must be in [0.1'),
+    # a zero is refused, never the file's value in its place (it was: 100 Hz)
+    (['--config', str(CONFIG / 'khepera_iv.yaml'), '--rate', '0'], '--rate: must be in [0.1'),
+    (['--config', str(CONFIG / 'khepera_iv.yaml'), '--duration', '0'],
+     '--duration: must be in [0.001'),
+    (['--config', str(CONFIG / 'khepera_iv.yaml'), '--rate', 'fast'], "invalid float value"),
 ])
 def test_sim_errors_are_one_line_exit_2(capsys, args, message):
     assert main(['sim', *args]) == 2
@@ -53,9 +58,10 @@ def test_sim_errors_are_one_line_exit_2(capsys, args, message):
 
 
 @pytest.mark.parametrize('args, need', [
-    (['--duration', '1e7'], '1.13e+03 GiB'),  # 1e10 samples of 121 bytes
+    (['--rate', '1000', '--duration', '1e7'], '1.13e+03 GiB'),  # 1e10 samples of 121 bytes
     (['--rate', '10000', '--duration', '100000'], '113 GiB'),
-    (['--duration', '10000', '--plot', 'p.png'], '2.43 GiB'),  # 1.13 GiB without the plot
+    (['--rate', '1000', '--duration', '10000', '--plot', 'p.png'],
+     '2.43 GiB'),  # 1.13 GiB without the plot
 ])
 def test_an_absurd_run_is_refused_before_it_allocates(capsys, tmp_path, args, need):
     args = [str(tmp_path / a) if a.endswith('.png') else a for a in args]
@@ -74,7 +80,8 @@ def test_the_memory_limit_lets_a_long_run_through(capsys, monkeypatch):
         raise RuntimeError(f'reached with {scenario.duration * scenario.range_rate_hz:g}')
     monkeypatch.setattr(sim, 'simulate', reached)
     with pytest.raises(RuntimeError, match='reached with 1.08e[+]07'):
-        main(['sim', '--config', str(CONFIG / 'paper_sim.yaml'), '--duration', '10800'])
+        main(['sim', '--config', str(CONFIG / 'paper_sim.yaml'), '--duration', '10800',
+              '--rate', '1000'])
 
 
 def test_a_csv_of_many_blocks_equals_one_written_at_once(tmp_path, paper_params):
@@ -103,7 +110,7 @@ def test_user_errors_are_one_short_line_bugs_are_tracebacks(capsys, monkeypatch,
 
     def fail(*args, **kwargs):
         raise exc
-    monkeypatch.setattr(sim.config, 'load', fail)
+    monkeypatch.setattr(sim.config, 'load_run', fail)
     argv = ['sim', '--config', str(CONFIG / 'paper_sim.yaml')]
     if line is None:
         with pytest.raises(type(exc)):

@@ -333,7 +333,10 @@ def test_preflight_cli_spreads_a_constant_target_over_directions(capsys):
 
 @pytest.mark.parametrize('args, message', [
     (['--target-motion', 'constant'], 'needs --target-speed'),
-    (['--target-speed', '-1'], '--target-speed must be in'),
+    (['--target-speed', '-1'], '--target-speed: must be in [0, 10]'),
+    (['--duration', '0'], '--duration: must be in [0.001'),
+    (['--noise', '-0.1'], '--noise: must be in [0, 10]'),
+    (['--dropout', '1'], '--dropout: must be in [0, 0.99]'),
     (['--target-directions', '0'], '--target-directions must be >= 1'),
     (['--start-margin', '0.5'], '--start-margin must be in [0, 0.45) m')])
 def test_preflight_cli_target_errors(capsys, args, message):
