@@ -6,13 +6,15 @@ from pathlib import Path
 import select
 import shutil
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
 
-from conftest import CONFIG
-from demo_support import (DEMO_DOMAIN_ID as DOMAIN_ID, DemoProcess, kill_all, node_processes,
-                          private_config, run_demo)
+from conftest import CONFIG, ROOT
+from demo_support import (DEMO_DOMAIN_ID as DOMAIN_ID, demo_command, demo_env, DemoProcess,
+                          kill_all, node_processes, private_config, run_demo)
 
 
 def old_outputs(out: Path) -> dict[str, bytes]:
@@ -98,8 +100,80 @@ def test_a_demo_killed_by_sigkill_leaves_no_node_behind(tmp_path):
             select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
             os.close(fd)
         assert not node_processes(str(tmp_path))
+        # its half-written outputs stay (nothing ran to remove them) until the next run
+        out = tmp_path / 'out'
+        assert list(out.glob('.paper_sim*circumnav-tmp-*')), sorted(os.listdir(out))
+        again = run_demo(out, '--duration', '0.5', domain_id=DOMAIN_ID, config=config)
+        assert again.returncode in (0, 1), again.stderr  # 0.5 s: not converged, exit 1
+        assert sorted(os.listdir(out)) == ['paper_sim', 'paper_sim.png']
     finally:
         kill_all(demo, str(tmp_path))
+
+
+def wait_for_exit(pids: list[int], timeout: float = 60.0) -> None:
+    """Wait until every process of ``pids`` has exited (or ``timeout`` wall s passed)."""
+    exits = []
+    for pid in pids:
+        try:
+            exits.append(os.pidfd_open(pid))  # readable once the process exits
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + timeout
+    for fd in exits:
+        select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
+        os.close(fd)
+
+
+def running(pid: int) -> bool:
+    """Tell whether ``pid`` runs (an exited process nobody has reaped yet does not)."""
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except OSError:
+        return False
+    return 'State:\tZ' not in status
+
+
+def test_a_demo_whose_parent_is_killed_stops_and_writes_nothing(tmp_path):
+    """
+    SIGKILL to make: the demo stops too (SIGTERM from the kernel), its nodes with it.
+
+    It used to run on, orphaned, and write its final bag.
+    """
+    config = private_config(tmp_path)
+    out, logs = tmp_path / 'out', tmp_path / 'logs'
+    logs.mkdir()
+    # a parent that starts the demo and waits, as make does
+    parent = [sys.executable, '-c', 'import subprocess, sys; subprocess.call(sys.argv[1:])',
+              *demo_command(out, config, '--duration', '600')]
+    with open(logs / 'stdout.txt', 'w') as stdout, open(logs / 'stderr.txt', 'w') as stderr:
+        make = subprocess.Popen(parent, cwd=ROOT, env=demo_env(DOMAIN_ID), stdout=stdout,
+                                stderr=stderr)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not any(moving(line) for line in (logs / 'stdout.txt').read_text().splitlines()):
+            assert make.poll() is None and time.monotonic() < deadline, \
+                (logs / 'stderr.txt').read_text()[-500:]
+            try:
+                make.wait(timeout=0.05)
+            except subprocess.TimeoutExpired:
+                pass
+        demo_pid = int(subprocess.run(['pgrep', '-P', str(make.pid)], capture_output=True,
+                                      text=True).stdout.split()[0])
+        everything = [demo_pid, *node_processes(str(tmp_path))]
+        assert len(everything) == 3
+        make.kill()
+        make.wait()
+        wait_for_exit(everything)
+        assert not node_processes(str(tmp_path))
+        assert not running(demo_pid)
+        assert 'interrupted (SIGTERM): nodes stopped, nothing written' in \
+            (logs / 'stderr.txt').read_text()
+        assert not out.exists()  # no final outputs, no half-written ones, no folder it made
+    finally:
+        if make.poll() is None:
+            make.kill()
+        for pid in node_processes(str(tmp_path)):
+            os.kill(pid, signal.SIGKILL)
 
 
 def test_an_invalid_params_file_is_one_line_before_anything_starts(tmp_path):

@@ -2,7 +2,7 @@
 MoCap range from a bag: recorded PoseStamped -> sensor_msgs/Range, as the ``mocap_range`` node.
 
 Each robot pose, with the latest target pose (or a fixed target), gives one range through
-``core.mocap.range_from_poses``; the Range is written at the robot pose's log time with
+``core.pose_range.range_from_poses``; the Range is written at the robot pose's log time with
 the pose's header stamp and ``frame_id`` (default base_link, as the node), radiation type
 INFRARED, min_range = max_range = 0 (limits not filled).
 

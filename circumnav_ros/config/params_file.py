@@ -72,8 +72,26 @@ _RclLoader.add_implicit_resolver(
     list('-+0123456789.'))
 
 
+class AliasError(yaml.YAMLError):
+    """A YAML anchor or alias: rcl refuses them ('Will not support aliasing'), and so do we."""
+
+    def __init__(self, mark: Any) -> None:
+        super().__init__('YAML anchors and aliases are not supported (rcl refuses them)')
+        self.problem = str(self)
+        self.problem_mark = mark
+
+
 def parse_yaml(text: str) -> Any:
-    """Parse YAML text with rcl's number rules (``yaml.YAMLError`` when malformed)."""
+    """
+    Parse YAML text with rcl's number rules (``yaml.YAMLError`` when malformed).
+
+    Anchors and aliases are refused (``AliasError``) from the parser's events, before
+    anything is built: rcl refuses them too, and an alias bomb (``billion laughs``) is
+    never expanded, so the memory stays that of the text (at most ``MAX_FILE_BYTES``).
+    """
+    for event in yaml.parse(text, Loader=_RclLoader):
+        if isinstance(event, yaml.AliasEvent) or getattr(event, 'anchor', None) is not None:
+            raise AliasError(event.start_mark)
     return yaml.load(text, Loader=_RclLoader)  # noqa: S506 (a safe loader)
 
 
@@ -110,6 +128,8 @@ def read_all_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     """Return section name -> ``ros__parameters`` of every section of a params file."""
     try:
         doc = parse_yaml(read_text(path))
+    except AliasError as exc:
+        raise ConfigError(f'{path}: {yaml_problem(exc)}') from None
     except yaml.YAMLError as exc:
         raise ConfigError(f'{path}: not valid YAML ({yaml_problem(exc)})') from None
     if doc is None:

@@ -33,7 +33,7 @@ def v2(ebar_x: float, ebar_y: float, r: float, beta: float, p: ControllerParams,
     """
     V2 = V1 + d k1 int_0^beta Omega, eq. (V2).
 
-    With the damping boost lambda (core/damping.py) the last term is
+    With the damping boost lambda (``Law.boost``, docs/design.md section 4) the last term is
     (d k1 / lambda) int_0^(lambda beta) Omega; lambda = 1 gives the paper's V2.
     """
     integral = design_function(p.design_function, p.design_power).integral

@@ -74,6 +74,9 @@ class Supervisor:
         self.range_rate = (math.nan, -math.inf)  # the last range rate (m/s), its arrival (s)
         self.estimator = TargetSpeedEstimator()
         self.spacing = Spacing(params)  # a fleet's neighbours (no data: the robot alone)
+        self.neighbour_sources: dict[tuple[str, str], str] = {}  # the frame_id each follows
+        self.future_neighbour_stamps = 0
+        self.neighbour_refusal = ''  # why the last refused neighbour datum was refused
         self.speed_factor = 1.0
         self.target_speed = math.nan  # the latest estimate (m/s)
         self._estimated_at = -math.inf
@@ -95,20 +98,34 @@ class Supervisor:
             self.certificate = worst_case(self.first_range, self.core.z, self.params)
 
     def on_neighbour(self, kind: str, side: str, stamp: float, value: float,
-                     now: float) -> bool:
+                     now: float, source: str = '') -> bool:
         """
-        Take a fleet neighbour's datum; return whether it was usable.
+        Take a fleet neighbour's datum; return whether it was used (else: ``neighbour_refusal``).
 
         ``kind``: ``range`` (the neighbour's own target range) or ``distance`` (the range
-        to it); ``side``: ``ahead`` or ``behind``; ``stamp`` 0 means ``now``. A non-finite
-        or negative value, or a target range of 0, is ignored (and counted as
-        ``rejected_neighbour``).
+        to it); ``side``: ``ahead`` or ``behind``; ``stamp`` 0 means ``now``; ``source``:
+        the Range's frame_id. Ignored, and counted as ``rejected_neighbour``: a non-finite
+        or negative value, or a target range of 0 (``value``); a frame_id other than the
+        first this topic gave (``foreign_source``: another sensor on the topic, as the
+        controller's own range follows one). A stamp ahead of the node clock is taken at
+        ``now`` and counted (``future_neighbour_stamps``): its age never goes negative, so
+        ``spacing_timeout`` always brings the robot back to the single robot's law.
         """
+        refusal = ''
         if not (0.0 < value < math.inf or (value == 0.0 and kind == 'distance')):
+            refusal = 'value'
+        elif self.neighbour_sources.setdefault((kind, side), source) != source:
+            refusal = 'foreign_source'
+        if refusal:
             self.rejected['neighbour'] += 1
+            self.neighbour_refusal = refusal
             return False
+        at = stamp if stamp != 0.0 else now
+        if not at <= now:  # ahead of our clock (or not a number): as received
+            self.future_neighbour_stamps += 1
+            at = now
         take = self.spacing.neighbour_range if kind == 'range' else self.spacing.inter_range
-        take(side, stamp if stamp != 0.0 else now, value)
+        take(side, at, value)
         return True
 
     def on_range_rate(self, value: float, now: float) -> None:
@@ -267,6 +284,7 @@ class Supervisor:
             'timeouts': self.timeouts,
             'retunes': self.retunes,
             'unsafe_outputs': self.unsafe_outputs,
+            'future_neighbour_stamps': self.future_neighbour_stamps,
         }
         values.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
         return values

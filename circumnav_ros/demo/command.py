@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 import sys
 from typing import Sequence
@@ -10,7 +11,9 @@ from typing import Sequence
 import circumnav_ros.demo as package
 from circumnav_ros.demo.children import DemoError
 from circumnav_ros.demo.recording import START_TIMEOUT
-from circumnav_ros.process.interrupts import Interrupted, INTERRUPTS
+from circumnav_ros.process.interrupts import Interrupted, INTERRUPTS, stop_with
+
+PARENT = os.getppid()  # the process that started the demo (make): the demo stops with it
 
 
 def positive(text: str) -> float:
@@ -62,6 +65,7 @@ def remove_empty(directories: Sequence[Path]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo; return the exit status."""
     with INTERRUPTS:
+        stop_with(PARENT)  # SIGTERM when make dies, even by SIGKILL: stop as on Ctrl-C
         created: list[Path] = []
         written = False
         bag = png = Path()

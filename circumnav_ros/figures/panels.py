@@ -105,8 +105,11 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
     ax.legend(fontsize=7, loc='best' if moving else 'upper right')
     ax = axes[1]
     ax.plot(t_arr, r_arr - d, 'k-', lw=1, label='e_r = r - d')
-    ax.axhline(-(d - r_i), color='r', ls='--', lw=1, label='-delta_a')
-    ax.axhline(r_o - d, color='b', ls='--', lw=1, label='delta_b')
+    ax.axhline(r_i - d, color='r', ls='--', lw=1, label='r_i - d (safe)')
+    ax.axhline(r_o - d, color='b', ls='--', lw=1, label='r_o - d (sensing)')
+    if params.law_margin > 0.0:  # the law's barriers, inside: -delta_a and delta_b
+        ax.axhline(-params.delta_a, color='r', ls='-.', lw=0.7, label='-delta_a, delta_b (law)')
+        ax.axhline(params.delta_b, color='b', ls='-.', lw=0.7)
     if e_r_bounds is not None:
         ax.axhline(e_r_bounds[0], color='r', ls=':', lw=1, label='certified bounds')
         ax.axhline(e_r_bounds[1], color='b', ls=':', lw=1)

@@ -2,10 +2,10 @@
 ``controller`` node: range (and range rate) in, cmd_vel, wheel speeds and diagnostics out.
 
 One command per accepted Range message. The rules are ``core.supervisor.Supervisor``'s
-around ``core.controller.RangeController``; each callback converts the message, makes one
+around ``core.range_controller.RangeController``; each callback converts the message, makes one
 call and publishes what it returns. Parameters are those of ``core.params.ControllerParams``
 (validated as a whole on every change) plus the node's read-only
-``node_options.ControllerOptions``.
+``config.options.ControllerOptions``.
 
 Fail safe: the robot is sent a zero twist (and zero wheel speeds) whenever no usable range
 arrived for ``range_timeout``, by the node clock or by the wall clock (a backstop when the
@@ -163,11 +163,13 @@ class Controller(Node):
         def on_neighbour(msg: Range) -> None:
             """Convert a fleet neighbour's Range and hand it to the supervisor."""
             stamp = msg.header.stamp
-            if not self.supervisor.on_neighbour(kind, side,
-                                                stamp_seconds(stamp.sec, stamp.nanosec),
-                                                msg.range, self._now()[0]):
-                self.get_logger().warn(f'{kind} of the neighbour {side} ignored: '
-                                       f'{msg.range!r}', throttle_duration_sec=1.0)
+            supervisor = self.supervisor
+            if not supervisor.on_neighbour(kind, side, stamp_seconds(stamp.sec, stamp.nanosec),
+                                           msg.range, self._now()[0], msg.header.frame_id):
+                why = supervisor.neighbour_refusal
+                self.get_logger().warn(f'{kind} of the neighbour {side} ignored ({why}): '
+                                       f'{msg.range!r} from {msg.header.frame_id!r}',
+                                       throttle_duration_sec=1.0)
         return on_neighbour
 
     def on_range(self, msg: Range) -> None:
@@ -213,7 +215,7 @@ class Controller(Node):
         """
         Stop for good: zero twist and wheel speeds, final diagnostics saying ``reason``.
 
-        Called by ``spin.run`` before the node is destroyed (SIGINT, SIGTERM, an exception
+        Called by ``ros.executor.run`` before the node is destroyed (SIGINT, SIGTERM, an exception
         in a callback); waits up to HALT_ACK_TIMEOUT for reliable subscribers to take it.
         """
         if self.supervisor.halted:

@@ -71,7 +71,7 @@ class FleetSim(SimRobot):
     def publish_more(self, stamp, redraw: bool) -> None:
         """Publish the inter-robot ranges of the step (before the robots' own ranges)."""
         variance = self.fleet.inter_noise_std ** 2
-        for i, row in enumerate(self.world.distances(redraw).tolist()):
+        for i, row in enumerate(self.world.distances(redraw)):
             for side, d in enumerate(row):
                 if d == d:  # NaN: lost, or a radio down
                     self.inter_pubs[i][side].publish(range_message(stamp, d, variance,

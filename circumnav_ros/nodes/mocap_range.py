@@ -2,7 +2,7 @@
 ``mocap_range`` node: range from motion-capture poses (robot and target, or a fixed target).
 
 Each robot pose gives one sensor_msgs/Range stamped with the robot pose's stamp, computed by
-``core.mocap.range_from_poses``; a missing or stale target or a bad pose gives no output, a
+``core.pose_range.range_from_poses``; a missing or stale target or a bad pose gives no output, a
 count in the diagnostics and a throttled log line.
 """
 from __future__ import annotations

@@ -89,16 +89,27 @@ def stop_with_parent(environ: Mapping[str, str] | None = None) -> bool:
 
     Call with the ``StopRequest`` installed: the signal then stops the node like a Ctrl-C
     (zero twist first), so a supervisor killed with SIGKILL leaves no robot moving and no
-    node behind. Linux (``prctl(PR_SET_PDEATHSIG)``); elsewhere nothing happens. A parent
-    already gone before the call is caught by comparing ``os.getppid()`` with the pid it
-    gave. Return whether the death signal is armed.
+    node behind (``stop_with``). Return whether the death signal is armed.
     """
     wanted = (os.environ if environ is None else environ).get(PARENT_ENV, '')
-    if not wanted.isdigit() or not sys.platform.startswith('linux'):
+    return wanted.isdigit() and stop_with(int(wanted))
+
+
+def stop_with(parent: int) -> bool:
+    """
+    Ask for SIGTERM when ``parent``, the process that started this one, dies.
+
+    The demo asks it of the process that started it (``make``) as its nodes ask it of the
+    demo: a SIGKILL anywhere up the chain stops everything below, each the way a Ctrl-C
+    would. Linux (``prctl(PR_SET_PDEATHSIG)``); elsewhere nothing happens. A parent already
+    gone before the call is caught by comparing ``os.getppid()`` with ``parent``. Return
+    whether the death signal is armed.
+    """
+    if not sys.platform.startswith('linux'):
         return False
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
         return False
-    if os.getppid() != int(wanted):  # it died between fork and here
+    if os.getppid() != parent:  # it died between fork and here
         os.kill(os.getpid(), signal.SIGTERM)
     return True

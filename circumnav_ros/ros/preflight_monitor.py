@@ -2,7 +2,7 @@
 The controller's background configuration check: when to run it, and where.
 
 ``PreflightMonitor`` decides: after ``SAMPLES`` accepted ranges, and again after every
-retune, it asks its runner for ``core.preflight.quick_check`` of the parameters at the
+retune, it asks its runner for ``sim.preflight.quick_check`` of the parameters at the
 measured sample rate, and keeps the warnings. The runner is injected: ``InlineRunner``
 computes at once (tests, synchronous); ``ProcessRunner`` hands the job to a worker process
 that runs at the lowest CPU priority (``SCHED_IDLE``) and is polled without blocking, so

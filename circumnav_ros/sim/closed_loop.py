@@ -101,7 +101,7 @@ def simulate_world(params: ControllerParams, world: World, steps: int,
     return [Trajectory(*out[i].T) for i in range(n_rob)]
 
 
-def hear(rings: list[Spacing], readings: list[Reading], distances: np.ndarray,
+def hear(rings: list[Spacing], readings: list[Reading], distances: list[list[float]],
          t: float) -> None:
     """
     Give each robot's spacing what it hears at ``t`` (s).
@@ -115,7 +115,7 @@ def hear(rings: list[Spacing], readings: list[Reading], distances: np.ndarray,
             heard = readings[j].measured
             if heard is not None:
                 ring.neighbour_range(side, t, heard)
-        for side, d in zip(Spacing.SIDES, distances[i].tolist()):
+        for side, d in zip(Spacing.SIDES, distances[i]):
             if d == d:
                 ring.inter_range(side, t, d)
 

@@ -27,6 +27,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from circumnav_ros.core.params import ControllerParams, parameter, Parameters
+from circumnav_ros.core.ring import neighbours
 from circumnav_ros.sim import plant, target
 from circumnav_ros.sim.closed_loop import simulate_world, summarize, Trajectory
 from circumnav_ros.sim.scenario import Scenario
@@ -152,26 +153,36 @@ class Radio:
         shape = (fleet.robots, 2)
         self._noise = Draws([noise], 'standard_normal', shape, fleet.inter_noise_std)
         self._loss = Draws([loss], 'random', shape)
-        ids = np.arange(fleet.robots)
-        self._ahead, self._behind = (ids + 1) % fleet.robots, (ids - 1) % fleet.robots
+        self._ahead, self._behind = zip(*(neighbours(i, fleet.robots)
+                                          for i in range(fleet.robots)))
 
     def ranges(self, poses: Sequence[tuple[float, float, float, float]], t: float,
-               redraw: bool = True) -> np.ndarray:
+               redraw: bool = True) -> list[list[float]]:
         """
-        Return the step's measured ranges to (ahead, behind), m, shape (robots, 2).
+        Return the step's measured ranges to (ahead, behind), m: one pair per robot.
 
-        NaN where lost.
-
-        ``redraw=False`` reuses the step's draws (a step sent again).
+        NaN where lost. ``redraw=False`` reuses the step's draws (a step sent again).
         """
-        fresh = redraw or self._noise.last is None
-        noise = (self._noise.next() if fresh else self._noise.last)[0]
-        loss = (self._loss.next() if fresh else self._loss.last)[0]
-        xy = np.array([p[:2] for p in poses])
-        true = np.stack([np.hypot(*(xy - xy[self._ahead]).T),
-                         np.hypot(*(xy - xy[self._behind]).T)], axis=1)
-        lost = (loss < self.fleet.inter_dropout) | links_down(self.fleet, t)
-        return np.where(lost, np.nan, true + noise)
+        if redraw or not self._noise.drawn:
+            noise, loss = self._noise.next_value(), self._loss.next_value()
+        else:
+            noise, loss = self._noise.last_value(), self._loss.last_value()
+        f = self.fleet
+        failing = f.radio_failure_robot >= 0 and \
+            f.radio_failure_start <= t < f.radio_failure_end
+        down = links_down(f, t).tolist() if failing else None
+        out = []
+        for i, (pose, ahead, behind) in enumerate(zip(poses, self._ahead, self._behind)):
+            row = []
+            for side, j in enumerate((ahead, behind)):
+                if loss[i][side] < f.inter_dropout or (down is not None and down[i][side]):
+                    row.append(math.nan)
+                else:
+                    other = poses[j]
+                    row.append(math.hypot(pose[0] - other[0], pose[1] - other[1])
+                               + noise[i][side])
+            out.append(row)
+        return out
 
 
 class Ring(NamedTuple):

@@ -18,6 +18,7 @@ from circumnav_ros.sim.scenario import Scenario
 from circumnav_ros.sim.streams import Draws, DROPOUT, NOISE, stream
 
 Pose = tuple[float, float, float, float]  # (x, y, cos yaw, sin yaw)
+_new = tuple.__new__  # builds a Reading without NamedTuple's argument parsing (each step)
 
 
 class Reading(NamedTuple):
@@ -86,9 +87,11 @@ class Robot:
         x, y, c, s = self.pose
         tx, ty, tc, ts = target
         r = plant.sensed_range(x, y, tx, ty)
-        noise = self._noise.next() if redraw or self._noise.last is None else self._noise.last
-        drop = self._drop.next() if redraw or self._drop.last is None else self._drop.last
+        if redraw or not self._noise.drawn:
+            noise, drop = self._noise.next_value(), self._drop.next_value()
+        else:
+            noise, drop = self._noise.last_value(), self._drop.last_value()
         rate = plant.range_rate(x, y, c, s, self.v_held, tx, ty, r, target_speed * tc,
                                 target_speed * ts) if r > 0.0 else 0.0
-        measured = None if drop[0] < self.scenario.dropout else r + float(noise[0])
-        return Reading(r, measured, rate)
+        measured = None if drop < self.scenario.dropout else r + noise
+        return _new(Reading, (r, measured, rate))

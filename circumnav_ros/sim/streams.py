@@ -67,16 +67,45 @@ class Draws:
         self.kind, self.shape, self.scale = kind, shape, scale
         self.buffer = np.empty((len(self.generators), BLOCK, *shape))
         self.index = BLOCK  # the next step's place in the buffer (BLOCK: draw a new block)
-        self.last: np.ndarray | None = None
+        self.drawn = False
+        self._values: list = []  # the first generator's block, as Python values
+
+    def _refill(self) -> None:
+        for row, g in zip(self.buffer, self.generators):
+            getattr(g, self.kind)(row.shape, out=row)
+        if self.scale != 1.0:
+            np.multiply(self.buffer, self.scale, out=self.buffer)
+        self.index = 0
+        self.drawn = True
+        self._values = []
 
     def next(self) -> np.ndarray:
         """Return the next step's draws, shape (m, *shape)."""
         if self.index == BLOCK:
-            for row, g in zip(self.buffer, self.generators):
-                getattr(g, self.kind)(row.shape, out=row)
-            if self.scale != 1.0:
-                np.multiply(self.buffer, self.scale, out=self.buffer)
-            self.index = 0
-        self.last = self.buffer[:, self.index]
+            self._refill()
         self.index += 1
-        return self.last
+        return self.buffer[:, self.index - 1]
+
+    @property
+    def last(self) -> np.ndarray:
+        """Return the last step's draws (a step sent again draws nothing new)."""
+        assert self.drawn, 'nothing drawn yet'
+        return self.buffer[:, self.index - 1]
+
+    def next_value(self):
+        """
+        Return the next step's draw of the first generator as Python values.
+
+        A float, or nested lists for a ``shape``: one robot's draws, without numpy's cost
+        per element.
+        """
+        if self.index == BLOCK:
+            self._refill()
+        if not self._values:
+            self._values = self.buffer[0].tolist()
+        self.index += 1
+        return self._values[self.index - 1]
+
+    def last_value(self):
+        """Return the last draw of the first generator as ``next_value`` gave it."""
+        return self.last[0].tolist()

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from typing import Protocol, Sequence
 
-import numpy as np
 
 from circumnav_ros.sim import plant, target
 from circumnav_ros.sim.robot import Pose, Reading, Robot
@@ -24,8 +23,9 @@ from circumnav_ros.sim.streams import Draws, target_stream
 class Radio(Protocol):
     """Inter-robot ranging between ring neighbours (``sim.fleet.Radio``)."""
 
-    def ranges(self, poses: Sequence[Pose], t: float, redraw: bool = True) -> np.ndarray:
-        """Return the (robots, 2) measured ranges to (ahead, behind); NaN where lost."""
+    def ranges(self, poses: Sequence[Pose], t: float, redraw: bool = True
+               ) -> list[list[float]]:
+        """Return each robot's measured ranges to (ahead, behind), m; NaN where lost."""
 
 
 class World:
@@ -72,8 +72,8 @@ class World:
         """Return each robot's reading of the step (``redraw=False``: the step sent again)."""
         return [robot.sense(self.target, self.motion.speed, redraw) for robot in self.robots]
 
-    def distances(self, redraw: bool = True) -> np.ndarray:
-        """Return the step's inter-robot ranges (robots, 2): to (ahead, behind); NaN where lost."""
+    def distances(self, redraw: bool = True) -> list[list[float]]:
+        """Return the step's inter-robot ranges, to (ahead, behind) per robot; NaN where lost."""
         assert self.radio is not None, 'a world without a radio has no inter-robot ranges'
         return self.radio.ranges([robot.pose for robot in self.robots], self.t, redraw)
 

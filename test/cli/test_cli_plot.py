@@ -51,3 +51,26 @@ def test_a_bad_target_path_is_a_value_error(tmp_path, target):
     with pytest.raises(ValueError, match='target: a point'):
         four_panels(tmp_path / 'p.png', T, R, R, ControllerParams(), target=target)
     assert not (tmp_path / 'p.png').exists()
+
+
+@pytest.fixture
+def error_axes(monkeypatch):
+    """Return a function giving the radial error panel of the last four_panels figure."""
+    import matplotlib.pyplot as plt
+    kept = []
+    monkeypatch.setattr(plt, 'close', kept.append)
+    return lambda: kept[-1].axes[1]
+
+
+@pytest.mark.parametrize('margin', [0.0, 0.02])
+def test_the_radial_error_panel_names_each_barrier_for_what_it_is(tmp_path, error_axes, margin):
+    """r_i - d and r_o - d are the radii's; -delta_a, delta_b the law's, margin inside."""
+    p = ControllerParams(barrier_margin=margin)
+    four_panels(tmp_path / 'p.png', T, R, R, p)
+    lines = _lines(error_axes())
+    assert lines['r_i - d (safe)'][0, 1] == pytest.approx(-0.25)
+    assert lines['r_o - d (sensing)'][0, 1] == pytest.approx(0.65)
+    law = lines.get('-delta_a, delta_b (law)')
+    assert (law is None) == (margin == 0.0)
+    if law is not None:
+        assert law[0, 1] == pytest.approx(-(0.25 - margin))

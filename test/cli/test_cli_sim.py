@@ -156,3 +156,25 @@ def test_sim_set_refuses_an_unknown_name_with_a_suggestion(capsys):
                  'target_moton=circle']) == 2
     assert 'unknown parameter \'target_moton\' (did you mean target_motion?)' \
         in capsys.readouterr().err
+
+
+def test_a_circling_targets_certificate_is_taken_from_where_the_target_starts():
+    """e-bar(0) and r(0) from one point: the target's start, not its circle's centre."""
+    from circumnav_ros import config
+    from circumnav_ros.cli.sim import true_certificate
+    from circumnav_ros.core.certificate import certificate, initial_v
+    from circumnav_ros.core.lyapunov import transformed_errors
+
+    params, scenario = config.load(CONFIG / 'moving_target.yaml')
+    assert scenario.target_motion == 'circle'
+    tx, ty = scenario.target_start
+    assert (tx, ty) != (scenario.target_x, scenario.target_y)
+    ebx, eby = transformed_errors(scenario.initial_x, scenario.initial_y,
+                                  scenario.initial_yaw, tx, ty, params.desired_radius)
+    beta0 = 0.0  # z_init steady
+    expected = certificate(initial_v(ebx ** 2 + eby ** 2, scenario.initial_range, beta0,
+                                     params), params)
+    got = true_certificate(params, scenario)
+    assert got.v0 == pytest.approx(expected.v0, rel=1e-12, abs=1e-15)
+    assert (got.range_low, got.range_high) == pytest.approx((expected.range_low,
+                                                             expected.range_high))

@@ -139,7 +139,7 @@ def test_z_clock_sets_the_zoh_interval(clock):
 
 @pytest.mark.parametrize('r', [0.506, 0.52, 0.6, 0.75, 1.2, 1.39])
 def test_step_guard_and_turn_cap_bound_every_command(r):
-    """README: one period moves at most step_guard x gap; abs(omega) <= max_turn_rate."""
+    """One period moves at most step_guard x gap, abs(omega) <= max_turn_rate (preflight.md)."""
     p = ControllerParams()
     c = RangeController(p)
     c.update(0.0, r)

@@ -113,3 +113,47 @@ def test_values_report_every_count_and_the_state():
     assert values['linear'] > 0.0 and values['certificate_covers'] is True
     assert {'z', 'beta', 'e_r', 'saturation_factor', 'damping_boost_gain', 'timeouts',
             'retunes', 'unsafe_outputs', 'preflight_rate', 'source'} <= set(values)
+
+
+def spaced(stamp_offset: float = 0.0, now: float = 1.0) -> Supervisor:
+    """Return a started supervisor with all four neighbour data, stamped ``now + offset``."""
+    s = started()
+    for kind in ('range', 'distance'):
+        for side, value in (('ahead', 1.2 if kind == 'distance' else 0.75),
+                            ('behind', 0.6 if kind == 'distance' else 0.75)):
+            assert s.on_neighbour(kind, side, now + stamp_offset, value, now)
+    return s
+
+
+@pytest.mark.parametrize('ahead', [5.0, 1e6])
+def test_a_future_stamped_neighbour_ages_out_by_its_receive_time(ahead):
+    """A neighbour's clock ahead of ours never keeps the spacing on (it did: 1e6 s, for ever)."""
+    s = spaced(stamp_offset=ahead)
+    assert s.future_neighbour_stamps == 4
+    assert isinstance(s.on_range(1.0, 0.75, 0.0, 0.0, '', 1.0, 101.0), Command)
+    assert s.speed_factor > 1.0  # more room ahead: the spacing is on, at receipt
+    timeout = s.params.spacing_timeout
+    s.on_range(1.0 + timeout + 0.01, 0.75, 0.0, 0.0, '', 1.0 + timeout + 0.01, 102.0)
+    assert s.speed_factor == 1.0  # silent for spacing_timeout: the single robot's law again
+    assert s.values()['future_neighbour_stamps'] == 4
+
+
+def test_a_neighbour_stamped_in_the_past_keeps_its_stamp():
+    s = spaced(stamp_offset=-0.5, now=1.0)
+    assert s.future_neighbour_stamps == 0
+    s.on_range(1.0, 0.75, 0.0, 0.0, '', 1.0, 101.0)
+    assert s.speed_factor > 1.0
+    s.on_range(1.6, 0.75, 0.0, 0.0, '', 1.6, 101.6)  # 1.1 s after its stamp: stale
+    assert s.speed_factor == 1.0
+
+
+def test_each_neighbour_topic_follows_its_first_frame_id():
+    """As the controller's own range does: a second sensor on a topic is refused, counted."""
+    s = started()
+    assert s.on_neighbour('range', 'ahead', 1.0, 0.75, 1.0, source='robot1')
+    assert s.on_neighbour('range', 'behind', 1.0, 0.75, 1.0, source='robot2')  # its own
+    assert not s.on_neighbour('range', 'ahead', 1.1, 0.7, 1.1, source='robot2')
+    assert s.neighbour_refusal == 'foreign_source' and s.rejected['neighbour'] == 1
+    assert s.spacing.target_ranges['ahead'] == (1.0, 0.75)  # the foreign datum not taken
+    assert s.on_neighbour('range', 'ahead', 1.2, 0.74, 1.2, source='robot1')
+    assert s.values()['rejected_neighbour'] == 1

@@ -78,6 +78,25 @@ def test_bad_neighbour_data_is_ignored_and_counted(ros):
     assert ctrl.supervisor.speed_factor == 1.0
 
 
+def test_a_neighbour_topic_follows_its_first_frame_id_and_ignores_future_stamps(ros):
+    """The node hands each neighbour Range's frame_id and stamp to the supervisor's rules."""
+    ctrl, peer = connect(ros)
+    pubs = _neighbours(ros, peer, 2.0, 2.0)
+    sup = ctrl.supervisor
+    for handled, frame in enumerate(('robot1', 'robot9', 'robot1'), start=1):
+        msg = Range(range=0.9 if frame == 'robot1' else 0.2)
+        msg.header.frame_id = frame
+        msg.header.stamp.sec = 2 ** 31 - 1  # 2038: far ahead of the node clock
+        pubs['range_ahead'].publish(msg)
+        # each one is either refused (another sensor) or taken as received (counted)
+        assert ros.spin_until(lambda: sup.rejected['neighbour'] + sup.future_neighbour_stamps
+                              == handled)
+    assert (sup.rejected['neighbour'], sup.future_neighbour_stamps) == (1, 2)
+    stamp, value = sup.spacing.distances['ahead']
+    assert value == pytest.approx(0.9) and stamp < 2 ** 31 - 1  # robot9's refused; at receipt
+    assert sup.neighbour_sources[('distance', 'ahead')] == 'robot1'
+
+
 def pytest_approx(value):
     """Return a tight approx for ``value``."""
     return pytest.approx(value, rel=1e-6, abs=1e-9)

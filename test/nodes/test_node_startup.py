@@ -48,6 +48,9 @@ CASES = [
     (controller_main, ['-p', 'k1:=' + 'x' * 100_000], 'k1: must be a finite number'),
     (mocap_main, ['-p', 'max_range:=-1.0'], 'max_range: must be in [0, 1000]'),
     (sim_main, ['--params-file', GOOD, '-p', 'wheels:=3'], "unknown parameter 'wheels'"),
+    # rcl refuses aliasing with a 17-line traceback: the package refuses it first, one line
+    (controller_main, ['--params-file', 'FILE:' + _section('k1: &g 3.0\nk2: *g')],
+     'YAML anchors and aliases are not supported (rcl refuses them) at line 3'),
 ]
 
 

@@ -349,7 +349,7 @@ def test_preflight_cli_target_errors(capsys, args, message):
     ('constant', 0.05, 0.03), ('circle', 0.1, 0.06)])
 def test_the_moving_target_design_keeps_the_barrier_and_a_small_error(
         motion, speed, worst_error):
-    """A small grid of the README's moving-target table: every start safe, error bounded."""
+    """A small grid of the moving-target table (docs): every start safe, error bounded."""
     base = ControllerParams(**EXPERIMENT_GAINS, max_target_speed=0.1)
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=120.0,
                        target_motion=motion, target_vx=speed, target_speed=speed,
@@ -367,7 +367,7 @@ def test_the_moving_target_design_keeps_the_barrier_and_a_small_error(
 
 def test_wrong_way_starts_7_cm_inside_stay_inside_a_target_at_the_bound():
     """
-    README: the hardest starts stay inside when 7 cm from a barrier.
+    The moving-target page (docs): the hardest starts stay inside when 7 cm from a barrier.
 
     Heading along a barrier with the target on the right, the target at max_target_speed
     along the line of sight: towards the robot at the inner barrier, away at the outer.

@@ -86,9 +86,9 @@ def test_the_radio_ranges_are_the_distances_with_the_fleets_noise_and_loss():
             for side, j in enumerate(((i + 1) % 3, (i - 1) % 3)):
                 true = math.hypot(poses[i][0] - poses[j][0], poses[i][1] - poses[j][1])
                 if lost[i, side]:
-                    assert math.isnan(got[i, side])
+                    assert math.isnan(got[i][side])
                 else:
-                    assert got[i, side] == pytest.approx(true + noise[i, side], abs=1e-15)
+                    assert got[i][side] == pytest.approx(true + noise[i, side], abs=1e-15)
     assert np.isnan(radio.ranges(poses, 0.03)[1]).all()  # robot 1's radio down
 
 
