@@ -36,6 +36,9 @@ controller:
     max_speed_factor: 1.5
     spacing_timeout: 1.0
     clearance: 0.3
+    range_offset: 0.0       # m, subtracted from every range (a UWB bias's calibration)
+    range_noise_std: 0.0    # m, the range noise the design is sized for (0: exact)
+    max_delay: 0.0          # s, the delay from a range to its command taking effect
 sim_robot:
   ros__parameters:
     initial_x: 1.3   # 0.8 m from the target's start (0.5, 0) ...

@@ -13,6 +13,29 @@ from sensor_msgs.msg import Range
 DOMAIN_ID = os.getpid() % 100 + 100
 
 
+class NoCheck:
+    """
+    Run no preflight check: take the jobs, give no result (``ros.preflight_monitor``).
+
+    The inline runner checks inside the range callback; on a loaded machine that blocks the
+    executor for seconds, and the wall-clock watchdog then rightly stops the robot. Tests of
+    something else (a DDS loop equal to the offline one) use this instead.
+    """
+
+    submitted = 0
+    busy = False
+
+    def submit(self, params: Any, rate: float) -> None:
+        """Take the job, run nothing."""
+        self.submitted += 1
+
+    def poll(self) -> None:
+        """Return no result, ever."""
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+
 class Ros:
     """A private rclpy Context with one executor (the nodes' own: the wait-set executor)."""
 

@@ -14,7 +14,7 @@ import importlib
 import pkgutil
 import signal
 import sys
-from typing import Sequence
+from typing import Any, Sequence
 
 from circumnav_ros.bags.errors import one_line
 from circumnav_ros.process.interrupts import Interrupted, INTERRUPTS
@@ -37,6 +37,48 @@ def add_force(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--force', action='store_true',
                         help='replace existing outputs (atomically; never a symbolic link, '
                              'never an input)')
+
+
+# the flags of the sensor-and-link model (sim.sensing), each a parameter of the sim_robot
+# section: a flag not given keeps the file's value (after --set)
+SENSOR_FLAGS = (
+    ('--sensor', 'sensor_profile', str, 'PROFILE',
+     'the sensor-and-link model to start from: ideal, mocap_wifi, uwb (the fields below '
+     'override it)'),
+    ('--rate', 'range_rate_hz', float, 'HZ', 'range sample rate, Hz'),
+    ('--noise', 'noise_std', float, 'M', 'range noise sigma, m'),
+    ('--dropout', 'dropout', float, 'P', 'probability that a range is lost'),
+    ('--bias', 'range_bias', float, 'M', 'constant error of every range, m'),
+    ('--outliers', 'outlier_probability', float, 'P',
+     'probability of an NLOS outlier (always longer)'),
+    ('--latency', 'measurement_latency', float, 'S',
+     'measurement latency: a range is of the pose this long before, s'),
+    ('--delay', 'actuation_delay', float, 'S', 'delay before a command takes effect, s'),
+    ('--delay-spike', 'delay_spike_probability', float, 'P',
+     'probability that a command is delayed by --delay-spike-size more'),
+    ('--delay-spike-size', 'delay_spike_size', float, 'S', 'the extra delay of a spike, s'),
+)
+
+
+def add_sensor_arguments(parser: argparse.ArgumentParser, skip: Sequence[str] = ()) -> None:
+    """Add the sensor-and-link flags (``SENSOR_FLAGS``): not given, the file's value."""
+    for flag, name, kind, metavar, text in SENSOR_FLAGS:
+        if flag not in skip:
+            parser.add_argument(flag, type=kind, default=None, metavar=metavar,
+                                help=f'{text} (not given: the file\'s {name})')
+
+
+def sensor_flags(args: argparse.Namespace) -> dict[str, tuple[str, Any]]:
+    """Return flag -> (parameter, value) of the sensor-and-link flags (``config`` layers)."""
+    return {flag: (name, getattr(args, flag[2:].replace('-', '_')))
+            for flag, name, *_ in SENSOR_FLAGS}
+
+
+def sensor_report(scenario: Any) -> dict[str, Any]:
+    """Return the sensor-and-link model in force (the JSON's ``sensor``)."""
+    from circumnav_ros.sim.sensing import MODEL_FIELDS
+    return {'sensor_profile': scenario.sensor_profile,
+            **{name: getattr(scenario, name) for name in MODEL_FIELDS}}
 
 
 def _subcommands() -> list:

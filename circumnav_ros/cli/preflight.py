@@ -19,7 +19,8 @@ import numpy as np
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import add_force, UsageError
+from circumnav_ros.cli import (add_force, add_sensor_arguments, sensor_flags, sensor_report,
+                               UsageError)
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim import fleet_preflight, preflight, target
 from circumnav_ros.sim.fleet import Fleet, SPACED_DEG, SPACED_WINDOW
@@ -66,15 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--runs', type=int, default=None,
                    help='fleet file: seeded random fleet runs, fleet_seed onwards '
                         f'({FLEET_DEFAULTS["runs"]})')
-    p.add_argument('--rate', type=float, default=None,
-                   help='range sample rate, Hz (not given: the file\'s range_rate_hz)')
-    p.add_argument('--noise', type=float, default=None,
-                   help='range noise sigma, m (not given: the file\'s noise_std; a fleet: of '
-                        'the target ranges, the inter-robot ones are fleet_sim\'s '
-                        'inter_noise_std)')
-    p.add_argument('--dropout', type=float, default=None,
-                   help='dropout probability (not given: the file\'s dropout; a fleet: of the '
-                        'target ranges, the inter-robot ones are fleet_sim\'s inter_dropout)')
+    add_sensor_arguments(p)
     p.add_argument('--duration', type=float, default=None,
                    help='simulated time per run, s (default 60, or 120 when k1 < 10; '
                         f'a fleet: {FLEET_DURATION:g})')
@@ -109,9 +102,7 @@ def _fmt(value, spec: str) -> str:
 def sensing_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """Return the flags that set the simulated sensing over the file (``--set`` first)."""
     return config.command_overrides(args.set, {
-        '--rate': ('range_rate_hz', args.rate), '--noise': ('noise_std', args.noise),
-        '--dropout': ('dropout', args.dropout), '--target-motion': ('target_motion',
-                                                                    args.target_motion)})
+        **sensor_flags(args), '--target-motion': ('target_motion', args.target_motion)})
 
 
 def sensing(args: argparse.Namespace, scenario: Scenario, duration: float) -> Scenario:
@@ -124,7 +115,7 @@ def sensing(args: argparse.Namespace, scenario: Scenario, duration: float) -> Sc
     flags = {'--duration': ('duration', duration)}
     if args.target_speed is not None:
         flags['--target-speed'] = ('target_speed', args.target_speed)
-    changes = config.command_overrides([], flags)
+    changes = config.command_overrides([], flags)[1]  # the flags' layer
     if args.target_speed is not None:
         changes.update(target_vx=args.target_speed, target_vy=0.0)
     elif scenario.target_motion == 'constant' and args.target_motion == 'constant' \
@@ -221,6 +212,7 @@ def run(args: argparse.Namespace) -> int:
               'default_mode': preflight.DEFAULT_MODE,
               'target_motion': sensed.target_motion, 'target_speed': _speed(sensed),
               'target_directions': directions, 'start_margin': args.start_margin,
+              'sensor': sensor_report(sensed),
               'rows': rows, 'certified_envelope': env}
     if args.json:
         print(json.dumps(report))
@@ -305,7 +297,8 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
               'radio_failure_start': fleet.radio_failure_start,
               'radio_failure_end': fleet.radio_failure_end,
               'target_motion': sensed.target_motion, 'target_speed': _speed(sensed),
-              'spaced_deg': SPACED_DEG, 'collision_distance': fleet_preflight.COLLISION_DISTANCE,
+              'sensor': sensor_report(sensed), 'spaced_deg': SPACED_DEG,
+              'collision_distance': fleet_preflight.COLLISION_DISTANCE,
               **result}
     if args.json:
         print(json.dumps(report))

@@ -11,7 +11,8 @@ import numpy as np
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import add_force, UsageError
+from circumnav_ros.cli import (add_force, add_sensor_arguments, sensor_flags, sensor_report,
+                               UsageError)
 from circumnav_ros.core import law
 from circumnav_ros.core.certificate import certificate, initial_v
 from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize, Trajectory
@@ -36,8 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``sim`` options."""
     p.add_argument('--config', required=True, help='params file (config/*.yaml)')
     p.add_argument('--duration', type=float, default=60.0, help='simulated time, s (60)')
-    p.add_argument('--rate', type=float, default=None,
-                   help='range sample rate, Hz (not given: the file\'s range_rate_hz)')
+    add_sensor_arguments(p)
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a parameter of the file: the controller\'s, the sim_robot '
                         'section\'s or (a fleet file) the fleet_sim section\'s (repeatable; '
@@ -117,7 +117,8 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
         except ValueError as exc:
             raise UsageError(f'{args.config}: fleet_sim: {exc}') from None
         summary = fleet_sim.summarize_fleet(result, params)
-        summary.update(rate=scenario.range_rate_hz, duration=scenario.duration)
+        summary.update(rate=scenario.range_rate_hz, duration=scenario.duration,
+                       sensor=sensor_report(scenario))
         if '--csv' in staged:
             with open(staged['--csv'], 'w', newline='') as fh:
                 w = csv.writer(fh)
@@ -150,7 +151,7 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit 1: a barrier crossed, or a static target not converged."""
     run_config = config.load_run(args.config, config.command_overrides(args.set, {
-        '--rate': ('range_rate_hz', args.rate), '--duration': ('duration', args.duration)}))
+        **sensor_flags(args), '--duration': ('duration', args.duration)}))
     params, scenario, fleet = run_config.params, run_config.scenario, run_config.fleet
     if fleet is not None:
         return run_fleet(args, params, scenario, fleet)
@@ -167,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
         summary['certified_range'] = [cert.range_low, cert.range_high]
         summary['rate'] = scenario.range_rate_hz
         summary['duration'] = scenario.duration
+        summary['sensor'] = sensor_report(scenario)
         if '--csv' in staged:
             write_csv(staged['--csv'], traj)
         if '--plot' in staged:

@@ -28,6 +28,7 @@ from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, spe
                                        value_error)
 from circumnav_ros.sim.fleet import Fleet
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.sensing import PROFILES
 
 # Parameters every node has under ROS; accepted in any section and ignored offline.
 ROS_COMMON = ('use_sim_time', 'start_type_description_service')
@@ -241,17 +242,28 @@ def simulator_parameters(node: str, sections: Mapping[str, Mapping[str, Any]]
 
 
 def scenario(sections: Mapping[str, Mapping[str, Any]], path: str | Path = '',
-             **overrides: Any) -> Scenario:
+             *layers: Mapping[str, Any], **overrides: Any) -> Scenario:
     """
-    Read the ``sim_robot`` section (+ overrides) as a closed-loop ``Scenario``.
+    Read the ``sim_robot`` section, then ``layers`` of overrides, as a closed-loop ``Scenario``.
 
     The robot's hardware comes from the controller section where the sim_robot section
-    does not give it (``shared``).
+    does not give it (``shared``). A layer (the section, ``--set``, the flags, in that
+    order) that names a ``sensor_profile`` starts the sensor-and-link model afresh from
+    that profile (``sim.sensing.PROFILES``) before its own fields apply: the model of the
+    last layer to name one, with every field given after it.
     """
-    values = {**shared('sim_robot', sections), **_strip_common(sections.get('sim_robot', {}))}
+    section = {**shared('sim_robot', sections), **_strip_common(sections.get('sim_robot', {}))}
     known = {f.name for f in fields(Scenario)}
-    args = {k: v for k, v in values.items() if k in known}
-    args.update({k: v for k, v in overrides.items() if v is not None})
+    args: dict[str, Any] = {}
+    for layer in (section, *layers, overrides):
+        mine = {k: v for k, v in layer.items() if k in known and v is not None}
+        name = mine.pop('sensor_profile', None)
+        if name is not None:
+            if name not in PROFILES:
+                raise ConfigError(f'{path}: sim_robot: sensor_profile: must be one of '
+                                  f'{", ".join(PROFILES)} (got {shown(name)})')
+            args.update(PROFILES[name], sensor_profile=name)
+        args.update(mine)
     try:
         return build(Scenario, args, extra=SIM_ROBOT_NODE_ONLY)
     except ValueError as exc:
@@ -272,32 +284,35 @@ def overridable() -> dict[str, Spec]:
     return {**specs(Fleet), **specs(Scenario), **specs(ControllerParams)}
 
 
-def load_run(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Run:
+def load_run(path: str | Path,
+             overrides: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None) -> Run:
     """
     Read a params file under one override rule: the file, then ``overrides``.
 
-    ``overrides`` are a command line's ``--set`` and then its explicit flags
-    (``command_overrides``), by parameter name: a controller parameter, a scenario
-    parameter (the sim_robot section's, e.g. ``target_motion``; ``duration``) or, for a
-    file with a fleet_sim section, a fleet parameter (``fleet_seed``). The robot's
-    hardware (``wheel_base``, ``max_wheel_speed``) is the controller's and the simulated
-    robot's at once. Any other name is an error with a did-you-mean over all of them.
+    ``overrides`` are a command line's ``--set`` and then its explicit flags, by parameter
+    name (``command_overrides``: a list of those two layers, or one mapping): a controller
+    parameter, a scenario parameter (the sim_robot section's, e.g. ``target_motion``,
+    ``sensor_profile``; ``duration``) or, for a file with a fleet_sim section, a fleet
+    parameter (``fleet_seed``). The robot's hardware (``wheel_base``, ``max_wheel_speed``)
+    is the controller's and the simulated robot's at once. Any other name is an error with
+    a did-you-mean over all of them.
     """
     sections = read_sections(path)
-    overrides = dict(overrides or {})
+    layers = [dict(overrides or {})] if overrides is None or isinstance(overrides, Mapping) \
+        else [dict(layer) for layer in overrides]
+    merged = {k: v for layer in layers for k, v in layer.items()}
     known = overridable()
-    unknown = [k for k in overrides if k not in known]
+    unknown = [k for k in merged if k not in known]
     if unknown:
         raise ConfigError('; '.join(f'--set: unknown parameter {shown(k)}'
                                     f'{suggestion(str(k), known)}' for k in unknown))
-    mine, theirs, fleet = specs(ControllerParams), specs(Scenario), specs(Fleet)
-    to_fleet = {k: v for k, v in overrides.items() if k in fleet}
+    mine, fleet = specs(ControllerParams), specs(Fleet)
+    to_fleet = {k: v for k, v in merged.items() if k in fleet}
     if to_fleet and 'fleet_sim' not in sections:
         raise ConfigError(f'--set {", ".join(to_fleet)}: {path} has no fleet_sim section')
-    return Run(controller_params(sections, path, {k: v for k, v in overrides.items()
+    return Run(controller_params(sections, path, {k: v for k, v in merged.items()
                                                   if k in mine}),
-               scenario(sections, path, **{k: v for k, v in overrides.items() if k in theirs}),
-               _fleet(sections, path, to_fleet), sections)
+               scenario(sections, path, *layers), _fleet(sections, path, to_fleet), sections)
 
 
 def _fleet(sections: Mapping[str, Mapping[str, Any]], path: str | Path,
@@ -329,24 +344,25 @@ def load_fleet(path: str | Path, overrides: Mapping[str, Any] | None = None
 
 
 def command_overrides(sets: Sequence[str], flags: Mapping[str, tuple[str, Any]]
-                      ) -> dict[str, Any]:
+                      ) -> list[dict[str, Any]]:
     """
-    Return a command line's overrides: its ``--set name=value``, then its explicit flags.
+    Return a command line's overrides: the layer of its ``--set``, then its explicit flags.
 
     ``flags``: flag -> (parameter name, value), None for a flag not given (it keeps the
     file's value). A flag's value is checked against its parameter's rule at once, so that
     the error names the flag (``--rate: must be in [0.1, 10000] Hz (got 0.0)``).
     """
-    out = dict(parse_assignment(text) for text in sets)
+    given = dict(parse_assignment(text) for text in sets)
     known = overridable()
+    chosen: dict[str, Any] = {}
     for flag, (name, value) in flags.items():
         if value is None:
             continue
         problem = value_error(known[name], value)
         if problem:
             raise ConfigError(f'{flag}: {problem.split(": ", 1)[1]}')
-        out[name] = value
-    return out
+        chosen[name] = value
+    return [given, chosen]
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

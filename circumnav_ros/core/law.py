@@ -104,9 +104,10 @@ class Law:
     """
 
     __slots__ = ('p', 'omega', 'v', 'v_over_d', 'vk1', 'vk2', 'd', 'clamp_low', 'clamp_high',
-                 'delta_a', 'delta_b', 'boost_scale', 'boost_limit', 'half', 'base', 'vmax',
+                 'delta_a', 'delta_b', 'boost_scale', 'boost_limit', 'boost_floor', 'delay',
+                 'half', 'base', 'vmax',
                  'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa', 'scale', 'linear',
-                 'clock', 'vk3', 'floor', 'moving', 'floor_spin')
+                 'clock', 'vk3', 'floor', 'moving', 'floor_spin', 'boosted')
 
     def __init__(self, p: ControllerParams) -> None:
         self.p = p
@@ -121,6 +122,10 @@ class Law:
         self.clamp_low, self.clamp_high = -p.delta_a * E_R_CLAMP, p.delta_b * E_R_CLAMP
         self.delta_a, self.delta_b = p.delta_a, p.delta_b
         self.boost_scale, self.boost_limit = p.boost_scale, p.damping_boost_limit
+        self.boost_floor = p.damping_floor
+        self.delay = p.max_delay
+        # range_only with a boost (near the barriers, or the floor of a delayed design)
+        self.boosted = p.law == 'range_only' and (p.boost_scale > 0.0 or self.boost_floor > 1.0)
         self.base, self.vmax = p.wheel_base, p.max_wheel_speed
         self.half = 0.5 * p.wheel_base
         # the turn cap, a hair under it: omega * (cap / |omega|) may round 1 ulp above cap
@@ -180,8 +185,9 @@ class Law:
         ``damping_boost`` 0 (docs/design.md, section 4).
         """
         e = xp.clip(r_f - self.d, self.clamp_low, self.clamp_high)
-        return xp.minimum(self.boost_limit, 1.0 + self.boost_scale * (e * e) * eta(
+        lam = xp.minimum(self.boost_limit, 1.0 + self.boost_scale * (e * e) * eta(
             e, self.delta_a, self.delta_b, xp))
+        return lam if self.boost_floor == 1.0 else xp.maximum(lam, self.boost_floor)
 
     def boost_slope(self, r_f: float) -> float:
         """
@@ -192,7 +198,8 @@ class Law:
         """
         e_r = r_f - self.d
         e, delta_sq = self.clamped(e_r)
-        if e != e_r or self.boost(r_f) >= self.boost_limit:
+        lam = self.boost(r_f)
+        if e != e_r or lam >= self.boost_limit or lam == self.boost_floor > 1.0:
             return 0.0
         gap = delta_sq - e * e
         return self.boost_scale * 2.0 * e * delta_sq / (gap * gap)
@@ -221,7 +228,7 @@ class Law:
                             self.cap / (size + _TINY))
         if self.guard > 0.0:
             gap = xp.maximum(xp.minimum(r - self.lo, self.hi - r), GAP_FLOOR)
-            factor = xp.minimum(factor, gap * self.guard / period)
+            factor = xp.minimum(factor, gap * self.guard / (period + self.delay))
         factor = xp.minimum(factor, speed)
         if self.moving:
             return self._floored(omega, factor, size, xp)

@@ -56,6 +56,10 @@ class Spec(NamedTuple):
 TARGET_MARGIN_TIME = 0.25
 # the speed floor of a moving target, in units of max_target_speed / |v|
 SPEED_FLOOR_GAIN = 1.5
+# the law's margin per m of range_noise_std, and the damping floor's growth per s of
+# max_delay (docs/design.md, section 7)
+NOISE_MARGIN = 3.0
+DELAY_DAMPING = 40.0
 
 
 def parameter(default: Any, description: str, unit: str = '', low: float | None = None,
@@ -279,6 +283,15 @@ class ControllerParams(Parameters):
                                        'long, circle at v alone', 's', 0.01, 60.0)
     clearance: float = parameter(0.3, 'fleet: slow to min_speed_factor while the robot ahead '
                                  'is closer than this (0: off)', 'm', 0.0, 10.0)
+    range_offset: float = parameter(0.0, 'subtracted from every range: the calibration of a '
+                                    'range bias (UWB antenna delay)', 'm', -10.0, 10.0)
+    range_noise_std: float = parameter(0.0, 'the range noise the design is sized for: a wider '
+                                       'law margin, the outlier gate (0: the law as for exact '
+                                       'ranges)', 'm', 0.0, 1.0)
+    max_delay: float = parameter(0.0, 'the longest delay from a range to its command taking '
+                                 'effect the design is sized for (measurement latency + '
+                                 'link): more damping, a step guard over the delay (0: none)',
+                                 's', 0.0, 2.0)
 
     def rules(self) -> list[str]:
         """Return the cross-field rules this set breaks."""
@@ -314,10 +327,24 @@ class ControllerParams(Parameters):
         How far inside each barrier the law's barrier lies (m).
 
         ``barrier_margin``, plus ``max_target_speed * TARGET_MARGIN_TIME`` for a moving
-        target: how far the target may carry the range while the robot turns its radial
-        motion around (docs/design.md, section 5).
+        target (how far the target may carry the range while the robot turns its radial
+        motion around, docs/design.md, section 5), plus ``NOISE_MARGIN`` sigmas of
+        ``range_noise_std`` (a noisy range must not read a robot at the barrier as safe,
+        docs/design.md, section 7).
         """
-        return self.barrier_margin + self.max_target_speed * TARGET_MARGIN_TIME
+        return self.barrier_margin + self.max_target_speed * TARGET_MARGIN_TIME \
+            + NOISE_MARGIN * self.range_noise_std
+
+    @cached_property
+    def damping_floor(self) -> float:
+        """
+        Return the least damping boost lambda: 1, or more for a delayed command.
+
+        1 + ``DELAY_DAMPING`` * ``max_delay`` (docs/design.md, section 7): the loop's damping
+        grows with the delay it must ride out; lambda is a boost like the one near the
+        barriers, so V2 keeps its argument.
+        """
+        return 1.0 + DELAY_DAMPING * self.max_delay
 
     @cached_property
     def delta_a(self) -> float:

@@ -20,7 +20,26 @@ _new = tuple.__new__  # builds a Command without NamedTuple's argument parsing (
 
 # Why a sample was not used; keys of the rejection counts in diagnostics and summaries.
 REASONS = ('nan', 'too_close', 'no_return', 'negative', 'out_of_limits', 'stale_stamp',
-           'bad_stamp', 'no_range_rate', 'foreign_source')
+           'bad_stamp', 'no_range_rate', 'foreign_source', 'outlier')
+# the outlier gate (range_noise_std > 0): a range farther than the robot's and the target's
+# motion and this many sigmas of the difference of two ranges from the last accepted one is
+# an outlier; after this many in a row the next range is taken afresh (z re-initialised)
+OUTLIER_SIGMAS = 4.0
+OUTLIER_RESYNC = 3
+
+
+def gate(p: ControllerParams) -> tuple[float, float]:
+    """
+    Return (speed, width) of the outlier gate: |r - r_last| <= speed * dt + width.
+
+    speed: the fastest the range can change, the robot at its fastest (a fleet's
+    ``max_speed_factor``) plus ``max_target_speed``; width: ``OUTLIER_SIGMAS`` sigmas of the
+    difference of two ranges (sqrt(2) ``range_noise_std``). No gate (inf) without a noise.
+    """
+    if p.range_noise_std == 0.0:
+        return math.inf, math.inf
+    return (abs(p.linear_speed) * max(1.0, p.max_speed_factor) + p.max_target_speed,
+            OUTLIER_SIGMAS * math.sqrt(2.0) * p.range_noise_std)
 
 
 class Command(NamedTuple):
@@ -89,6 +108,8 @@ class RangeController:
         self.retune(params)
         self.reset()
         self.source: str | None = None
+        self.last_range = math.nan  # the last accepted range (the outlier gate's reference)
+        self.outliers = 0  # outliers in a row
 
     def retune(self, params: ControllerParams) -> None:
         """Use ``params`` from the next sample on; z and the sample history are kept."""
@@ -96,7 +117,9 @@ class RangeController:
         self.law = law.Law(params)
         self._weight_dt, self._weight = math.nan, 1.0  # the low-pass weight of a period
         self._rate = params.law == 'range_rate'
-        self._boost = not self._rate and params.boost_scale > 0.0
+        self._boost = self.law.boosted
+        self._offset = params.range_offset
+        self._gate_speed, self._gate_width = gate(params)
 
     def reset(self) -> None:
         """Forget the sample history: the next sample re-initialises z."""
@@ -106,6 +129,10 @@ class RangeController:
         self._last_clock = 1.0
         self._r_f = math.nan
         self._lam = 1.0
+
+    def corrected(self, r: float) -> float:
+        """Return a range with the calibration ``range_offset`` taken off (m)."""
+        return r - self._offset
 
     @property
     def started(self) -> bool:
@@ -122,7 +149,11 @@ class RangeController:
         """
         Take one range sample (stamp in s, r in m) and return the command to hold until the next.
 
-        A rejected sample changes nothing. A range at or beyond a barrier (r <= r_i or
+        A rejected sample changes nothing (but the count of outliers in a row). With
+        ``range_noise_std`` > 0 a range the robot's and the target's motion cannot explain
+        (``gate``) is rejected as ``outlier``; the ``OUTLIER_RESYNC``-th after another is
+        taken afresh, so a jump that is real never locks the robot out. ``range_offset`` is
+        taken off every range first. A range at or beyond a barrier (r <= r_i or
         r >= r_o) gives a stop command (zero twist, ``stopped``) and resets z; for a moving
         target (``max_target_speed`` > 0) the law runs on instead (``escape``): it turns the
         robot until the range moves back towards the circle, then drives out at least at
@@ -135,6 +166,10 @@ class RangeController:
         reason = None
         if not 0.0 <= r < _INF or min_range != 0.0 or max_range != 0.0:
             reason = classify_range(r, min_range, max_range)  # else usable: the common case
+        if reason is None and self._offset != 0.0:
+            r = self.corrected(r)
+            if not r >= 0.0:
+                reason = 'negative'
         if reason is None:
             known = self.source
             if known is not None and source != known:
@@ -145,10 +180,22 @@ class RangeController:
                 reason = 'stale_stamp'
             elif self._rate and (range_rate is None or not math.isfinite(range_rate)):
                 reason = 'no_range_rate'
+        p = self.params
+        resync = False
+        if reason is None and self._gate_width < _INF:
+            dt = stamp - self.last_stamp
+            if dt <= p.range_timeout and \
+                    abs(r - self.last_range) > self._gate_speed * dt + self._gate_width:
+                self.outliers += 1
+                if self.outliers <= OUTLIER_RESYNC:
+                    reason = 'outlier'
+                else:  # a run of them: take this range afresh
+                    resync = True
         if reason is not None:
             return Rejection(stamp, r, reason)
         self.source = source
-        p = self.params
+        self.outliers = 0
+        self.last_range = r
         escape = not inside(r, p.safe_radius, p.sensing_radius)
         if escape and not self.law.moving:
             self.reset()
@@ -160,7 +207,7 @@ class RangeController:
         y = law.output(r)
         dt = stamp - self.last_stamp
         z = self.z
-        fresh = z != z or dt > p.range_timeout  # z is NaN until started
+        fresh = z != z or dt > p.range_timeout or resync  # z is NaN until started
         if fresh:
             z = self.initial_z(r)
         else:

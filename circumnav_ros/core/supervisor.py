@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 from circumnav_ros.core.certificate import Certificate, worst_case
 from circumnav_ros.core.range_controller import Command, RangeController, REASONS, Rejection
+from circumnav_ros.core.range_quality import RangeQuality
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.ring import Spacing
 from circumnav_ros.core.status import ControllerState
@@ -80,6 +81,9 @@ class Supervisor:
         self.speed_factor = 1.0
         self.target_speed = math.nan  # the latest estimate (m/s)
         self._estimated_at = -math.inf
+        self.quality = RangeQuality()  # the range input's noise, age, rate, outliers
+        self.quality_warnings: list[str] = []  # renewed with the estimates
+        self._now = math.nan  # the node clock of the latest range or tick
 
     def start(self, now: float, wall: float) -> None:
         """Start the clocks of the watchdog (the node's start-up)."""
@@ -149,7 +153,11 @@ class Supervisor:
         self.speed_factor = self.spacing.factor(r, at) if 0.0 < r < math.inf else 1.0
         result = self.core.update(at, r, rate, min_range, max_range, source,
                                   self.speed_factor)
-        if isinstance(result, Rejection):
+        self._now = now
+        rejected = isinstance(result, Rejection)
+        outlier = rejected and result.reason == 'outlier'
+        self.quality.add(at, r, now, not rejected or outlier, outlier)
+        if rejected:
             self.rejected[result.reason] += 1
             self.last_rejection = result.reason
             if result.reason == 'foreign_source' and not self.foreign_source:
@@ -197,9 +205,12 @@ class Supervisor:
         range nothing is commanded.
         """
         warnings = (self.monitor.poll() if self.monitor is not None else None) or []
+        self._now = now
         if now - self._estimated_at >= ESTIMATE_PERIOD or now < self._estimated_at:
             self._estimated_at = now
             self.target_speed = self.estimator.estimate()
+            self.quality_warnings = self.quality.warnings(self.params.range_noise_std,
+                                                          self.params.max_delay)
         if self.halted or self.last is None or not self.silence(now, wall)[1]:
             return False, warnings
         if not self.timed_out:
@@ -225,6 +236,7 @@ class Supervisor:
             if self.monitor.error:
                 out.append(f'preflight check failed: {self.monitor.error}')
             out.extend(self.monitor.warnings)
+        out.extend(self.quality_warnings)
         return out
 
     def state(self, now: float, wall: float) -> ControllerState:
@@ -253,7 +265,8 @@ class Supervisor:
         return (last is None, last is not None and last.stopped, self._escaping(),
                 self.target_speed > self.params.max_target_speed > 0.0, self.timed_out,
                 self.foreign_source, self.certificate is not None and self.certificate.covers,
-                len(monitor.warnings) if monitor else 0, monitor.error if monitor else '')
+                len(monitor.warnings) if monitor else 0, monitor.error if monitor else '',
+                tuple(self.quality_warnings))
 
     def values(self) -> dict[str, Any]:
         """Return the key values of the diagnostics (SI units; counts since start)."""
@@ -285,6 +298,7 @@ class Supervisor:
             'retunes': self.retunes,
             'unsafe_outputs': self.unsafe_outputs,
             'future_neighbour_stamps': self.future_neighbour_stamps,
+            **self.quality.values(self._now),
         }
         values.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
         return values

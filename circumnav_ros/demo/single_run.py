@@ -80,6 +80,7 @@ def demo(args: argparse.Namespace, run: Run, bag: Path, png: Path
     # the controller's own estimate, as its last diagnostics said it
     estimate = float(last.get('target_speed_estimate', 'nan'))
     summary['target_speed_estimate'] = estimate if math.isfinite(estimate) else None
+    summary['sensor'] = sensor_line(last, scenario)
     moving = target_motion.motion(scenario).speed > 0.0
     from circumnav_ros.figures import four_panels
     four_panels(png, traj.t, traj.range, traj.angular, params,
@@ -99,6 +100,23 @@ def demo(args: argparse.Namespace, run: Run, bag: Path, png: Path
     summary['outcome'] = outcome(summary, complete, moving)
     return summary, bool(summary['barrier_held'] and (summary['converged'] or moving)
                          and complete)
+
+
+def sensor_line(diagnostics: dict[str, str], s: Any) -> str:
+    """
+    Say what the controller estimated of its range input beside the model's true values.
+
+    Its diagnostics (``core.range_quality``): the noise, the age of a range when it arrived
+    (the measurement latency; the link's delay after it is not seen from the controller),
+    the rate and the fraction of outliers the gate rejected.
+    """
+    def value(key: str) -> float:
+        return float(diagnostics.get(key, 'nan'))
+    return (f'noise {value("range_noise_estimate"):.4f} m (model {s.noise_std:g}), age '
+            f'{value("range_age"):.3f} s (model latency {s.measurement_latency:g}), rate '
+            f'{value("range_rate_hz"):.0f} Hz (model {s.range_rate_hz:g}, {s.dropout:.0%} '
+            f'lost), outliers rejected {value("outlier_fraction"):.1%} (model '
+            f'{s.outlier_probability:.0%})')
 
 
 def outcome(summary: dict[str, Any], complete: bool, moving: bool = False) -> str:

@@ -299,6 +299,9 @@ class SimRobot(Node):
         self.publish_more(stamp, redraw)
         world = self.world
         sent = []
+        # the ranges of a step were taken measurement_latency before it, and stamped then
+        taken_s = self._t0 + world.t - self.scenario.measurement_latency
+        taken = seconds_to_time(taken_s).to_msg() if taken_s >= 0.0 else stamp
         for i, (robot, reading, topics) in enumerate(zip(world.robots, world.sense(redraw),
                                                          self.topics)):
             topics.publish_odom(stamp, robot, self.odom_frame, self.base_frame)
@@ -306,10 +309,10 @@ class SimRobot(Node):
             topics.rate_pub.publish(Float64(data=reading.rate))
             if reading.measured is not None:
                 sent.append(i)
-                topics.publish_range(stamp, reading.measured, self.scenario.noise_std ** 2,
+                topics.publish_range(taken, reading.measured, self.scenario.noise_std ** 2,
                                      self.frame_id)
         if self.lockstep is not None:
-            return self.lockstep.sent(sent, (stamp.sec, stamp.nanosec), self._wall())
+            return self.lockstep.sent(sent, (taken.sec, taken.nanosec), self._wall())
         return bool(sent)
 
     def publish_more(self, stamp, redraw: bool) -> None:

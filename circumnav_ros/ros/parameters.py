@@ -52,13 +52,24 @@ def declare(node: Node, group: type[T], read_only: bool = False) -> T:
 
     Raises ValueError (one line per broken rule) when the values a params file or ``-p``
     gave do not make a valid set. Integer values of float parameters are stored back as
-    doubles where the parameter can be set.
+    doubles where the parameter can be set. A group with a ``PROFILE_FIELD`` (``Scenario``:
+    ``sensor_profile``) declares it first: the fields its profile sets default to the
+    profile's values, and a value given for a field overrides it.
     """
     declared = [s for s in specs(group).values() if s.ros]
     values: dict[str, Any] = {}
+    profiled: dict[str, Any] = {}  # a profile's values are the defaults of its fields
+    field = getattr(group, 'PROFILE_FIELD', None)
+    if field is not None:
+        spec = specs(group)[field]
+        values[field] = node.declare_parameter(field, spec.default,
+                                               descriptor(spec, read_only)).value
+        profiled = group.profile(values[field])  # type: ignore[attr-defined]
     for spec in declared:
-        values[spec.name] = node.declare_parameter(spec.name, spec.default,
-                                                   descriptor(spec, read_only)).value
+        if spec.name not in values:
+            values[spec.name] = node.declare_parameter(
+                spec.name, profiled.get(spec.name, spec.default),
+                descriptor(spec, read_only)).value
     result = build(group, values)
     if not read_only:
         doubles = [Parameter(s.name, Parameter.Type.DOUBLE, float(values[s.name]))

@@ -7,6 +7,7 @@ only per-run outcomes are kept, so 10,000 runs fit in a few MB per chunk.
 """
 from __future__ import annotations
 
+from collections import deque
 import math
 from typing import Any, NamedTuple
 
@@ -16,12 +17,14 @@ from circumnav_ros.core import law
 from circumnav_ros.core.barrier import inside
 from circumnav_ros.core.kinematics import peak_wheel_speed
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.sim import plant, target
+from circumnav_ros.core.range_controller import gate, OUTLIER_RESYNC
+from circumnav_ros.sim import plant, sensing, target
 from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
                                            RADIAL_ERROR_WINDOW)
 from circumnav_ros.sim.processes import map_processes
 from circumnav_ros.sim.scenario import Scenario
-from circumnav_ros.sim.streams import Draws, DROPOUT, NOISE, stream, target_stream
+from circumnav_ros.sim.streams import (DELAY, Draws, DROPOUT, NOISE, OUTLIER, OUTLIER_SIZE,
+                                       stream, target_stream)
 
 
 class Starts(NamedTuple):
@@ -51,6 +54,7 @@ class Outcomes(NamedTuple):
     max_abs_omega: np.ndarray
     final_range: np.ndarray
     radial_error_p95: np.ndarray
+    radial_error_max: np.ndarray  # the largest |r - d| over the last RADIAL_ERROR_WINDOW s
     steps: int
 
     @property
@@ -103,22 +107,125 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
                       for f in Outcomes._fields[:-1]), steps)
 
 
+class _Sensor:
+    """
+    The vector form of ``Robot.sense``: every run's range reading of a step, drawn alike.
+
+    Noise (AR(1)), losses (in bursts), NLOS outliers and, with a measurement latency, the
+    ranges measured on the way and delivered ``late`` steps after (``sim.sensing``).
+    """
+
+    def __init__(self, s: Scenario, seeds: list[int], period: float) -> None:
+        self.s = s
+        m = len(seeds)
+        self.noises = None if s.noise_std == 0.0 else Draws(
+            [stream(k, NOISE) for k in seeds], 'standard_normal', scale=s.noise_std)
+        self.drops = None if s.dropout == 0.0 else Draws([stream(k, DROPOUT) for k in seeds],
+                                                         'random')
+        self.outliers = None if s.outlier_probability == 0.0 else (
+            Draws([stream(k, OUTLIER) for k in seeds], 'random'),
+            Draws([stream(k, OUTLIER_SIZE) for k in seeds], 'standard_exponential'))
+        self.state: Any = np.zeros(m)
+        self.lost: Any = np.zeros(m, dtype=bool)
+        self.gain = sensing.innovation_gain(s.noise_correlation)
+        self.stay, self.enter = sensing.burst_chances(s.dropout, s.dropout_burst)
+        self.late, self.offset = sensing.sensing_offset(s.measurement_latency, period)
+        self.record = None if s.measurement_latency == 0.0 else self.offset
+        self.measured: deque[tuple[np.ndarray, np.ndarray]] = deque()
+
+    def reading(self, now: tuple[np.ndarray, np.ndarray]) -> tuple[Any, Any, Any]:
+        """
+        Return (measured, rate, usable) of the step; ``now``: (range, rate) at the step.
+
+        ``usable``: a range was delivered (not lost, not before the first measurement).
+        """
+        s = self.s
+        if self.noises is not None:
+            self.state = sensing.noise_step(self.state, self.noises.next(),
+                                            s.noise_correlation, self.gain)
+        usable: Any = True
+        if self.drops is not None:
+            self.lost = sensing.lost(self.lost, self.drops.next(), s.dropout, s.dropout_burst,
+                                     self.stay, self.enter, np)
+            usable = ~self.lost
+        extra: Any = 0.0
+        if self.outliers is not None:
+            u, size = self.outliers
+            extra = sensing.outlier(u.next(), size.next(), s.outlier_probability,
+                                    s.outlier_scale, np)
+        if self.record is None:
+            taken, rate = now
+        elif len(self.measured) >= self.late:
+            taken, rate = self.measured.popleft()
+        else:  # nothing measured that long ago yet
+            return now[0], now[1], False
+        if self.noises is None and s.range_bias == 0.0 and self.outliers is None:
+            return taken, rate, usable
+        return taken + s.range_bias + self.state + extra, rate, usable
+
+
+class _Link:
+    """
+    The vector form of a robot's commands in flight (``Robot.command``, ``Robot.advance``).
+
+    A command sent at step j with the base delay takes effect ``normal[0]`` steps later,
+    ``normal[1]`` s into that period; a spiked one ``spiked[0]`` steps, ``spiked[1]`` s
+    (``sensing.arrival``). So a period has at most two arrivals, at offsets common to every
+    run: which runs they reach is in the ring of what each step sent.
+    """
+
+    def __init__(self, s: Scenario, m: int, period: float) -> None:
+        self.normal = sensing.arrival(s.command_delay, period)
+        self.spiked = sensing.arrival(s.command_delay + s.delay_spike_size, period)
+        self.p_spike = s.delay_spike_probability
+        size = max(self.normal[0], self.spiked[0] if self.p_spike > 0.0 else 0) + 1
+        self.sent = np.zeros((size, m), dtype=bool)
+        self.spike = np.zeros((size, m), dtype=bool)
+        self.v = np.zeros((size, m))
+        self.w = np.zeros((size, m))
+        self.size = size
+
+    def send(self, k: int, sent: Any, v: Any, w: Any, spiked: Any) -> None:
+        """Note step k's commands: ``sent`` (which runs sent one), v and omega, spiked."""
+        i = k % self.size
+        self.sent[i], self.v[i], self.w[i] = sent, v, w
+        self.spike[i] = spiked
+
+    def events(self, k: int) -> list[tuple[float, Any, Any, Any]]:
+        """Return the arrivals of period k in time order, for ``plant.advance`` (older first)."""
+        out = []
+        kinds = [(self.spiked, True), (self.normal, False)] if self.p_spike > 0.0 else \
+            [(self.normal, None)]
+        for (periods, offset), spiked in kinds:
+            j = k - periods
+            if j < 0:
+                continue
+            i = j % self.size
+            arrived = self.sent[i] if spiked is None else \
+                self.sent[i] & (self.spike[i] if spiked else ~self.spike[i])
+            out.append((offset, -periods, arrived, self.v[i], self.w[i]))
+        out.sort(key=lambda e: (e[0], e[1]))  # equal offsets: the older first, the newer wins
+        return [(offset, arrived, v, w) for offset, _, arrived, v, w in out]
+
+
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
     """
     Run the vector form of ``closed_loop.simulate_world`` for one robot per run.
 
-    The equations are ``core.law``'s and ``sim.plant``'s, evaluated on arrays, the draws
-    ``sim.streams``' (each run's own seed); only the per-sample state machine (accepted,
-    fresh, at a barrier, held, the watchdog, the robot's command timeout) is written here
-    again, with a fast path for steps where every run is live at a uniform period.
+    The equations are ``core.law``'s, ``sim.plant``'s and ``sim.sensing``'s, evaluated on
+    arrays, the draws ``sim.streams``' (each run's own seed); only the per-sample state
+    machine (accepted, fresh, at a barrier, held, the watchdog, the link, the robot's
+    command timeout) is written here again, with a fast path for steps where every run is
+    live at a uniform period.
     """
     n_steps = s.steps
     dt = 1.0 / s.range_rate_hz
     m = len(starts.x)
     seeds = [int(seed) for seed in starts.seed]
-    noises = None if s.noise_std == 0.0 else Draws(
-        [stream(k, NOISE) for k in seeds], 'standard_normal', scale=s.noise_std)
-    drops = None if s.dropout == 0.0 else Draws([stream(k, DROPOUT) for k in seeds], 'random')
+    sensor = _Sensor(s, seeds, dt)
+    link = _Link(s, m, dt)
+    delays = Draws([stream(k, DELAY) for k in seeds], 'random') \
+        if s.delay_spike_probability > 0.0 else None
     turns = Draws([target_stream(k) for k in seeds], 'standard_normal') \
         if s.target_motion == 'random' and s.target_speed > 0.0 else None
     lw = law.Law(p)
@@ -127,7 +234,12 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     rate_law = p.law == 'range_rate'
     timeout = p.range_timeout
     cmd_timeout = s.cmd_timeout
-    boost = not rate_law and p.boost_scale > 0.0
+    latency = s.measurement_latency
+    range_offset = p.range_offset
+    gate_speed, gate_width = gate(p)
+    last_range = np.full(m, np.nan)  # the last accepted range (the outlier gate's)
+    outliers = np.zeros(m, dtype=int)  # in a row
+    boost = lw.boosted
     tau = p.damping_boost_filter
     mover = target.motion(s, starts.target_heading, np)
     ones = np.ones(m)
@@ -146,11 +258,12 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     last_lam: Any = np.ones(m)
     lam: Any = 1.0
     last_ok = np.zeros(m)
-    last_cmd: Any = np.zeros(m)  # when the robot last took a command (its cmd_timeout)
-    v_held: Any = np.zeros(m)
+    last_arrival: Any = np.zeros(m)  # when a command last took effect (the cmd_timeout)
+    v_held: Any = np.zeros(m)  # in force
     w_held: Any = np.zeros(m)
-    v_cmd: Any = np.zeros(m)
+    v_cmd: Any = np.zeros(m)  # the latest sent
     w_cmd: Any = np.zeros(m)
+    no_spike = np.zeros(m, dtype=bool)
     r_min = np.full(m, np.inf)
     r_max = np.full(m, -np.inf)
     last_out = np.full(m, -1)
@@ -162,6 +275,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     try:
         for k in range(n_steps):
             t = k * dt
+            stamp = t - latency  # when the step's range was taken (Reading.stamp)
             tx, ty, tc, ts = goal
             r = plant.sensed_range(x, y, tx, ty, np)
             np.minimum(r_min, r, out=r_min)
@@ -170,24 +284,39 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             np.copyto(last_out, k, where=error >= CONVERGED_TOLERANCE)
             if k >= tail_from:
                 tail[k - tail_from] = error
-            meas = r if noises is None else r + noises.next()
-            dropped = None if drops is None else drops.next() < s.dropout
-            accepted = meas >= 0.0 if dropped is None else (meas >= 0.0) & ~dropped
+            rate_now = plant.range_rate(x, y, c, sn, v_held, tx, ty, r, mover.speed * tc,
+                                        mover.speed * ts) if rate_law else None
+            meas, rate, usable = sensor.reading((r, rate_now))
+            spiked = no_spike if delays is None else delays.next() < s.delay_spike_probability
+            accepted = meas >= 0.0 if usable is True else (meas >= 0.0) & usable
+            if range_offset != 0.0:  # the calibration (RangeController.corrected)
+                meas = meas - range_offset
+                accepted = accepted & (meas >= 0.0)
+            # steady: every run was live at the previous sample, (k - 1) dt ago
+            steady = k > 0 and prev_all_live and dt <= timeout
+            dtk = stamp - ((k - 1) * dt - latency) if steady else stamp - last_stamp
+            resync = None
+            if gate_width < math.inf:  # the outlier gate (RangeController.update)
+                jump = accepted & (dtk <= timeout) & (
+                    np.abs(meas - last_range) > gate_speed * dtk + gate_width)
+                outliers = np.where(jump, outliers + 1, np.where(accepted, 0, outliers))
+                resync = jump & (outliers > OUTLIER_RESYNC)
+                accepted = accepted & ~(jump & ~resync)
+                outliers = np.where(accepted, 0, outliers)
+                last_range = np.where(accepted, meas, last_range)
             # a moving target's law runs on at and beyond a barrier (escape)
             live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
             all_live = bool(live.all())
             at_barrier = accepted & ~live
-            # steady: every run was live at the previous sample, (k - 1) dt ago
-            steady = k > 0 and prev_all_live and dt <= timeout
-            dtk = t - (k - 1) * dt if steady else t - last_stamp
             y_out = law.output(meas)
             z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
             fresh = None if steady else ~started | (dtk > timeout)
+            if resync is not None and resync.any():
+                fresh = resync if fresh is None else fresh | resync
             if fresh is not None and fresh.any():
                 z_new = np.where(fresh, law.initial_z(meas, p), z_new)
             if rate_law:
-                b = arg = meas * plant.range_rate(x, y, c, sn, v_held, tx, ty, r,
-                                                  mover.speed * tc, mover.speed * ts)
+                b = arg = meas * rate
             else:
                 b = law.beta(z_new, y_out, kappa)
                 arg = b
@@ -213,15 +342,16 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     r_f, last_lam = r_f_new, lam
                 if not steady:
                     started = np.ones(m, dtype=bool)
-                    last_stamp = np.full(m, t)
+                    last_stamp = np.full(m, stamp)
                 v_cmd, w_cmd = lin, ang
-                last_ok = last_cmd = t
+                sent: Any = True
+                last_ok = t
             else:
                 if steady:
-                    last_stamp = np.full(m, (k - 1) * dt)
+                    last_stamp = np.full(m, (k - 1) * dt - latency)
                 z = np.where(live, z_new, np.where(at_barrier, np.nan, z))
                 started = np.where(live, True, np.where(at_barrier, False, started))
-                last_stamp = np.where(accepted, t, last_stamp)
+                last_stamp = np.where(accepted, stamp, last_stamp)
                 last_y = np.where(live, y_out, np.where(at_barrier, np.nan, last_y))
                 last_clock = np.where(live, clock, np.where(at_barrier, 1.0, last_clock))
                 if boost:
@@ -231,29 +361,43 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 ang = np.where(at_barrier, 0.0, ang)
                 # a rejected range sends nothing; the watchdog a zero twist (as simulate_world)
                 watchdog = ~accepted & (t - last_ok > timeout)
-                v_cmd = law.hold(accepted, lin, v_cmd, t - last_ok, timeout, np)
-                w_cmd = law.hold(accepted, ang, w_cmd, t - last_ok, timeout, np)
-                last_cmd = np.where(accepted | watchdog, t, last_cmd)
+                lin = np.where(accepted, lin, 0.0)
+                ang = np.where(accepted, ang, 0.0)
+                sent = accepted | watchdog
+                v_cmd, w_cmd = np.where(sent, lin, v_cmd), np.where(sent, ang, w_cmd)
                 last_ok = np.where(accepted, t, last_ok)
-            if cmd_timeout < (k + 1) * dt:  # the robot stops without commands (Robot.executing)
-                stale = t - last_cmd > cmd_timeout
-                if np.any(stale):
-                    v_cmd, w_cmd = np.where(stale, 0.0, v_cmd), np.where(stale, 0.0, w_cmd)
-            abs_w = np.abs(w_cmd)
+            link.send(k, sent, lin, ang, spiked)
+            # the robot: stopped once stale (Robot.stale), then the step's arrivals
+            stale = t - last_arrival > cmd_timeout
+            if np.any(stale):
+                v_held, w_held = np.where(stale, 0.0, v_held), np.where(stale, 0.0, w_held)
+                v_cmd, w_cmd = np.where(stale, 0.0, v_cmd), np.where(stale, 0.0, w_cmd)
             np.maximum(max_wheel, peak_wheel_speed(v_cmd, w_cmd, s.wheel_base), out=max_wheel)
-            np.maximum(max_w, abs_w, out=max_w)
-            x, y, c, sn = plant.step((x, y, c, sn), (v_held, w_held), (v_cmd, w_cmd), dt,
-                                     s.latency, np)
-            goal = target.step(mover, goal, dt, None if turns is None else turns.next(), np)
-            v_held, w_held = v_cmd, w_cmd
+            np.maximum(max_w, np.abs(w_cmd), out=max_w)
+            events = link.events(k)
+            for offset, arrived, _, _ in events:
+                last_arrival = np.where(arrived, t + offset, last_arrival)
+            turn = None if turns is None else turns.next()
+            (x, y, c, sn), (v_held, w_held), seen = plant.advance(
+                (x, y, c, sn), (v_held, w_held), events, dt, sensor.record, np)
+            if seen is not None:
+                (sx, sy, sc, ss), (sv, _) = seen
+                sg = target.step(mover, goal, sensor.offset, turn, np, period=dt)
+                sr = plant.sensed_range(sx, sy, sg[0], sg[1], np)
+                sensor.measured.append((sr, plant.range_rate(
+                    sx, sy, sc, ss, sv, sg[0], sg[1], sr, mover.speed * sg[2],
+                    mover.speed * sg[3]) if rate_law else None))
+            goal = target.step(mover, goal, dt, turn, np)
     finally:
         np.seterr(**old)
     t_conv = np.where(last_out < n_steps - 1, (last_out + 1) * dt, np.nan)
     converged = np.isfinite(t_conv) & ((n_steps - 1) * dt - t_conv >= CONVERGED_HOLD)
     inner, outer = r_min - r_i, r_o - r_max
     p95 = np.percentile(tail, 95.0, axis=0).astype(float) if len(tail) else np.full(m, np.nan)
+    worst = tail.max(axis=0).astype(float) if len(tail) else np.full(m, np.nan)
     return Outcomes((inner > 0.0) & (outer > 0.0), inner, outer, converged,
-                    np.where(converged, t_conv, np.nan), max_wheel, max_w, r, p95, n_steps)
+                    np.where(converged, t_conv, np.nan), max_wheel, max_w, r, p95, worst,
+                    n_steps)
 
 
 def converged_fraction(outcomes: Outcomes) -> float:

@@ -27,6 +27,7 @@ from circumnav_ros.sim.world import World
 CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
 CONVERGED_HOLD = 5.0        # s: ... for the last this long counts as converged
 RADIAL_ERROR_WINDOW = 20.0  # s: the steady radial error is |r - d| over the last this long
+SETTLED_TOLERANCE = 0.02  # m: settled when |r - d| stays below this over that window
 
 
 class Trajectory(NamedTuple):
@@ -52,9 +53,10 @@ def simulate(params: ControllerParams, scenario: Scenario) -> Trajectory:
     """
     Run the sampled-data closed loop of one robot and return its samples.
 
-    Row k holds the state at t_k = k / range_rate_hz, the range measured then, and the
-    command in force after it (held over [t_k + latency, t_{k+1} + latency)): the world of
-    ``World.single(scenario)``, stepped by ``simulate_world`` as every simulator steps it.
+    Row k holds the state at t_k = k / range_rate_hz, the range measured then (of the pose
+    ``measurement_latency`` before), and the command the controller had sent by then (it
+    takes effect as the link delivers it): the world of ``World.single(scenario)``, stepped
+    by ``simulate_world`` as every simulator steps it.
     """
     return simulate_world(params, World.single(scenario), scenario.steps)[0]
 
@@ -88,14 +90,15 @@ def simulate_world(params: ControllerParams, world: World, steps: int,
             cmd = None
             if reading.measured is not None:
                 speed = rings[i].factor(reading.measured, t) if rings else 1.0
-                result = ctrl.update(t, reading.measured, reading.rate, speed=speed)
+                result = ctrl.update(reading.stamp, reading.measured, reading.rate,
+                                     speed=speed)
                 if isinstance(result, Command):
                     cmd, last_ok[i] = result, t
             if cmd is not None:
                 world.command(i, cmd.linear, cmd.angular)
             elif t - last_ok[i] > timeout:
                 world.command(i, 0.0, 0.0)  # the controller's watchdog
-            out[i, k] = sample_row(t, robot.pose, reading, robot.executing(t), ctrl, cmd, tx,
+            out[i, k] = sample_row(t, robot.pose, reading, robot.commanded(t), ctrl, cmd, tx,
                                    ty)
         world.advance()
     return [Trajectory(*out[i].T) for i in range(n_rob)]

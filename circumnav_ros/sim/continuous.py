@@ -41,7 +41,7 @@ def model(params: ControllerParams, scenario: Scenario) -> Model:
     kappa, v = p.kappa, p.linear_speed
     tx, ty = scenario.target_x, scenario.target_y
     rate_law = p.law == 'range_rate'
-    boosted = not rate_law and p.boost_scale > 0.0
+    boosted = lw.boosted
     tau = p.damping_boost_filter
 
     def rhs(_t: float, state: list[float]) -> list[float]:

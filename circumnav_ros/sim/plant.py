@@ -8,28 +8,69 @@ estimate's dead reckoning shares), the hardware's wheel limit, and what the robo
 The pose is (x, y, c, s) with (c, s) = (cos, sin) of the heading, rotated by each step (one
 transcendental per step fewer than carrying the angle). Every function takes floats
 (``xp = core.xp.SCALAR``) or numpy arrays (``xp = numpy``); the scalar closed loop, the
-batch simulator and the ``sim_robot`` node all step with ``step``.
+batch simulator and the simulator nodes all step with ``advance``.
 """
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Sequence
 
 
 from circumnav_ros.core.kinematics import (arc, peak_wheel_speed, SPEED_CEILING,
                                            TURN_RATE_CEILING, wheel_limit)
 from circumnav_ros.core.xp import SCALAR
 
-__all__ = ['arc', 'executed', 'heading', 'pose', 'range_rate', 'sensed_range', 'step']
+__all__ = ['advance', 'arc', 'executed', 'heading', 'pose', 'range_rate', 'sensed_range']
 
 
-def step(pose: tuple[Any, Any, Any, Any], held: tuple[Any, Any], new: tuple[Any, Any],
-         dt: float, latency: float, xp: Any = SCALAR) -> tuple[Any, Any, Any, Any]:
-    """Return the pose after one sample period: ``held`` over ``latency``, then ``new``."""
-    if latency > 0.0:
-        pose = arc(*pose, *held, latency, xp)
-        return arc(*pose, *new, dt - latency, xp)
-    return arc(*pose, *new, dt, xp)
+def advance(pose: tuple[Any, Any, Any, Any], held: tuple[Any, Any],
+            events: Sequence[tuple[float, Any, Any, Any]], dt: float,
+            record: float | None = None, xp: Any = SCALAR
+            ) -> tuple[tuple[Any, Any, Any, Any], tuple[Any, Any], Any]:
+    """
+    Integrate one sample period exactly, the command in force switching as commands arrive.
+
+    Parameters
+    ----------
+    pose : (x, y, c, s)
+        The pose at the start of the period.
+    held : (v, omega)
+        The command in force at the start (m/s, rad/s).
+    events : sequence of (offset, arrived, v, omega)
+        The commands that may arrive, in time order (``offset`` s into the period, 0 <=
+        offset < dt; of equal offsets the later takes over); ``arrived`` says whether it
+        arrives (a bool, or an array of them: one per run).
+    dt : float
+        The period (s).
+    record : float, optional
+        An offset (0 < record <= dt) at which to return the pose and the command in force
+        too (a range measured then: the measurement latency).
+    xp : namespace
+        ``core.xp.SCALAR`` for one robot, ``numpy`` for arrays of runs.
+
+    Returns
+    -------
+    pose, in_force, seen
+        The pose and the command in force at the end; ``seen`` is (pose, (v, omega)) at
+        ``record``, or None.
+
+    """
+    v, w = held
+    elapsed = 0.0
+    seen = None
+    # the end of the period as a last event that brings no command (record <= dt is met)
+    for offset, arrived, cv, cw in (*events, (dt, None, None, None)):
+        if record is not None and seen is None and record <= offset:
+            if record > elapsed:
+                pose = arc(*pose, v, w, record - elapsed, xp)
+                elapsed = record
+            seen = (pose, (v, w))
+        if offset > elapsed:
+            pose = arc(*pose, v, w, offset - elapsed, xp)
+            elapsed = offset
+        if arrived is not None:
+            v, w = xp.where(arrived, cv, v), xp.where(arrived, cw, w)
+    return pose, (v, w), seen
 
 
 def executed(v: Any, omega: Any, limit_wheels: bool, wheel_base: float,

@@ -20,7 +20,7 @@ import numpy as np
 
 from circumnav_ros.sim.batch import grid_starts, Outcomes, simulate_batch, Starts
 from circumnav_ros.core.certificate import worst_case
-from circumnav_ros.sim.closed_loop import Scenario
+from circumnav_ros.sim.closed_loop import Scenario, SETTLED_TOLERANCE
 from circumnav_ros.core.range_controller import RangeController
 from circumnav_ros.core.params import ControllerParams
 
@@ -106,7 +106,9 @@ def summarize(result: ModeResult) -> dict[str, Any]:
     One table row: the keys of ``circumnav preflight --json`` rows.
 
     ``radial_error_p95`` is the largest, over the runs that stayed inside, of each run's
-    95th percentile of |r - d| over its last ``RADIAL_ERROR_WINDOW`` s (m).
+    95th percentile of |r - d| over its last ``RADIAL_ERROR_WINDOW`` s (m);
+    ``settled_fraction`` the runs that stayed inside with |r - d| <= ``SETTLED_TOLERANCE``
+    (2 cm) all through that window: converged, as far as a noisy sensor lets a robot be.
     """
     o = result.outcomes
     starts = result.starts
@@ -128,6 +130,8 @@ def summarize(result: ModeResult) -> dict[str, Any]:
         'max_wheel_speed': float(o.max_wheel_speed.max()),
         'max_abs_omega': float(o.max_abs_omega.max()),
         'radial_error_p95': float(steady.max()) if steady.size else None,
+        'settled_fraction': float(np.mean(o.barrier_held
+                                          & (o.radial_error_max <= SETTLED_TOLERANCE))),
     }
 
 

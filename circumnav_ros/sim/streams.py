@@ -3,9 +3,10 @@ The random streams of a simulation, in one place: which draw comes from which se
 
 A run's ``seed`` spawns one stream per use by key (numpy ``SeedSequence`` spawn keys), so a
 stream added later never changes the draws of the others: the range noise (``NOISE``), the
-dropouts (``DROPOUT``) and the target's random walk (``TARGET``). In a fleet, robot i's
-seed is ``seed + i``. A fleet's ``fleet_seed`` gives its start poses (``start_stream``) and
-its inter-robot ranges' noise and loss (``inter_streams``).
+dropouts (``DROPOUT``), the target's random walk (``TARGET``), the NLOS outliers
+(``OUTLIER``, ``OUTLIER_SIZE``) and the command delays (``DELAY``) of ``sim.sensing``. In
+a fleet, robot i's seed is ``seed + i``. A fleet's ``fleet_seed`` gives its start poses
+(``start_stream``) and its inter-robot ranges' noise and loss (``inter_streams``).
 
 ``Draws`` takes a stream's draws a block of steps at a time: the same values as one call
 per step (numpy fills arrays in order), at a fraction of the calls. The scalar loop, the
@@ -18,7 +19,9 @@ from typing import Sequence
 
 import numpy as np
 
-NOISE, DROPOUT, TARGET = 0, 1, 2  # spawn keys of a run's seed
+# spawn keys of a run's seed: the range noise, the losses, the target's walk, whether a range
+# is an outlier and how long, whether a command's delay spikes
+NOISE, DROPOUT, TARGET, OUTLIER, OUTLIER_SIZE, DELAY = range(6)
 INTER = 1  # a fleet's inter-robot streams: SeedSequence([fleet_seed, INTER]) and its keys
 BLOCK = 256  # steps drawn at once
 
@@ -53,7 +56,7 @@ class Draws:
     generators : sequence of numpy Generator
         One per run (the batch) or a single one (a robot).
     kind : str
-        ``standard_normal`` or ``random`` (uniform in [0, 1)).
+        ``standard_normal``, ``standard_exponential`` or ``random`` (uniform in [0, 1)).
     shape : tuple of int
         The shape of one step's draw of one generator (() for a number).
     scale : float

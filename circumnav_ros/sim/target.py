@@ -65,16 +65,18 @@ def turn_scale(dt: float) -> float:
 
 
 def step(m: Motion, pose: tuple[Any, Any, Any, Any], dt: float, draw: Any = 0.0,
-         xp: Any = SCALAR) -> tuple[Any, Any, Any, Any]:
+         xp: Any = SCALAR, period: float | None = None) -> tuple[Any, Any, Any, Any]:
     """
-    Return the target pose one period ``dt`` later.
+    Return the target pose ``dt`` s later, within one sample ``period`` (``dt`` itself).
 
     ``draw`` is the standard normal draw of the period (``random`` only: its turn rate is
-    ``draw * turn_scale(dt)``).
+    ``draw * turn_scale(period)`` for the whole period; a part of a period, ``dt`` <
+    ``period``, moves the target part of the way: a range measured within the period).
     """
     if m.speed == 0.0:
         return pose
-    turn = draw * turn_scale(dt) if m.kind == 'random' else m.turn
+    turn = draw * turn_scale(dt if period is None else period) if m.kind == 'random' \
+        else m.turn
     return plant.arc(*pose, m.speed, turn, dt, xp)
 
 

@@ -82,10 +82,13 @@ class World:
         return self.robots[i].command(v, w, self.t)
 
     def advance(self) -> None:
-        """Advance every robot over one period with its command in force, then the target."""
+        """Advance every robot over one period with its commands, then the target."""
         t, dt = self.t, self.dt
+        motion, goal = self.motion, self.target
+        turn = 0.0 if self._turns is None else float(self._turns.next_value())
+        move = None if motion.speed == 0.0 else \
+            (lambda pose, seconds: target.step(motion, pose, seconds, turn, period=dt))
         for robot in self.robots:
-            robot.advance(t, dt)
-        turn = 0.0 if self._turns is None else float(self._turns.next()[0])
-        self.target = target.step(self.motion, self.target, dt, turn)
+            robot.advance(t, dt, goal, motion.speed, move)
+        self.target = target.step(motion, goal, dt, turn)
         self.k += 1

@@ -89,7 +89,7 @@ def test_a_flag_is_checked_by_its_parameters_rule_and_named():
     with pytest.raises(config.ConfigError, match=r'^--rate: must be in \[0.1, 10000\] Hz'):
         config.command_overrides([], {'--rate': ('range_rate_hz', 0.0)})
     assert config.command_overrides(['noise_std=0.5'], {'--noise': ('noise_std', None)}) == \
-        {'noise_std': 0.5}
+        [{'noise_std': 0.5}, {}]  # the layer of --set, then the flags given
 
 
 def test_the_demo_hands_its_nodes_the_resolved_run():

@@ -202,6 +202,12 @@ def test_no_accepted_parameter_set_gives_a_non_finite_or_absurd_command():
             t += float(rng.choice([1e-6, 1e-3, 0.01, 1.0, 2.0 * p.range_timeout]))
             rate = float(rng.uniform(-1.0, 1.0)) * abs(p.linear_speed)  # law range_rate
             cmd = c.update(t, float(r), rate)
+            if r - p.range_offset < 0.0:  # the calibration takes it below 0: no range
+                assert isinstance(cmd, Rejection) and cmd.reason == 'negative', (p, r, cmd)
+                continue
+            if isinstance(cmd, Rejection) and cmd.reason == 'outlier':  # a jump, gated
+                assert p.range_noise_std > 0.0, (p, r, cmd)
+                continue
             assert isinstance(cmd, Command), (p, r)
             outputs = (cmd.linear, cmd.angular, cmd.wheel_left, cmd.wheel_right,
                        cmd.wheel_left / 1e-4, cmd.wheel_right / 1e-4)  # JointState, rad/s
@@ -234,3 +240,31 @@ def test_z_init_is_one_rule_for_floats_and_arrays(z_init, initial, r):
     expected = 0.5 * r * r / p.kappa if z_init == 'steady' else initial
     assert first.z == pytest.approx(expected, rel=1e-15) == law.initial_z(r, p)
     np.testing.assert_array_equal(law.initial_z(np.array([r, r]), p), [first.z, first.z])
+
+
+def test_the_outlier_gate_rejects_what_motion_cannot_explain_and_never_locks_out():
+    """range_noise_std > 0: a jump beyond |v| dt + 4 sqrt(2) sigma is an outlier, counted."""
+    from circumnav_ros.core.range_controller import gate, OUTLIER_RESYNC
+    p = ControllerParams(range_noise_std=0.01)
+    speed, width = gate(p)
+    assert speed == pytest.approx(0.5 * 1.5) and width == pytest.approx(4 * 0.01 * 2 ** 0.5)
+    c = RangeController(p)
+    assert isinstance(c.update(0.0, 0.9), Command)
+    ok = 0.9 + speed * 0.01 + width * 0.99  # explained by motion and noise: accepted
+    assert isinstance(c.update(0.01, ok), Command)
+    results = [c.update(0.02 + 0.01 * k, ok + 0.4) for k in range(OUTLIER_RESYNC + 1)]
+    assert [getattr(r, 'reason', 'accepted') for r in results] == \
+        ['outlier'] * OUTLIER_RESYNC + ['accepted']  # a run of them: taken afresh
+    fresh = results[-1]
+    assert fresh.beta == pytest.approx(0.0, abs=1e-12)  # z re-initialised: beta(0) = 0
+    assert c.update(0.07, ok).reason == 'outlier'  # the reference moved with it
+    alone = RangeController(ControllerParams())  # no noise declared: no gate, today's law
+    alone.update(0.0, 0.9)
+    assert isinstance(alone.update(0.01, 1.3), Command)
+
+
+def test_range_offset_is_taken_off_every_range():
+    p = ControllerParams(range_offset=0.25)
+    cmd = RangeController(p).update(0.0, 1.0)
+    assert cmd.range == pytest.approx(0.75) and cmd.e_r == pytest.approx(0.0)
+    assert RangeController(p).update(0.0, 0.2).reason == 'negative'

@@ -5,7 +5,7 @@ from dataclasses import replace
 import math
 
 import numpy as np
-from node_support import sections
+from node_support import NoCheck, sections
 import pytest
 
 from circumnav_ros import config
@@ -41,7 +41,8 @@ def run_loop(ros, path, duration, **sim_overrides):
     loaded machine only makes the run slower, never different.
     """
     s = sections(path)
-    ctrl = ros.add(Controller, dict(s['controller'], use_sim_time=True))
+    ctrl = ros.add(Controller, dict(s['controller'], use_sim_time=True),
+                   preflight_runner=NoCheck())
     sim = ros.add(SimRobot, dict(s['sim_robot'], publish_clock=True, lockstep=True,
                                  lockstep_timeout=60.0, **sim_overrides))
     odom = Odometer(ros)

@@ -12,7 +12,7 @@ from sensor_msgs.msg import Range
 
 from circumnav_ros.nodes.controller import Controller
 from circumnav_ros.core.ring import namespace, neighbours
-from circumnav_ros.nodes.fleet_sim import FleetSim
+from circumnav_ros.nodes.fleet_sim import FleetSim, SIDES
 from circumnav_ros.sim import fleet
 from conftest import CONFIG
 from node_support import sections
@@ -141,15 +141,16 @@ def test_a_failed_radio_drops_the_ranges_to_and_from_its_robot_over_the_window(r
     steps = sim.stop_steps + 1
     assert ros.spin_until(lambda: all(c.supervisor.accepted == steps for c in ctrls),
                           timeout=240.0), [c.supervisor.accepted for c in ctrls]
-    assert ros.spin_until(lambda: all(len(h) > 0 for h in probe.inter.values()))
+    expected = {(i, side): steps - 100 if 0 in (i, neighbours(i, ROBOTS)[SIDES.index(side)])
+                else steps for i, side in probe.inter}
+    # the probe's callbacks may run after the controllers' took the last range: wait for them
+    assert ros.spin_until(lambda: all(len(h) >= expected[k] for k, h in probe.inter.items()))
     for (i, side), heard in probe.inter.items():
-        j = neighbours(i, ROBOTS)[0 if side == 'ahead' else 1]
         times = np.array([sec + 1e-9 * ns for sec, ns in heard])
         in_window = (times >= 0.5 - 1e-9) & (times < 1.5 - 1e-9)
-        if 0 in (i, j):  # a link of robot0: silent over the window only
-            assert not in_window.any() and len(times) == steps - 100, (i, side)
-        else:  # robot1 - robot2: every step
-            assert len(times) == steps, (i, side)
+        # a link of robot0 is silent over the window only; robot1 - robot2 carries every step
+        assert len(times) == expected[i, side], (i, side)
+        assert not in_window.any() or expected[i, side] == steps, (i, side)
 
 
 def test_starts_in_ring_order_and_a_non_finite_command_moves_no_robot(ros):

@@ -133,6 +133,9 @@ def test_the_process_runner_works_at_idle_priority_without_blocking():
         start = time.monotonic()
         assert runner.poll() is None  # not done yet, and no wait
         assert time.monotonic() - start < 0.5
+        # idle priority gets no CPU while the machine is busy (two CPU hogs: never): the
+        # priority is what was tested; give the worker a normal one to finish the check
+        os.sched_setscheduler(pid, os.SCHED_OTHER, os.sched_param(0))
         result = None
         deadline = time.monotonic() + 120.0
         while result is None and time.monotonic() < deadline:

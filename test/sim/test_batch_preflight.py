@@ -450,16 +450,42 @@ def test_an_independent_closed_loop_agrees_with_the_moving_target_preflight():
     (dict(range_timeout=2.0), dict(dropout=0.9, cmd_timeout=0.15)),  # the robot's own stop
     ({}, dict(dropout=0.6)),                                   # the controller's watchdog
     (dict(max_target_speed=0.05), dict(target_motion='random', target_speed=0.05)),
+    # the sensor and the link (sim.sensing), each part alone, then all of them at once
+    ({}, dict(noise_std=0.01, noise_correlation=0.6)),
+    ({}, dict(range_bias=0.05, outlier_probability=0.1, outlier_scale=0.2)),
+    ({}, dict(dropout=0.3, dropout_burst=4.0)),
+    ({}, dict(measurement_latency=0.025)),                     # 2.5 periods
+    (dict(law='range_rate'), dict(measurement_latency=0.03)),  # whole periods
+    ({}, dict(actuation_delay=0.013, latency=0.002)),          # within the second period
+    ({}, dict(actuation_delay=0.05, delay_spike_probability=0.3, delay_spike_size=0.065)),
+    ({}, dict(actuation_delay=0.02, delay_spike_probability=0.5, delay_spike_size=0.03)),
+    (dict(max_target_speed=0.05), dict(target_motion='circle', target_speed=0.05,
+                                       measurement_latency=0.017, actuation_delay=0.04)),
+    ({}, dict(sensor_profile='mocap_wifi', noise_std=0.01, measurement_latency=0.02,
+              actuation_delay=0.05, delay_spike_probability=0.05, dropout=0.05,
+              noise_correlation=0.3, outlier_probability=0.02, dropout_burst=3.0)),
+    ({}, dict(range_rate_hz=10.0, noise_std=0.05, noise_correlation=0.04,
+              outlier_probability=0.05, dropout=0.05, actuation_delay=0.05)),
+    # the controller's envelope: the calibration, the margin, the delay's guard and damping
+    (dict(range_offset=0.05, range_noise_std=0.01), dict(range_bias=0.05, noise_std=0.01)),
+    (dict(range_noise_std=0.01, max_delay=0.13),
+     dict(noise_std=0.01, measurement_latency=0.02, actuation_delay=0.05, dropout=0.05,
+          delay_spike_probability=0.05)),
+    # the outlier gate: rejections, and resynchronisation after a run of them
+    (dict(range_noise_std=0.01), dict(noise_std=0.01, outlier_probability=0.2,
+                                      outlier_scale=0.5, dropout_burst=3.0, dropout=0.1)),
+    (dict(range_noise_std=0.002), dict(noise_std=0.01, outlier_probability=0.3)),
 ])
 def test_batch_agrees_with_the_scalar_loop_in_every_part_of_the_step(changes, scenario):
     """The batch is the one closed-loop step in vector form: run by run, every rule of it."""
     params = ControllerParams(**EXPERIMENT_GAINS, **changes)
     starts = grid_starts(0.56, 1.34, 2, 3)
-    sensing = Scenario(noise_std=0.002, duration=8.0, **scenario)
+    sensing = Scenario(**{'noise_std': 0.002, 'duration': 8.0, **scenario})
     batch = simulate_batch(params, starts, sensing, chunk=6)
     stopped = 0
     for i in range(len(starts.x)):
-        sc = replace(sensing, initial_x=float(starts.x[i]), initial_y=0.0,
+        tx, ty = sensing.target_start  # the batch's starts are relative to it
+        sc = replace(sensing, initial_x=tx + float(starts.x[i]), initial_y=ty,
                      initial_yaw=float(starts.yaw[i]), seed=int(starts.seed[i]))
         traj = simulate(params, sc)
         s = summarize(traj, params)

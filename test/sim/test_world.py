@@ -53,12 +53,17 @@ def test_a_command_takes_effect_after_the_latency_within_the_step():
 
 def test_the_robot_limits_its_wheels_refuses_non_finite_commands_and_stops_when_stale():
     robot = Robot(Scenario(cmd_timeout=0.05), plant.pose(1.0, 0.0, 0.0), seed=0)
+    target = plant.pose(0.0, 0.0, 0.0)
     assert robot.command(2.0, 0.0, t=0.0)
     assert (robot.v_cmd, robot.w_cmd) == (0.814, 0.0)  # each wheel at its limit
-    assert not robot.command(math.nan, 0.0, t=0.01) and robot.commands == 1
-    assert robot.executing(0.05) == (0.814, 0.0)
-    assert robot.executing(0.0501) == (0.0, 0.0)  # no command for cmd_timeout: stop
-    robot.advance(0.06, 0.01)
+    assert not robot.command(math.nan, 0.0, t=0.0) and robot.commands == 1
+    robot.advance(0.0, 0.01, target, 0.0)
+    assert (robot.v_held, robot.w_held) == (0.814, 0.0)  # in force from its arrival
+    for k in range(1, 6):
+        robot.advance(k * 0.01, 0.01, target, 0.0)
+    assert robot.commanded(0.05) == (0.814, 0.0)
+    assert robot.commanded(0.0501) == (0.0, 0.0)  # no command for cmd_timeout: stop
+    robot.advance(0.06, 0.01, target, 0.0)
     assert (robot.v_held, robot.v_cmd) == (0.0, 0.0)
 
 

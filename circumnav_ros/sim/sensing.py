@@ -1,0 +1,135 @@
+"""
+The range sensor and the command link: one model, in the closed-loop step of every simulator.
+
+**The sensor** gives one range per sample period (``range_rate_hz``): the true range of the
+pose ``measurement_latency`` s before it is delivered (and stamped when it was taken), plus a
+constant ``range_bias``, plus Gaussian noise of standard deviation ``noise_std`` whose
+lag-1 autocorrelation from one range to the next is ``noise_correlation`` (an AR(1)
+process: n_k = rho n_(k-1) + sqrt(1 - rho^2) sigma z_k), plus, with probability
+``outlier_probability``, a non-line-of-sight outlier (always longer: an exponential extra
+range of mean ``outlier_scale``). A range is lost with probability ``dropout``, in bursts
+of ``dropout_burst`` ranges on average (a two-state Markov chain; 1: independent losses).
+
+**The link** delays each command: it takes effect ``latency + actuation_delay`` s after it
+was sent, and ``delay_spike_size`` s later still with probability
+``delay_spike_probability`` (a WiFi spike). Commands may then arrive out of order; the
+robot applies the last to arrive, as a driver of plain Twists does.
+
+**Profiles** (``sensor_profile``) name a whole model; a field given beside a profile
+overrides it (``PROFILES``):
+
+- ``ideal``: exact ranges at 100 Hz, commands at once (the figures of earlier releases);
+- ``mocap_wifi``: motion capture over WiFi: 1 cm noise, 20 ms measurement latency, 50 ms
+  actuation delay with 5 % spikes of +60 ms, 5 % lost, 100 Hz;
+- ``uwb``: DW1000-class UWB ranging, fitted from real bags (``circumnav fit-sensor``,
+  docs/sensing.md): the fitted bias, noise and correlation, 5 % NLOS outliers, 10 Hz,
+  50 ms actuation delay, 5 % lost.
+
+Every function takes floats or numpy arrays (``xp``): ``sim.robot`` draws for one robot,
+``sim.batch`` for many runs at once, from the same streams (``sim.streams``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from circumnav_ros.core.xp import SCALAR
+
+PROFILE_NAMES = ('ideal', 'mocap_wifi', 'uwb')
+# the fields of the sensor-and-link model (``Scenario``), each set by every profile
+PROFILES: dict[str, dict[str, Any]] = {
+    'ideal': dict(range_rate_hz=100.0, noise_std=0.0, noise_correlation=0.0, range_bias=0.0,
+                  outlier_probability=0.0, outlier_scale=0.3, dropout=0.0, dropout_burst=1.0,
+                  measurement_latency=0.0, latency=0.0, actuation_delay=0.0,
+                  delay_spike_probability=0.0, delay_spike_size=0.06),
+    'mocap_wifi': dict(range_rate_hz=100.0, noise_std=0.01, noise_correlation=0.0,
+                       range_bias=0.0, outlier_probability=0.0, outlier_scale=0.3,
+                       dropout=0.05, dropout_burst=1.0, measurement_latency=0.02, latency=0.0,
+                       actuation_delay=0.05, delay_spike_probability=0.05,
+                       delay_spike_size=0.06),
+    # bag 02 (77 Hz): bias +0.253 m, sigma 0.062 m, lag-1 0.66 (a time constant of 0.031 s:
+    # 0.04 from one range to the next at 10 Hz); outliers 5 % (the DW1000 literature)
+    'uwb': dict(range_rate_hz=10.0, noise_std=0.062, noise_correlation=0.04, range_bias=0.253,
+                outlier_probability=0.05, outlier_scale=0.3, dropout=0.05, dropout_burst=1.0,
+                measurement_latency=0.0, latency=0.0, actuation_delay=0.05,
+                delay_spike_probability=0.0, delay_spike_size=0.06),
+}
+MODEL_FIELDS = tuple(PROFILES['ideal'])
+DEFAULT_PROFILE = 'ideal'
+_EXACT = 1e-9  # a delay within this fraction of a whole number of periods is that number
+
+
+def innovation_gain(correlation: float) -> float:
+    """Return sqrt(1 - rho^2): the AR(1) noise's innovation gain for a stationary sigma."""
+    return math.sqrt(1.0 - correlation * correlation)
+
+
+def noise_step(previous: Any, draw: Any, correlation: float, gain: float) -> Any:
+    """
+    Return the next noise value: rho n_(k-1) + gain sigma z_k (``draw`` = sigma z_k).
+
+    With rho = 0 it is ``draw`` itself, to the bit (the white noise of ``ideal``).
+    """
+    return correlation * previous + gain * draw
+
+
+def burst_chances(dropout: float, burst: float) -> tuple[float, float]:
+    """
+    Return (stay, enter): a loss continues with ``stay``, starts with ``enter``.
+
+    A two-state Markov chain whose losses have the stationary probability ``dropout`` and
+    the mean length ``burst`` (samples): stay = 1 - 1/burst, enter = dropout / ((1 -
+    dropout) burst). ``burst`` 1 is independent losses (stay 0, enter = dropout / (1 -
+    dropout); ``lost`` then uses ``dropout`` directly).
+    """
+    return 1.0 - 1.0 / burst, dropout / ((1.0 - dropout) * burst)
+
+
+def lost(previous: Any, draw: Any, dropout: float, burst: float, stay: float,
+         enter: float, xp: Any = SCALAR) -> Any:
+    """
+    Return whether a range is lost, from the uniform ``draw`` and whether the last was.
+
+    Independent losses (``burst`` 1): ``draw < dropout``, as ever; in bursts: ``draw <
+    stay`` after a loss, ``draw < enter`` after a range (``burst_chances``).
+    """
+    if burst == 1.0:
+        return draw < dropout
+    return xp.where(previous, draw < stay, draw < enter)
+
+
+def outlier(draw: Any, size: Any, probability: float, scale: float, xp: Any = SCALAR) -> Any:
+    """Return the extra range of an NLOS outlier: ``scale * size`` when draw < p, else 0."""
+    return xp.where(draw < probability, scale * size, 0.0)
+
+
+def delay(draw: Any, base: float, probability: float, spike: float, xp: Any = SCALAR) -> Any:
+    """Return the delay of a command (s): ``base``, plus ``spike`` when draw < probability."""
+    return base + xp.where(draw < probability, spike, 0.0)
+
+
+def arrival(delay_s: float, period: float) -> tuple[int, float]:
+    """
+    Return (periods, offset) of a delay: that many steps later, ``offset`` s into the period.
+
+    0 <= offset < period. A delay within ``_EXACT`` of a whole number of periods is that
+    number (no sliver of a period from rounding): 0.05 s at 100 Hz is 5 periods, offset 0.
+    """
+    ratio = delay_s / period
+    whole = round(ratio)
+    if abs(ratio - whole) < _EXACT:
+        return whole, 0.0
+    periods = math.floor(ratio)
+    return periods, min(max(delay_s - periods * period, 0.0), period)
+
+
+def sensing_offset(latency_s: float, period: float) -> tuple[int, float]:
+    """
+    Return (periods, offset) of a measurement ``latency_s`` before its delivery.
+
+    A range delivered at step k is of the pose at t_k - latency: ``offset`` s into the
+    period that started ``periods`` steps before step k (0 < offset <= period; for
+    latency 0: the end of the period before, which is the step itself).
+    """
+    periods, offset = arrival(latency_s, period)
+    return periods + 1, period - offset
