@@ -218,13 +218,14 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         print(f'{args.config}: {args.ranges} x {args.headings} starts, '
-              f'{sensed.range_rate_hz:g} Hz, noise {sensed.noise_std * 1000:g} mm, {duration:g} s')
+              f'{sensed.range_rate_hz:g} Hz, noise {sensed.noise_std * 1000:g} mm, '
+              f'{duration:g} s, sensor {sensed.sensor_profile}')
         if sensed.target_motion != 'static':
             spread = f', {directions} directions per start' if directions > 1 else ''
             print(f'target {sensed.target_motion} at {_speed(sensed):g} m/s{spread}')
         print(f'{"mode":<8} {"safe":>7} {"conv.":>7} {"worst margin":>13} '
               f'{"worst start (r, hdg)":>21} {"t50":>6} {"t95":>6} {"max wheel":>10} '
-              f'{"err p95":>8}')
+              f'{"err p95":>8} {"q95":>8} {"settled":>8}')
         for r in rows:
             ws = r['worst_start']
             print(f'{r["mode"]:<8} {r["safe_fraction"]:>7.1%} {r["converged_fraction"]:>7.1%} '
@@ -232,7 +233,9 @@ def run(args: argparse.Namespace) -> int:
                   f'{ws["range"]:>11.3f} m {np.degrees(ws["heading"]):>5.0f} deg '
                   f'{_fmt(r["converge_time_p50"], "6.1f")} {_fmt(r["converge_time_p95"], "6.1f")}'
                   f' {r["max_wheel_speed"]:>8.3f} m/s'
-                  f' {_fmt(_cm(r["radial_error_p95"]), "5.2f")} cm')
+                  f' {_fmt(_cm(r["radial_error_p95"]), "5.2f")} cm'
+                  f' {_fmt(_cm(r["radial_error_p95_q95"]), "5.2f")} cm'
+                  f' {r["settled_fraction"]:>8.1%}')
         lows = [e['range_low'] for e in env]
         highs = [e['range_high'] for e in env]
         print(f'certified envelope ({preflight.DEFAULT_MODE}, worst heading, Theorem 4): '

@@ -108,7 +108,9 @@ def summarize(result: ModeResult) -> dict[str, Any]:
     ``radial_error_p95`` is the largest, over the runs that stayed inside, of each run's
     95th percentile of |r - d| over its last ``RADIAL_ERROR_WINDOW`` s (m);
     ``settled_fraction`` the runs that stayed inside with |r - d| <= ``SETTLED_TOLERANCE``
-    (2 cm) all through that window: converged, as far as a noisy sensor lets a robot be.
+    (2 cm) all through that window: converged, as far as a noisy sensor lets a robot be;
+    ``radial_error_p95_q95`` the 95th percentile of the runs' p95s over the runs (of the
+    safe ones: 95 % of them keep |r - d| under it 95 % of that window).
     """
     o = result.outcomes
     starts = result.starts
@@ -130,6 +132,7 @@ def summarize(result: ModeResult) -> dict[str, Any]:
         'max_wheel_speed': float(o.max_wheel_speed.max()),
         'max_abs_omega': float(o.max_abs_omega.max()),
         'radial_error_p95': float(steady.max()) if steady.size else None,
+        'radial_error_p95_q95': float(np.percentile(steady, 95)) if steady.size else None,
         'settled_fraction': float(np.mean(o.barrier_held
                                           & (o.radial_error_max <= SETTLED_TOLERANCE))),
     }

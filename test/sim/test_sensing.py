@@ -143,3 +143,37 @@ def test_the_advance_of_one_period_switches_the_command_at_each_arrival():
     assert end[0] == pytest.approx(1.0 * 0.002 + 2.0 * 0.006 + 0.5 * 0.002)
     assert in_force == (0.5, 0.0)
     assert seen[0][0] == pytest.approx(0.002 + 2.0 * 0.002) and seen[1] == (2.0, 0.0)
+
+
+def _row(path, duration, margin, changes=(), sensor=(), ranges=6, headings=24):
+    """One preflight row of a params file with --set changes and a sensor-model layer."""
+    from circumnav_ros.sim import preflight
+    run = config.load_run(CONFIG / path, [dict(changes), dict(sensor)])
+    scenario = run.scenario.with_changes(duration=duration)
+    return preflight.summarize(preflight.run(run.params, ('config',), ranges, headings,
+                                             scenario, workers=1, margin=margin)[0])
+
+
+ENVELOPE = {'range_noise_std': 0.01, 'max_delay': 0.13}
+
+
+def test_under_mocap_wifi_the_envelope_keeps_every_start_inside_and_none_without_it_is():
+    """docs/sensing.md: khepera_iv.yaml under mocap_wifi, E 100 % safe, without E not."""
+    wifi = {'sensor_profile': 'mocap_wifi'}
+    assert _row('khepera_iv.yaml', 60.0, 0.05, ENVELOPE, wifi)['safe_fraction'] == 1.0
+    assert _row('khepera_iv.yaml', 60.0, 0.05, (), wifi)['safe_fraction'] < 1.0
+
+
+def test_the_delay_floor_settles_a_delayed_exact_range_and_without_it_none_does():
+    """A 50 ms link (+ spikes) with exact ranges: max_delay settles every start."""
+    link = {'sensor_profile': 'mocap_wifi', 'noise_std': 0.0, 'dropout': 0.0}
+    held = _row('khepera_iv.yaml', 120.0, 0.05, {'max_delay': 0.13}, link)
+    assert held['safe_fraction'] == 1.0 and held['settled_fraction'] == 1.0
+    assert _row('khepera_iv.yaml', 120.0, 0.05, (), link)['settled_fraction'] < 0.5
+
+
+def test_the_uwb_config_keeps_every_start_10_cm_in_inside():
+    """config/uwb.yaml under its own uwb profile (bias calibrated): 100 % safe from 10 cm."""
+    row = _row('uwb.yaml', 60.0, 0.10)
+    assert row['safe_fraction'] == 1.0
+    assert _row('uwb.yaml', 60.0, 0.10, {'range_offset': 0.0})['safe_fraction'] < 1.0
