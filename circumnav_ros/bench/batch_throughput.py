@@ -28,10 +28,19 @@ def _solve_ivp_seconds(params: ControllerParams, starts, duration: float,
     return (time.perf_counter() - start) / len(starts.x)
 
 
-def _throughput(params: ControllerParams, starts, duration: float, workers: int) -> float:
+# every part of the sensor-and-link model on (sim.sensing), and the design sized for it
+WHOLE_MODEL = dict(noise_std=0.01, noise_correlation=0.3, range_bias=0.05,
+                   outlier_probability=0.02, dropout=0.05, dropout_burst=3.0,
+                   measurement_latency=0.02, actuation_delay=0.05,
+                   delay_spike_probability=0.05, delay_spike_size=0.06)
+WHOLE_DESIGN = dict(range_offset=0.05, range_noise_std=0.01, max_delay=0.13)
+
+
+def _throughput(params: ControllerParams, starts, duration: float, workers: int,
+                **model: float) -> float:
     start = time.perf_counter()
-    out = simulate_batch(params, starts, Scenario(range_rate_hz=100.0, noise_std=0.001,
-                                                  duration=duration), chunk=5000,
+    sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=duration)
+    out = simulate_batch(params, starts, sensing.with_changes(**model), chunk=5000,
                          workers=workers)
     return out.steps * len(starts.x) / (time.perf_counter() - start)
 
@@ -50,6 +59,8 @@ def rows(quick: bool) -> list[Row]:
     one = _throughput(params, starts, duration, 1)
     cpus = os.cpu_count() or 1
     many = _throughput(params, starts, duration, cpus) if cpus > 1 else one
+    whole = _throughput(params.with_changes(**WHOLE_DESIGN), starts, duration, 1,
+                        **WHOLE_MODEL)
     pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
     sub = subset(starts, pick)
     paper = params.paper()
@@ -59,7 +70,9 @@ def rows(quick: bool) -> list[Row]:
     out = [Row(f'batch closed loop, 1 process {label}', one, 'steps/s', float('nan'), '-',
                '>= 1e7 steps/s', one >= 1e7),
            Row(f'batch closed loop, {cpus} processes', many, 'steps/s', one, '1 process',
-               '>= 1e7 steps/s', many >= 1e7)]
+               '>= 1e7 steps/s', many >= 1e7),
+           Row('batch closed loop, 1 process, the whole sensor-and-link model on', whole,
+               'steps/s', one, '1 process, ideal', '>= 0.5 x ideal', whole >= 0.5 * one)]
     if ivp is not None and ivp_same is not None:
         for what, seconds in (('the paper\'s law', ivp), ('the same design', ivp_same)):
             speedup = seconds / (steps_per_run / many)

@@ -225,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
             print(f'target {sensed.target_motion} at {_speed(sensed):g} m/s{spread}')
         print(f'{"mode":<8} {"safe":>7} {"conv.":>7} {"worst margin":>13} '
               f'{"worst start (r, hdg)":>21} {"t50":>6} {"t95":>6} {"max wheel":>10} '
-              f'{"err p95":>8} {"q95":>8} {"settled":>8}')
+              f'{"err p95":>8} {"q95":>8} {"settled":>8} {"near":>7}')
         for r in rows:
             ws = r['worst_start']
             print(f'{r["mode"]:<8} {r["safe_fraction"]:>7.1%} {r["converged_fraction"]:>7.1%} '
@@ -235,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
                   f' {r["max_wheel_speed"]:>8.3f} m/s'
                   f' {_fmt(_cm(r["radial_error_p95"]), "5.2f")} cm'
                   f' {_fmt(_cm(r["radial_error_p95_q95"]), "5.2f")} cm'
-                  f' {r["settled_fraction"]:>8.1%}')
+                  f' {r["settled_fraction"]:>8.1%} {r["near_fraction"]:>7.1%}')
         lows = [e['range_low'] for e in env]
         highs = [e['range_high'] for e in env]
         print(f'certified envelope ({preflight.DEFAULT_MODE}, worst heading, Theorem 4): '

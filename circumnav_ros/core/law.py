@@ -19,7 +19,7 @@ from typing import Any
 from circumnav_ros.core.barrier import eta, width_sq
 from circumnav_ros.core.design_function import design_function
 from circumnav_ros.core.kinematics import peak_wheel_speed, TURN_RATE_CEILING
-from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.params import ControllerParams, NOISE_BOOST
 from circumnav_ros.core.xp import SCALAR
 
 # e_r is clamped this close to a law barrier (keeps the law finite at and beyond it)
@@ -105,6 +105,7 @@ class Law:
 
     __slots__ = ('p', 'omega', 'v', 'v_over_d', 'vk1', 'vk2', 'd', 'clamp_low', 'clamp_high',
                  'delta_a', 'delta_b', 'boost_scale', 'boost_limit', 'boost_floor', 'delay',
+                 'noise_boost',
                  'half', 'base', 'vmax',
                  'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa', 'scale', 'linear',
                  'clock', 'vk3', 'floor', 'moving', 'floor_spin', 'boosted')
@@ -123,6 +124,9 @@ class Law:
         self.delta_a, self.delta_b = p.delta_a, p.delta_b
         self.boost_scale, self.boost_limit = p.boost_scale, p.damping_boost_limit
         self.boost_floor = p.damping_floor
+        # the noise cap of lambda: NOISE_BOOST k2 / (k1 sigma) (0: none, an exact range)
+        self.noise_boost = NOISE_BOOST * p.k2 / (p.k1 * p.range_noise_std) \
+            if p.range_noise_std > 0.0 else 0.0
         self.delay = p.max_delay
         # range_only with a boost (near the barriers, or the floor of a delayed design)
         self.boosted = p.law == 'range_only' and (p.boost_scale > 0.0 or self.boost_floor > 1.0)
@@ -185,9 +189,24 @@ class Law:
         ``damping_boost`` 0 (docs/design.md, section 4).
         """
         e = xp.clip(r_f - self.d, self.clamp_low, self.clamp_high)
-        lam = xp.minimum(self.boost_limit, 1.0 + self.boost_scale * (e * e) * eta(
-            e, self.delta_a, self.delta_b, xp))
+        gain = eta(e, self.delta_a, self.delta_b, xp)
+        lam = xp.minimum(self.boost_limit, 1.0 + self.boost_scale * (e * e) * gain)
+        if self.noise_boost:
+            lam = xp.minimum(lam, self.noise_cap(r_f, e, gain, xp))
         return lam if self.boost_floor == 1.0 else xp.maximum(lam, self.boost_floor)
+
+    def noise_cap(self, r_f: Any, e: Any, gain: Any, xp: Any = SCALAR) -> Any:
+        """
+        Return the noise cap of lambda: max(1, NOISE_BOOST k2 |e| eta / (k1 sigma r_f^2)).
+
+        beta = y - kappa z carries y's noise, r sigma; Omega's argument lambda beta takes it into
+        omega as v k1 lambda r sigma. The cap keeps that at most ``NOISE_BOOST`` times the
+        barrier turn v k2 (|e| / r) eta, so that near a barrier the barrier term, not the
+        noise, sets the turn's sign (docs/design.md, section 7). A positive function of
+        r_f, as lambda is: V2's argument holds.
+        """
+        return xp.maximum(1.0, self.noise_boost * abs(e) * gain / xp.maximum(
+            r_f * r_f, _TINY))
 
     def boost_slope(self, r_f: float) -> float:
         """
@@ -201,6 +220,9 @@ class Law:
         lam = self.boost(r_f)
         if e != e_r or lam >= self.boost_limit or lam == self.boost_floor > 1.0:
             return 0.0
+        if self.noise_boost and lam == self.noise_cap(
+                r_f, e, eta(e, self.delta_a, self.delta_b)):
+            return 0.0  # the continuous model is of exact ranges: the cap is not its law
         gap = delta_sq - e * e
         return self.boost_scale * 2.0 * e * delta_sq / (gap * gap)
 

@@ -59,6 +59,9 @@ SPEED_FLOOR_GAIN = 1.5
 # the law's margin per m of range_noise_std, and the damping floor's growth per s of
 # max_delay (docs/design.md, section 7)
 NOISE_MARGIN = 3.0
+# with range_noise_std: lambda at most this share of the barrier turn over the noise it would
+# carry into omega (docs/design.md, section 7)
+NOISE_BOOST = 1.0
 DELAY_DAMPING = 40.0
 
 

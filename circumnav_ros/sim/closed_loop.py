@@ -28,6 +28,7 @@ CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
 CONVERGED_HOLD = 5.0        # s: ... for the last this long counts as converged
 RADIAL_ERROR_WINDOW = 20.0  # s: the steady radial error is |r - d| over the last this long
 SETTLED_TOLERANCE = 0.02  # m: settled when |r - d| stays below this over that window
+NEAR_TOLERANCE = 0.10  # m: near the circle when that window's p95 of |r - d| is below this
 
 
 class Trajectory(NamedTuple):

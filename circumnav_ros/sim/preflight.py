@@ -20,7 +20,7 @@ import numpy as np
 
 from circumnav_ros.sim.batch import grid_starts, Outcomes, simulate_batch, Starts
 from circumnav_ros.core.certificate import worst_case
-from circumnav_ros.sim.closed_loop import Scenario, SETTLED_TOLERANCE
+from circumnav_ros.sim.closed_loop import NEAR_TOLERANCE, Scenario, SETTLED_TOLERANCE
 from circumnav_ros.core.range_controller import RangeController
 from circumnav_ros.core.params import ControllerParams
 
@@ -110,7 +110,9 @@ def summarize(result: ModeResult) -> dict[str, Any]:
     ``settled_fraction`` the runs that stayed inside with |r - d| <= ``SETTLED_TOLERANCE``
     (2 cm) all through that window: converged, as far as a noisy sensor lets a robot be;
     ``radial_error_p95_q95`` the 95th percentile of the runs' p95s over the runs (of the
-    safe ones: 95 % of them keep |r - d| under it 95 % of that window).
+    safe ones: 95 % of them keep |r - d| under it 95 % of that window);
+    ``near_fraction`` the runs that stayed inside with their p95 <= ``NEAR_TOLERANCE``
+    (10 cm): the goal a noisy sensor is held to.
     """
     o = result.outcomes
     starts = result.starts
@@ -135,6 +137,8 @@ def summarize(result: ModeResult) -> dict[str, Any]:
         'radial_error_p95_q95': float(np.percentile(steady, 95)) if steady.size else None,
         'settled_fraction': float(np.mean(o.barrier_held
                                           & (o.radial_error_max <= SETTLED_TOLERANCE))),
+        'near_fraction': float(np.mean(o.barrier_held
+                                       & (o.radial_error_p95 <= NEAR_TOLERANCE))),
     }
 
 

@@ -145,3 +145,25 @@ def test_boost_frees_the_starts_the_paper_law_traps(gains, duration):
     assert boosted.barrier_held.all() and plain.barrier_held.all()
     assert boosted.converged.mean() >= 0.95
     assert boosted.converged.mean() - plain.converged.mean() >= 0.3
+
+
+def test_noise_cap_keeps_the_noise_lambda_carries_under_the_barrier_turn():
+    """range_noise_std: v k1 lambda (r sigma) <= v k2 (|e|/r) eta wherever the cap binds."""
+    sigma = 0.01
+    p = ControllerParams(range_noise_std=sigma)
+    lw = law.Law(p)
+    ranges = np.concatenate([np.linspace(0.54, 0.74, 50), np.linspace(0.76, 1.36, 80)])
+    lam = lw.boost(ranges, np)
+    e = ranges - p.desired_radius
+    barrier = p.k2 * np.abs(e) / ranges * (1.0 / (np.where(e > 0, p.delta_b, p.delta_a) ** 2
+                                                  - e * e))
+    carried = p.k1 * lam * ranges * sigma
+    capped = lam < law.Law(p.with_changes(range_noise_std=0.0)).boost(ranges, np)
+    assert capped.any() and (~capped).any()
+    assert np.all(carried[capped] <= barrier[capped] * (1 + 1e-9))
+    assert np.all(lam >= p.damping_floor)
+    # scalar and vector alike; an exact range (sigma 0) has no cap: the law of section 4
+    assert [lw.boost(float(r)) for r in ranges] == pytest.approx(list(lam), rel=1e-12)
+    exact = law.Law(ControllerParams())
+    assert exact.noise_boost == 0.0 and exact.boost(1.3) == law.Law(
+        ControllerParams(range_noise_std=0.0)).boost(1.3)

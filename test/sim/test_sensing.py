@@ -177,3 +177,23 @@ def test_the_uwb_config_keeps_every_start_10_cm_in_inside():
     row = _row('uwb.yaml', 60.0, 0.10)
     assert row['safe_fraction'] == 1.0
     assert _row('uwb.yaml', 60.0, 0.10, {'range_offset': 0.0})['safe_fraction'] < 1.0
+
+
+def test_the_noise_cap_settles_mocap_wifi_from_5_cm_and_without_it_fewer_do(monkeypatch):
+    """docs/design.md, section 7: lambda's noise cap frees the starts a barrier held."""
+    from circumnav_ros.core import law
+    wifi = {'sensor_profile': 'mocap_wifi'}
+    capped = _row('khepera_iv.yaml', 120.0, 0.05, ENVELOPE, wifi)
+    monkeypatch.setattr(law, 'NOISE_BOOST', 0.0)  # no cap: section 4's boost as it was
+    plain = _row('khepera_iv.yaml', 120.0, 0.05, ENVELOPE, wifi)
+    assert capped['safe_fraction'] == plain['safe_fraction'] == 1.0
+    assert capped['settled_fraction'] >= 0.97
+    assert capped['settled_fraction'] - plain['settled_fraction'] >= 0.05
+
+
+def test_the_uwb_config_at_2_cm_sigma_holds_the_10_cm_goal():
+    """docs/sensing.md: uwb.yaml's nearest envelope, sigma 2 cm: 100 % safe, >= 95 % near."""
+    row = _row('uwb.yaml', 120.0, 0.10, {'range_noise_std': 0.02}, {'noise_std': 0.02},
+               ranges=12, headings=48)
+    assert row['safe_fraction'] == 1.0 and row['near_fraction'] >= 0.95
+    assert row['near_fraction'] >= row['settled_fraction']
