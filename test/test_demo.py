@@ -310,8 +310,9 @@ def test_the_summary_pairs_each_step_with_the_target_pose_of_its_stamp():
                      [0.02, 1.0, 0.2, 0.0]])
     target = np.array([[0.0, 0.0, 0.0], [0.01, 0.1, 0.0], [0.02, 0.2, 0.1],
                        [0.01, 0.1, 0.0]])  # a step sent again, recorded late
-    run = {'odom': odom, 'target': target, 'cmd': np.array([[0.5, 1.0]] * 3),
-           'range': np.array([1.0, 0.9, 0.8])}
+    run = {'odom': odom, 'target': target,
+           'cmd': np.array([[0.0, 0.5, 1.0], [0.01, 0.5, 1.0], [0.02, 0.5, 1.0]]),
+           'range': np.array([[0.0, 1.0], [0.01, 0.9], [0.02, 0.8]])}
     traj = trajectory(run)
     np.testing.assert_array_equal(traj.target_x, [0.0, 0.1, 0.2])
     np.testing.assert_array_equal(traj.target_y, [0.0, 0.0, 0.1])
@@ -321,3 +322,53 @@ def test_the_summary_pairs_each_step_with_the_target_pose_of_its_stamp():
     with pytest.raises(DemoError, match=r'no target_pose at 1 of its 3 steps \(the first at '
                                         r't = 0\.01 s\)'):
         trajectory(run)
+
+
+def test_a_lost_range_leaves_its_step_in_the_summary_with_the_command_in_force():
+    """Dropout: every step stays, paired with the last command stamped at or before it."""
+    import numpy as np
+
+    from circumnav_ros.demo.reading import trajectory
+    t = np.arange(5) * 0.01
+    odom = np.column_stack([t, 1.0 + t, np.zeros(5), np.zeros(5)])
+    target = np.column_stack([t, np.zeros(5), np.zeros(5)])
+    # the range of step 2 was lost; step 3's command was recorded before step 1's; the
+    # ranges are stamped 2 ms before their step (measurement latency)
+    cmd = np.array([[0.0 - 0.002, 0.1, 1.0], [0.03 - 0.002, 0.4, 4.0],
+                    [0.01 - 0.002, 0.2, 2.0], [0.04 - 0.002, 0.5, 5.0]])
+    ranges = np.array([[s - 0.002, 1.0 + s] for s in (0.0, 0.01, 0.03, 0.04)])
+    traj = trajectory({'odom': odom, 'target': target, 'cmd': cmd, 'range': ranges})
+    np.testing.assert_array_equal(traj.t, t)
+    np.testing.assert_array_equal(traj.linear, [0.1, 0.2, 0.2, 0.4, 0.5])
+    np.testing.assert_array_equal(traj.angular, [1.0, 2.0, 2.0, 4.0, 5.0])
+    np.testing.assert_allclose(traj.range, 1.0 + t)
+    assert np.isnan(traj.measured).all()  # no range carries a step's own stamp here
+    plain = trajectory({'odom': odom, 'target': target,
+                        'cmd': np.column_stack([np.full(5, np.nan), t, t]), 'range': ranges})
+    np.testing.assert_array_equal(plain.linear, t)  # unstamped: lockstep order
+
+
+@pytest.mark.parametrize('config, args, judged', [
+    ('khepera_iv.yaml', ('--set', 'sensor_profile=mocap_wifi'), 'max |r - d|'),
+    ('uwb.yaml', (), 'p95 |r - d|')])
+def test_a_demo_under_a_real_sensor_model_passes_and_says_what_the_controller_saw(
+        tmp_path, config, args, judged):
+    """
+    Check docs/sensing.md: sim_robot applies the model over DDS, judged by its noise's goal.
+
+    The summary sets the controller's estimates beside the model's values.
+    """
+    done = run_demo(tmp_path / 'out', *args, domain_id=DOMAIN_ID, config=CONFIG / config)
+    assert done.returncode == 0, done.stdout[-800:] + done.stderr[-800:]
+    lines = dict(line.strip().split(': ', 1) for line in done.stdout.splitlines()
+                 if ': ' in line and not line.startswith(('t = ', 'demo')))
+    assert lines['outcome'].startswith(f'barrier held, converged ({judged}')
+    sized = [line for line in done.stdout.splitlines() if 'the controller is sized for it' in line]
+    # khepera_iv.yaml declares no envelope: the demo sizes it from the model (and says so);
+    # uwb.yaml declares its own
+    assert len(sized) == (1 if config == 'khepera_iv.yaml' else 0)
+    model = {'khepera_iv.yaml': (0.01, 100.0), 'uwb.yaml': (0.062, 10.0)}[config]
+    noise = float(lines['sensor'].split()[1])
+    rate = float(lines['sensor'].split('rate ')[1].split()[0])
+    assert noise == pytest.approx(model[0], rel=0.3)
+    assert 0.8 * model[1] <= rate <= model[1]

@@ -14,6 +14,13 @@ pooled over the links (weighted by their matched ranges):
 - ``beyond_3sigma``: the fraction of errors more than 3 std from the link's mean, and
   ``beyond_3sigma_longer`` the fraction of those that are longer (NLOS ranges are).
 
+With a controller's parameters (``fit-sensor --config``), each link also gets
+``outlier_rule``: the controller's outlier rule (``core.range_controller``, with its
+``range_offset`` and ``range_noise_std``) run over the link's ranges in log-time order, as
+``circumnav replay`` runs it, and set against the MoCap distance: how many it rejected, how
+many of those were more than 3 std off the MoCap distance (the link's mean removed), and how
+many such ranges it accepted.
+
 ``profile`` restates the pooled figures as the fields of the sensor-and-link model
 (``sim.sensing``) at the rate the robot is to use (``rate_hz``, 10 Hz by default): the noise
 correlation from one range to the next at that rate is exp(-1 / (rate time_constant)).
@@ -29,7 +36,9 @@ import numpy as np
 from circumnav_ros.bags.errors import BagError
 from circumnav_ros.bags.mocap import match_nearest
 from circumnav_ros.bags.reader import Bag, POSE_STAMPED, RANGE
+from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.pose_range import pose_sample
+from circumnav_ros.core.range_controller import RangeController, Rejection
 
 Link = tuple[str, str, str]  # (Range topic, one end's PoseStamped topic, the other's)
 SIGMAS = 3.0  # an error this many std from its link's mean is counted in beyond_3sigma
@@ -95,13 +104,35 @@ def _poses(bag: Bag, topics: Sequence[str]) -> dict[str, tuple[np.ndarray, np.nd
     return {t: (np.array(ts), np.array(xy).reshape(-1, 2)) for t, (ts, xy) in found.items()}
 
 
+def outlier_rule(t: np.ndarray, r: np.ndarray, far: np.ndarray,
+                 params: ControllerParams) -> dict[str, int]:
+    """
+    Run the controller's outlier rule over ranges ``r`` at times ``t``; cross it with ``far``.
+
+    ``far``: the ranges known to be more than 3 std off the MoCap distance (False where
+    none was matched). Keys: ``ranges``, ``rejected_outlier``, ``rejected_beyond_3sigma``
+    (rejected and far), ``accepted_beyond_3sigma`` (far, and not rejected as an outlier),
+    ``beyond_3sigma``.
+    """
+    ctrl = RangeController(params)
+    rejected = np.array([isinstance(out, Rejection) and out.reason == 'outlier'
+                         for out in (ctrl.update(float(s), float(x)) for s, x in zip(t, r))],
+                        dtype=bool).reshape(-1)
+    return {'ranges': int(len(r)), 'rejected_outlier': int(rejected.sum()),
+            'rejected_beyond_3sigma': int((rejected & far).sum()),
+            'accepted_beyond_3sigma': int((~rejected & far).sum()),
+            'beyond_3sigma': int(far.sum())}
+
+
 def fit_sensor(bag_path: str | Path, links: Sequence[Link], window: float = 0.02,
-               rate_hz: float = 10.0) -> dict[str, Any]:
+               rate_hz: float = 10.0, params: ControllerParams | None = None
+               ) -> dict[str, Any]:
     """
     Fit the range error model of ``links`` in ``bag_path``; return the summary.
 
-    Keys: ``links`` (per link: its topics, ``ranges``, ``unmatched`` and the statistics of
-    ``error_statistics``), ``pooled`` (``pooled``) and ``profile`` (``profile``).
+    Keys: ``links`` (per link: its topics, ``ranges``, ``unmatched``, the statistics of
+    ``error_statistics`` and, with ``params``, ``outlier_rule``), ``pooled`` (``pooled``)
+    and ``profile`` (``profile``).
     """
     if not links:
         raise BagError('give at least one --link RANGE_TOPIC POSE_TOPIC POSE_TOPIC')
@@ -134,5 +165,10 @@ def fit_sensor(bag_path: str | Path, links: Sequence[Link], window: float = 0.02
             raise BagError(f'{bag_path}: {range_topic}: {exc}') from None
         report.append({'range_topic': range_topic, 'poses': [a, b], 'ranges': len(r),
                        'unmatched': int((~ok).sum()), **stats})
+        if params is not None:
+            far = np.zeros(len(r), dtype=bool)
+            error = r[ok] - distance
+            far[ok] = np.abs(error - stats['bias']) > SIGMAS * stats['std']
+            report[-1]['outlier_rule'] = outlier_rule(t, r, far, params)
     fit = pooled(report)
     return {'links': report, 'pooled': fit, 'profile': profile(fit, rate_hz)}

@@ -59,7 +59,7 @@ class RangeQuality:
         """
         arrivals = self._arrivals
         arrivals.append((now, now - stamp))
-        while arrivals and arrivals[0][0] < now - WINDOW:
+        while arrivals and arrivals[0][0] <= now - WINDOW:
             arrivals.popleft()
         self._gated.append(outlier)
         if valid:
@@ -80,8 +80,8 @@ class RangeQuality:
         return percentile_95([age for _, age in self._arrivals])
 
     def rate(self, now: float) -> float:
-        """Return the ranges per second that arrived over the last window (Hz)."""
-        return sum(1 for t, _ in self._arrivals if t >= now - WINDOW) / WINDOW
+        """Return the ranges per second that arrived over the last window, (now - WINDOW, now]."""
+        return sum(1 for t, _ in self._arrivals if t > now - WINDOW) / WINDOW
 
     def outlier_fraction(self) -> float:
         """Return the fraction of the last ranges the outlier gate rejected (NaN: none yet)."""

@@ -6,12 +6,15 @@ import math
 import os
 from pathlib import Path
 import sys
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 import circumnav_ros.demo as package
 from circumnav_ros.demo.children import DemoError
 from circumnav_ros.demo.recording import START_TIMEOUT
 from circumnav_ros.process.interrupts import Interrupted, INTERRUPTS, stop_with
+
+if TYPE_CHECKING:
+    from circumnav_ros.config import Run
 
 PARENT = os.getppid()  # the process that started the demo (make): the demo stops with it
 
@@ -62,6 +65,25 @@ def remove_empty(directories: Sequence[Path]) -> None:
             break
 
 
+def with_envelope(run: Run) -> tuple[Run, str]:
+    """
+    Return the run with the controller sized for its sensor model, and what was set.
+
+    A controller with no envelope at all (``range_noise_std``, ``max_delay`` and
+    ``range_offset`` all 0) facing a model that is not exact takes the model's envelope
+    (``sim.sensing.envelope``): the demo shows the design a user would run with that sensor.
+    Any of the three given (the file, ``--set``) leaves the controller as it is ('').
+    """
+    from circumnav_ros.sim import sensing
+
+    p = run.params
+    if p.range_noise_std or p.max_delay or p.range_offset or sensing.exact(run.scenario):
+        return run, ''
+    sized = sensing.envelope(run.scenario)
+    said = ', '.join(f'{name} {value:g}' for name, value in sized.items())
+    return run._replace(params=p.with_changes(**sized)), said
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo; return the exit status."""
     with INTERRUPTS:
@@ -80,6 +102,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 run = config.load_run(args.config, config.command_overrides(args.set, {
                     '--rate': ('range_rate_hz', args.rate),
                     '--duration': ('duration', args.duration)}))
+                run, sized = with_envelope(run)
+                if sized:
+                    print(f'demo: the params file declares no envelope for its simulated '
+                          f'sensor; the controller is sized for it: {sized} (docs/sensing.md; '
+                          f'--set any of them to size it yourself)', flush=True)
                 fleet = run.fleet
                 with INTERRUPTS.held():
                     created = made_directories(args.out)

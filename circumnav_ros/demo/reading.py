@@ -56,16 +56,20 @@ def read_runs(bag: Path, prefixes: Sequence[str], target: str = '/target_pose'
             elif kind == 'target':
                 rows[kind].append((seconds(msg), msg.pose.position.x, msg.pose.position.y))
             elif kind.endswith('cmd_vel'):
-                twist = msg.twist if hasattr(msg, 'twist') else msg
-                rows[kind].append((twist.linear.x, twist.angular.z))
+                # a TwistStamped carries the stamp of the range it answers; a Twist none
+                stamped = hasattr(msg, 'twist')
+                twist = msg.twist if stamped else msg
+                rows[kind].append((seconds(msg) if stamped else math.nan, twist.linear.x,
+                                   twist.angular.z))
             elif kind.endswith('range'):
-                rows[kind].append(msg.range)
+                rows[kind].append((seconds(msg), msg.range))
             else:
                 rows[kind].extend({kv.key: kv.value for kv in s.values} for s in msg.status)
     return [{'odom': np.array(rows[f'{p}odom']).reshape(-1, 4),
              'target': np.array(rows['target']).reshape(-1, 3),
-             'cmd': np.array(rows[f'{p}cmd_vel']).reshape(-1, 2),
-             'range': np.array(rows[f'{p}range']), 'diagnostics': rows['diagnostics']}
+             'cmd': np.array(rows[f'{p}cmd_vel']).reshape(-1, 3),
+             'range': np.array(rows[f'{p}range']).reshape(-1, 2),
+             'diagnostics': rows['diagnostics']}
             for p in prefixes]
 
 
@@ -79,17 +83,30 @@ def distinct_steps(rows: np.ndarray) -> np.ndarray:
 
 def trajectory(run: dict[str, Any]) -> Trajectory:
     """
-    Pair each odom sample with the command answering its range (lockstep order).
+    Pair each odom step with the command in force and the target pose of the same stamp.
 
-    The target's position is its recorded pose of the same stamp (DemoError when one is
-    missing), and the range is the distance to it.
+    The command in force at a step is the last one answering a range stamped at or before
+    it (a lost range leaves the previous command in force, as the robot holds it; none
+    before the first: 0); without
+    stamps (plain Twist) the commands pair with the steps in lockstep order. The range is
+    the distance to the target (DemoError when a target pose is missing); ``measured`` the
+    range received of that step's stamp, NaN where none was.
     """
     import numpy as np
 
     from circumnav_ros.sim.closed_loop import Trajectory
 
     odom = distinct_steps(run['odom'])
-    n = min(len(odom), len(run['cmd']))
+    cmd = run['cmd']
+    if len(cmd) and np.all(np.isfinite(cmd[:, 0])):
+        order = np.argsort(cmd[:, 0], kind='stable')
+        cmd = cmd[order]
+        at = np.searchsorted(cmd[:, 0], odom[:, 0], side='right') - 1
+        v, w = np.where(at[:, None] >= 0, cmd[np.maximum(at, 0), 1:], 0.0).T  # 0: none yet
+        n = len(odom)
+    else:
+        n = min(len(odom), len(cmd))
+        v, w = cmd[:n, 1:].T
     t, x, y, yaw = odom[:n].T
     targets = distinct_steps(run['target'])
     where = dict(zip(targets[:, 0], range(len(targets))))
@@ -98,8 +115,9 @@ def trajectory(run: dict[str, Any]) -> Trajectory:
         raise DemoError(f'the recording has no target_pose at {len(missing)} of its {n} steps '
                         f'(the first at t = {missing[0]:.2f} s): the recorder missed messages')
     tx, ty = targets[[where[stamp] for stamp in t], 1:].T
-    v, w = run['cmd'][:n].T
     r = np.hypot(x - tx, y - ty)
     nan = np.full(n, math.nan)
-    measured = run['range'][:n] if len(run['range']) >= n else r
+    ranges = run['range']
+    received = dict(zip(ranges[:, 0], ranges[:, 1])) if len(ranges) else {}
+    measured = np.array([received.get(stamp, math.nan) for stamp in t])
     return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan, tx, ty)

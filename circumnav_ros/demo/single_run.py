@@ -57,7 +57,7 @@ def demo(args: argparse.Namespace, run: Run, bag: Path, png: Path
          ) -> tuple[dict[str, Any], bool]:
     """Record ``run`` into ``bag``, draw its four panels to ``png``; return (summary, success)."""
     from circumnav_ros.sim import target as target_motion
-    from circumnav_ros.sim.closed_loop import summarize
+    from circumnav_ros.sim.closed_loop import judge, summarize
 
     params, scenario = run.params, run.scenario
     start = time.monotonic()
@@ -97,9 +97,9 @@ def demo(args: argparse.Namespace, run: Run, bag: Path, png: Path
                     'certified_range': [low, high], 'simulated_s': float(traj.t[-1]),
                     'wall_s': round(wall, 2), 'messages': counts})
     complete = bool(traj.t[-1] >= scenario.duration - 1.5 / scenario.range_rate_hz)
-    summary['outcome'] = outcome(summary, complete, moving)
-    return summary, bool(summary['barrier_held'] and (summary['converged'] or moving)
-                         and complete)
+    summary['outcome'] = outcome(summary, complete, moving, scenario.noise_std)
+    return summary, bool(summary['barrier_held'] and (moving or judge(
+        summary, scenario.noise_std)[0]) and complete)
 
 
 def sensor_line(diagnostics: dict[str, str], s: Any) -> str:
@@ -119,26 +119,26 @@ def sensor_line(diagnostics: dict[str, str], s: Any) -> str:
             f'{s.outlier_probability:.0%})')
 
 
-def outcome(summary: dict[str, Any], complete: bool, moving: bool = False) -> str:
+def outcome(summary: dict[str, Any], complete: bool, moving: bool = False,
+            noise_std: float = 0.0) -> str:
     """
     Say in one line what the exit status judges: the barrier, convergence, the duration.
 
-    A moving target is not converged to: its run is judged by the barrier and the duration,
-    and the line gives the steady radial error instead.
+    Convergence is judged by the range noise of the sensor model (``closed_loop.goal``: a
+    noisy sensor is held to the preflight's settled or near). A moving target is not
+    converged to: its run is judged by the barrier and the duration, and the line gives the
+    steady radial error instead.
     """
-    from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
-                                               RADIAL_ERROR_WINDOW)
+    from circumnav_ros.sim.closed_loop import judge, RADIAL_ERROR_WINDOW
 
     if moving:
         error = summary.get('radial_error_p95')
         middle = 'steady radial error ' + (
             'unknown' if error is None or not math.isfinite(error) else
             f'{error * 100:.1f} cm (p95 of |r - d| over the last {RADIAL_ERROR_WINDOW:g} s)')
-    elif summary['converged']:
-        middle = 'converged'
     else:
-        middle = (f'not converged (|r - d| not below {CONVERGED_TOLERANCE:g} m for the last '
-                  f'{CONVERGED_HOLD:g} s)')
+        met, what = judge(summary, noise_std)
+        middle = f'converged ({what})' if met else f'not converged ({what})'
     return ', '.join([
         'barrier held' if summary['barrier_held'] else 'a barrier reached', middle,
         'the run complete' if complete else f'stopped at {summary["simulated_s"]:g} s'])

@@ -167,6 +167,7 @@ def summarize(traj: Trajectory, params: ControllerParams) -> dict[str, Any]:
         'converged_time': t_conv if converged else None,
         'samples': int(len(traj.t)),
         'radial_error_p95': radial_error_p95(traj.t, traj.range, d),
+        'radial_error_max': radial_error_max(traj.t, traj.range, d),
         'target_speed_estimate': target_speed_estimate(traj),
     }
 
@@ -185,8 +186,45 @@ def target_speed_estimate(traj: Trajectory) -> float | None:
 
 def radial_error_p95(t: np.ndarray, r: np.ndarray, d: float) -> float:
     """Return the 95th percentile of |r - d| over the last ``RADIAL_ERROR_WINDOW`` s (m)."""
-    tail = np.abs(r[max(len(t) - int(round(RADIAL_ERROR_WINDOW / _period(t))), 0):] - d)
+    tail = _tail(t, r, d)
     return float(np.percentile(tail, 95.0)) if tail.size else math.nan
+
+
+def radial_error_max(t: np.ndarray, r: np.ndarray, d: float) -> float:
+    """Return the largest |r - d| over the last ``RADIAL_ERROR_WINDOW`` s (m)."""
+    tail = _tail(t, r, d)
+    return float(tail.max()) if tail.size else math.nan
+
+
+def goal(noise_std: float) -> str:
+    """
+    Return what a run with this range noise (m) is judged by (``judge``).
+
+    ``converged`` (|r - d| < CONVERGED_TOLERANCE for CONVERGED_HOLD s) up to 2 mm of
+    noise; ``settled`` (|r - d| <= SETTLED_TOLERANCE over the last RADIAL_ERROR_WINDOW s)
+    up to 1 cm, a motion-capture sensor; beyond, ``near`` (that window's p95 of |r - d| <=
+    NEAR_TOLERANCE), the preflight's columns of the same names.
+    """
+    return 'converged' if noise_std <= 0.002 else 'settled' if noise_std <= 0.01 else 'near'
+
+
+def judge(summary: dict[str, Any], noise_std: float) -> tuple[bool, str]:
+    """Return (met, what) for a run's summary by its ``goal``."""
+    kind = goal(noise_std)
+    if kind == 'converged':
+        return bool(summary['converged']), (
+            f'|r - d| below {CONVERGED_TOLERANCE:g} m for the last {CONVERGED_HOLD:g} s')
+    if kind == 'settled':
+        value, limit, what = summary['radial_error_max'], SETTLED_TOLERANCE, 'max'
+    else:
+        value, limit, what = summary['radial_error_p95'], NEAR_TOLERANCE, 'p95'
+    met = value is not None and math.isfinite(value) and value <= limit
+    return met, (f'{what} |r - d| {value * 100:.1f} cm over the last {RADIAL_ERROR_WINDOW:g} s'
+                 f' (goal for {noise_std * 100:g} cm noise: <= {limit * 100:g} cm)')
+
+
+def _tail(t: np.ndarray, r: np.ndarray, d: float) -> np.ndarray:
+    return np.abs(r[max(len(t) - int(round(RADIAL_ERROR_WINDOW / _period(t))), 0):] - d)
 
 
 def _period(t: np.ndarray) -> float:

@@ -133,3 +133,25 @@ def sensing_offset(latency_s: float, period: float) -> tuple[int, float]:
     """
     periods, offset = arrival(latency_s, period)
     return periods + 1, period - offset
+
+
+def envelope(model: Any) -> dict[str, float]:
+    """
+    Return the controller's envelope for a sensor-and-link model (a ``Scenario``).
+
+    ``range_noise_std`` its noise, ``max_delay`` the measurement latency plus the link's
+    delay plus a spike (when spikes happen), ``range_offset`` its bias: the rule of
+    docs/design.md, section 7 (``mocap_wifi``: 0.01 m, 0.02 + 0.05 + 0.06 = 0.13 s, 0 m).
+    """
+    spike = model.delay_spike_size if model.delay_spike_probability > 0.0 else 0.0
+    return {'range_noise_std': float(model.noise_std),
+            'max_delay': float(model.measurement_latency + model.latency
+                               + model.actuation_delay + spike),
+            'range_offset': float(model.range_bias)}
+
+
+def exact(model: Any) -> bool:
+    """Return True for a model a design needs no envelope for: mm ranges, commands at once."""
+    return all(value <= tol for value, tol in (
+        (model.noise_std, 0.002), (abs(model.range_bias), 0.0),
+        (model.outlier_probability, 0.0), (envelope(model)['max_delay'], 0.0)))

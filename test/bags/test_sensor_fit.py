@@ -96,3 +96,31 @@ def test_cli_json_and_one_line_errors(capsys):
     assert main(['fit-sensor', str(B02), '--link', *LINK02]) == 0
     text = capsys.readouterr().out
     assert 'bias +0.25' in text and 'profile: range_rate_hz=10' in text
+
+
+UWB02 = ['--config', 'config/uwb.yaml', '--set', 'desired_radius=2.5', '--set',
+         'safe_radius=1.0', '--set', 'sensing_radius=4.0', '--set', 'range_offset=0.253']
+
+
+@pytest.mark.parametrize('sigma, rejected, far_rejected, far_accepted',
+                         [(0.062, 0, 0, 18), (0.02, 114, 8, 10)])
+def test_the_outlier_rule_on_bag_02_against_the_mocap_distance(
+        capsys, tmp_path, monkeypatch, sigma, rejected, far_rejected, far_accepted):
+    """docs/sensing.md: the rule rejects what replay rejects; set against the MoCap distance."""
+    from conftest import ROOT
+    monkeypatch.chdir(ROOT)
+    noise = ['--set', f'range_noise_std={sigma}']
+    assert main(['fit-sensor', str(B02), '--link', *LINK02, *UWB02, *noise, '--json']) == 0
+    (link,) = json.loads(capsys.readouterr().out)['links']
+    rule = link['outlier_rule']
+    assert rule['ranges'] == 3357 and rule['beyond_3sigma'] == 18
+    assert (rule['rejected_outlier'], rule['rejected_beyond_3sigma'],
+            rule['accepted_beyond_3sigma']) == (rejected, far_rejected, far_accepted)
+    assert main(['replay', str(B02), '--range-topic', LINK02[0], *UWB02, *noise,
+                 '--out', str(tmp_path / 'r.mcap'), '--json']) == 0
+    assert json.loads(capsys.readouterr().out)['rejected'].get('outlier', 0) == rejected
+
+
+def test_set_without_a_config_is_a_usage_error(capsys):
+    assert main(['fit-sensor', str(B02), '--link', *LINK02, '--set', 'k1=2']) == 2
+    assert '--set needs --config' in capsys.readouterr().err

@@ -39,6 +39,16 @@ def test_age_rate_and_outliers_are_measured_over_the_last_second():
     assert values['outlier_fraction'] == pytest.approx(0.1, abs=0.07)  # of the last 200
 
 
+@pytest.mark.parametrize('rate', [10.0, 77.0, 100.0])
+def test_the_rate_counts_a_window_of_ranges_once(rate):
+    """(now - 1 s, now]: a range exactly a window old is not counted twice with the newest."""
+    q = RangeQuality()
+    for k in range(int(3 * rate) + 1):
+        t = k / rate
+        q.add(t, 1.0, t, True, False)
+    assert q.rate(3.0) == pytest.approx(rate, abs=1.0) and q.rate(3.0) <= rate
+
+
 def test_warnings_name_the_estimate_and_the_envelope_it_leaves():
     noisy = fed(0.03, age=0.15)
     warned = noisy.warnings(range_noise_std=0.01, max_delay=0.1)

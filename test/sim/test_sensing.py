@@ -197,3 +197,30 @@ def test_the_uwb_config_at_2_cm_sigma_holds_the_10_cm_goal():
                ranges=12, headings=48)
     assert row['safe_fraction'] == 1.0 and row['near_fraction'] >= 0.95
     assert row['near_fraction'] >= row['settled_fraction']
+
+
+def test_a_model_gives_the_envelope_docs_design_section_7_states():
+    """mocap_wifi: 0.01 m, 0.02 + 0.05 + 0.06 s; uwb: its bias as range_offset; ideal: exact."""
+    wifi = Scenario().with_changes(**sensing.PROFILES['mocap_wifi'])
+    assert sensing.envelope(wifi) == pytest.approx(
+        {'range_noise_std': 0.01, 'max_delay': 0.13, 'range_offset': 0.0})
+    uwb = Scenario().with_changes(**sensing.PROFILES['uwb'])
+    assert sensing.envelope(uwb) == pytest.approx(
+        {'range_noise_std': 0.062, 'max_delay': 0.05, 'range_offset': 0.253})
+    ideal = Scenario().with_changes(**sensing.PROFILES['ideal'])
+    assert sensing.exact(ideal) and sensing.exact(ideal.with_changes(noise_std=0.001))
+    assert not sensing.exact(wifi) and not sensing.exact(ideal.with_changes(noise_std=0.005))
+    assert not sensing.exact(ideal.with_changes(range_bias=0.1))
+    assert not sensing.exact(ideal.with_changes(outlier_probability=0.01))
+
+
+@pytest.mark.parametrize('noise, kind', [(0.0, 'converged'), (0.002, 'converged'),
+                                         (0.01, 'settled'), (0.062, 'near')])
+def test_a_run_is_judged_by_what_its_noise_allows(noise, kind):
+    from circumnav_ros.sim.closed_loop import goal, judge
+    assert goal(noise) == kind
+    run = {'converged': False, 'radial_error_max': 0.015, 'radial_error_p95': 0.05}
+    assert judge(run, noise)[0] == (kind != 'converged')
+    assert not judge({**run, 'radial_error_max': 0.03, 'radial_error_p95': 0.12}, noise)[0]
+    assert not judge({**run, 'radial_error_p95': math.nan, 'radial_error_max': math.nan},
+                     noise)[0]
