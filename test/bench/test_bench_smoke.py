@@ -9,11 +9,15 @@ from circumnav_ros.bench import control_step
 
 
 def test_the_control_step_row_sets_the_controller_beside_its_inline_baseline():
-    (row,) = control_step.rows(quick=True)
+    row, sensed = control_step.rows(quick=True)
     assert row.unit == 'us/step' and row.goal == '<= 5 us/step'
     assert math.isfinite(row.value) and math.isfinite(row.baseline)
     assert row.value > row.baseline > 0.0  # the checks cost something: a real measurement
     assert row.met == (row.value <= 5.0)
+    # the outlier rule and the estimators, beside the step alone of the same run
+    assert sensed.unit == 'us/step' and sensed.goal == '<= 6 us/step'
+    assert sensed.baseline == row.value and math.isfinite(sensed.value) and sensed.value > 0
+    assert sensed.met == (sensed.value <= 6.0)
 
 
 def test_the_batch_bench_picks_its_solve_ivp_starts_from_any_starts():
