@@ -5,7 +5,7 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from circumnav_ros.config import read_sections
+from circumnav_ros.config import read_sections, simulator_parameters
 
 
 def nodes(context: LaunchContext) -> list[Node]:
@@ -21,7 +21,8 @@ def nodes(context: LaunchContext) -> list[Node]:
     if arg('use_mocap').lower() == 'true':
         out.append(Node(package='circumnav_ros', executable='mocap_range', name='mocap_range',
                         namespace=arg('namespace'), output='screen',
-                        parameters=[sections.get('mocap_range', {})],
+                        # its section, and the annulus of its markers from the controller's
+                        parameters=[simulator_parameters('mocap_range', sections)],
                         remappings=[('robot_pose', arg('robot_pose')),
                                     ('target_pose', arg('target_pose'))]))
     return out

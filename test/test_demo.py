@@ -277,8 +277,16 @@ def test_the_moving_target_demo_records_the_targets_path(tmp_path):
     schemas = {'/range': 'sensor_msgs/msg/Range', '/cmd_vel': 'geometry_msgs/msg/TwistStamped',
                '/wheel_speeds': 'std_msgs/msg/Float64MultiArray',
                '/odom': 'nav_msgs/msg/Odometry', '/target_pose': 'geometry_msgs/msg/PoseStamped',
-               '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+               '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+               '/markers': 'visualization_msgs/msg/MarkerArray'}
     messages = read_with_mcap(out / 'moving_target', counts, schemas)
+    # the annulus in Foxglove: re-sent as the target moves, about where it is, in its frame
+    from circumnav_ros.ros.markers import MOVED
+    marks = [m for _, m in messages['/markers']]
+    assert len(marks) >= 10 and {m.markers[0].header.frame_id for m in marks} == {'odom'}
+    last = marks[-1].markers[-1].pose.position
+    end = messages['/target_pose'][-1][1].pose.position
+    assert math.hypot(last.x - end.x, last.y - end.y) < MOVED + 1e-9
     poses = [m for _, m in messages['/target_pose']]
     assert len(poses) >= 301 and {m.header.frame_id for m in poses} == {'odom'}
     k = np.array([round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) * 100.0)

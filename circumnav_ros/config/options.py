@@ -69,15 +69,26 @@ class MocapRangeOptions(Parameters):
 
 
 @dataclass(frozen=True)
-class FleetSimOptions(Parameters):
-    """The fleet_sim node's own parameters: the barriers between which the starts are drawn."""
+class AnnulusOptions(Parameters):
+    """
+    The annulus a node draws (``markers``) and fleet_sim draws its starts in: r_i, d, r_o.
 
+    The controller's values (declared once: the simulators and mocap_range take them from
+    the params file's controller section).
+    """
+
+    desired_radius: float = same_as(ControllerParams, 'desired_radius')
     safe_radius: float = same_as(ControllerParams, 'safe_radius')
     sensing_radius: float = same_as(ControllerParams, 'sensing_radius')
 
     def rules(self) -> list[str]:
         """Return the cross-field rules this set breaks."""
-        if not self.safe_radius < self.sensing_radius:
-            return [f'sensing_radius: must be > safe_radius ({self.safe_radius:g}) '
-                    f'(got {self.sensing_radius!r})']
+        if not self.safe_radius < self.desired_radius < self.sensing_radius:
+            return [f'desired_radius: must lie between safe_radius ({self.safe_radius:g}) and '
+                    f'sensing_radius ({self.sensing_radius:g}) (got {self.desired_radius!r})']
         return []
+
+    @property
+    def radii(self) -> tuple[float, float, float]:
+        """Return (r_i, d, r_o)."""
+        return self.safe_radius, self.desired_radius, self.sensing_radius

@@ -22,7 +22,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import yaml
 
-from circumnav_ros.config.options import (ControllerOptions, FleetSimOptions,
+from circumnav_ros.config.options import (AnnulusOptions, ControllerOptions,
                                           MocapRangeOptions, SimRobotOptions)
 from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, specs, suggestion,
                                        value_error)
@@ -35,17 +35,23 @@ ROS_COMMON = ('use_sim_time', 'start_type_description_service')
 # node name -> its parameter groups: the core group first, then the node's own options.
 NODES: dict[str, tuple[type, ...]] = {
     'controller': (ControllerParams, ControllerOptions),
-    'sim_robot': (Scenario, SimRobotOptions),
-    'mocap_range': (MocapRangeOptions,),
+    'sim_robot': (Scenario, SimRobotOptions, AnnulusOptions),
+    'mocap_range': (MocapRangeOptions, AnnulusOptions),
     # the fleet (circumnav sim, the fleet_sim node); the node also takes sim_robot's groups
     # and the controllers' barriers, which a params file gives in those sections
-    'fleet_sim': (Fleet, Scenario, SimRobotOptions, FleetSimOptions),
+    'fleet_sim': (Fleet, Scenario, SimRobotOptions, AnnulusOptions),
 }
 MAX_FILE_BYTES = 1 << 20  # a params file is a few kB; refuse more than 1 MiB unread
 
-# what a simulator takes from the controller section: declared once (``shared``)
-SHARED = {'sim_robot': ('wheel_base', 'max_wheel_speed'),
-          'fleet_sim': ('wheel_base', 'max_wheel_speed', 'safe_radius', 'sensing_radius')}
+# what a node takes from the controller section: declared once (``shared``): the robot's
+# hardware, and the annulus (the markers; fleet_sim's starts)
+ANNULUS = tuple(f.name for f in fields(AnnulusOptions))
+SHARED = {'sim_robot': ('wheel_base', 'max_wheel_speed', *ANNULUS),
+          'fleet_sim': ('wheel_base', 'max_wheel_speed', *ANNULUS),
+          'mocap_range': ANNULUS}
+# the sections a node's parameters come from, after what it shares
+OWN_SECTIONS = {'sim_robot': ('sim_robot',), 'fleet_sim': ('sim_robot', 'fleet_sim'),
+                'mocap_range': ('mocap_range',)}
 
 # controller / sim_robot parameters that only the ROS node has (derived from the groups).
 CONTROLLER_NODE_ONLY = tuple(specs(ControllerOptions))
@@ -229,14 +235,14 @@ def shared(node: str, sections: Mapping[str, Mapping[str, Any]]) -> dict[str, An
 def simulator_parameters(node: str, sections: Mapping[str, Mapping[str, Any]]
                          ) -> dict[str, Any]:
     """
-    Return the parameters a params file gives the simulator ``node`` (the demo, launch).
+    Return the parameters a params file gives ``node`` (sim_robot, fleet_sim, mocap_range).
 
-    ``sim_robot``: its section over the values it shares with the controller section
-    (``shared``); ``fleet_sim``: the sim_robot section's too, and its own section.
+    Its section over the values it shares with the controller section (``shared``);
+    ``fleet_sim``: the sim_robot section's too, and its own section. For the demo and the
+    launch files.
     """
-    own = ('sim_robot',) if node == 'sim_robot' else ('sim_robot', 'fleet_sim')
     values = shared(node, sections)
-    for section in own:
+    for section in OWN_SECTIONS[node]:
         values.update(_strip_common(sections.get(section, {})))
     return values
 

@@ -25,7 +25,8 @@ import numpy as np
 from circumnav_ros.core.ring import namespace, neighbours
 from circumnav_ros.demo.children import DemoError, node_command
 from circumnav_ros.demo.reading import distinct_steps, read_runs, trajectory
-from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, node_parameters, Plan, record_plan
+from circumnav_ros.demo.recording import (annulus_parameters, LOCKSTEP_TIMEOUT,
+                                          node_parameters, Plan, record_plan)
 
 if TYPE_CHECKING:
     from circumnav_ros.config import Run
@@ -41,12 +42,14 @@ def plan(args: argparse.Namespace, run: Run) -> tuple[dict[str, Any], Plan]:
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Range
+    from visualization_msgs.msg import MarkerArray
 
     assert run.fleet is not None
     robots = run.fleet.robots
     kinds = dict(zip(RECORDED, (Range, TwistStamped, Odometry, Range, Range)))
     types = {f'{namespace(i)}/{kind}': kinds[kind] for i in range(robots) for kind in RECORDED}
-    types.update({TARGET: PoseStamped, '/diagnostics': DiagnosticArray})
+    types.update({TARGET: PoseStamped, '/diagnostics': DiagnosticArray,
+                  '/markers': MarkerArray})
     controller = node_parameters(run.params, use_sim_time=True, cmd_vel_stamped=True)
     nodes = []
     for i in range(robots):
@@ -57,12 +60,11 @@ def plan(args: argparse.Namespace, run: Run) -> tuple[dict[str, Any], Plan]:
                 '-r', f'neighbor_behind/range:=/{namespace(behind)}/range']
         nodes.append((f'{namespace(i)}/controller', cmd))
     sim = node_parameters(run.scenario, **node_parameters(run.fleet),
-                          safe_radius=run.params.safe_radius,
-                          sensing_radius=run.params.sensing_radius, publish_clock=True,
+                          **annulus_parameters(run.params), publish_clock=True,
                           lockstep=True, lockstep_subscribers=LISTENERS, cmd_vel_stamped=True,
                           lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=run.scenario.duration)
     nodes.append(('fleet_sim', node_command('fleet_sim', args.config, **sim)))
-    heard = ['/clock', *(f'/{t}' for t in types if t != '/diagnostics')]
+    heard = ['/clock', *(f'/{t}' for t in types if t not in ('/diagnostics', '/markers'))]
     ranges = [f'{namespace(i)}/range' for i in range(robots)]
     return types, Plan(nodes=nodes, heard=heard, gate=dict.fromkeys(ranges, Range),
                        answers={r: (r.replace('/range', '/cmd_vel'),) for r in ranges},

@@ -12,12 +12,18 @@ import shutil
 from typing import Any, Mapping
 
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE)
+# a latched topic (transient local: ``markers``): the last message sent before the recorder
+# joined is recorded too
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = ('visualization_msgs/msg/MarkerArray',)
 
 
 def type_name(msg_type: Any) -> str:
@@ -45,8 +51,9 @@ class Recorder(Node):
             connection = self.writer.add_connection(name, type_name(msg_type),
                                                     typestore=typestore)
             self.counts[topic] = 0
+            qos = LATCHED_QOS if type_name(msg_type) in LATCHED else RECORD_QOS
             self.create_subscription(msg_type, topic, self._writer_for(topic, connection),
-                                     RECORD_QOS, raw=True)
+                                     qos, raw=True)
 
     def _writer_for(self, topic: str, connection: Any):
         clock = self.get_clock()

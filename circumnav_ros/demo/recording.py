@@ -134,6 +134,13 @@ def node_parameters(group: Any, **more: Any) -> dict[str, Any]:
     return values
 
 
+def annulus_parameters(params: Any) -> dict[str, float]:
+    """Return the controller's r_i, d, r_o as a simulator's ``-p`` values (its markers)."""
+    from circumnav_ros.config.params_file import ANNULUS
+
+    return {name: getattr(params, name) for name in ANNULUS}
+
+
 def record_plan(args: argparse.Namespace, bag: Path, types: dict[str, Any], plan: Plan,
                 scenario: Scenario) -> dict[str, int]:
     """Record ``types`` (topic -> message type) while the ``plan``'s nodes run ``scenario``."""

@@ -3,7 +3,8 @@ One robot over DDS: ``sim_robot`` and ``controller`` in lockstep, recorded, summ
 
 The simulated robot owns time (/clock) and steps in lockstep with the controller, one DDS
 round trip per range sample: the machine's speed changes the wall time, not the run. The
-recording holds range, cmd_vel, wheel_speeds, odom, target_pose and /diagnostics; the
+recording holds range, cmd_vel, wheel_speeds, odom, target_pose, /diagnostics and markers
+(the annulus, which Foxglove draws); the
 summary and the four panels are read back from it (with the target's recorded path when
 it moves).
 """
@@ -17,12 +18,13 @@ from typing import Any, TYPE_CHECKING
 
 from circumnav_ros.demo.children import DemoError, node_command
 from circumnav_ros.demo.reading import distinct_steps, read_run, trajectory
-from circumnav_ros.demo.recording import LOCKSTEP_TIMEOUT, node_parameters, Plan, record_plan
+from circumnav_ros.demo.recording import (annulus_parameters, LOCKSTEP_TIMEOUT,
+                                          node_parameters, Plan, record_plan)
 
 if TYPE_CHECKING:
     from circumnav_ros.config import Run
 
-TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', 'target_pose', '/diagnostics')
+TOPICS = ('range', 'cmd_vel', 'wheel_speeds', 'odom', 'target_pose', '/diagnostics', 'markers')
 # the recorder hears a publisher on each of these before sim_robot may start stepping
 HEARD = ('/range', '/odom', '/target_pose', '/clock', '/cmd_vel', '/wheel_speeds')
 
@@ -34,15 +36,17 @@ def plan(args: argparse.Namespace, run: Run) -> tuple[dict[str, Any], Plan]:
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Range
     from std_msgs.msg import Float64MultiArray
+    from visualization_msgs.msg import MarkerArray
 
     # the commands go as TwistStamped, stamped with the range they answer: the recording
     # then pairs each command with its range exactly (``circumnav replay``), however late
     # the recorder hears either
     types = dict(zip(TOPICS, (Range, TwistStamped, Float64MultiArray, Odometry, PoseStamped,
-                              DiagnosticArray)))
+                              DiagnosticArray, MarkerArray)))
     # lockstep starts once the controller, the recorder and run_nodes' gate are subscribed; the
     # sim stops by itself at the duration and stays up until every message is recorded
-    sim = node_parameters(run.scenario, publish_clock=True, lockstep=True,
+    sim = node_parameters(run.scenario, **annulus_parameters(run.params),
+                          publish_clock=True, lockstep=True,
                           lockstep_subscribers=3, cmd_vel_stamped=True,
                           lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=run.scenario.duration)
     controller = node_parameters(run.params, use_sim_time=True, cmd_vel_stamped=True)

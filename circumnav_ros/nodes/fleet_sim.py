@@ -21,8 +21,9 @@ controllers need, so they still flow, but without the distance a controller has 
 it and its neighbours circle alone, as offline.
 
 Parameters: the ``Fleet`` group (the ``fleet_sim`` section of a params file), sim_robot's
-(``Scenario`` but the start pose, and ``SimRobotOptions``) and the controllers' barriers
-(``FleetSimOptions``). With ``publish_clock`` it owns /clock; in lockstep it steps once
+(``Scenario`` but the start pose, ``SimRobotOptions`` and ``AnnulusOptions``: the
+controllers' barriers, between which the starts are drawn, and the markers' annulus).
+With ``publish_clock`` it owns /clock; in lockstep it steps once
 every robot whose range went out has answered (or after ``lockstep_timeout``), and starts
 once each robot's ``range`` has ``lockstep_subscribers`` subscribers (its own controller
 and its two neighbours': 3, plus e.g. a recorder) and its ``cmd_vel`` a publisher.
@@ -33,7 +34,6 @@ from typing import Sequence
 
 from sensor_msgs.msg import Range
 
-from circumnav_ros.config.options import FleetSimOptions
 from circumnav_ros.core.ring import namespace
 from circumnav_ros.nodes.sim_robot import range_message, SimRobot
 from circumnav_ros.ros import parameters as ros_params
@@ -57,7 +57,6 @@ class FleetSim(SimRobot):
     def make_world(self) -> World:
         """Return the fleet's world (``sim.fleet.world``): the offline loop's, for a seed."""
         self.fleet = ros_params.declare(self, fleet.Fleet, read_only=True)
-        self.annulus = ros_params.declare(self, FleetSimOptions, read_only=True)
         return fleet.world(self.annulus, self.scenario, self.fleet)  # type: ignore[arg-type]
 
     def prefixes(self) -> list[str]:

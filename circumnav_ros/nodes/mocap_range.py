@@ -3,7 +3,9 @@
 
 Each robot pose gives one sensor_msgs/Range stamped with the robot pose's stamp, computed by
 ``core.pose_range.range_from_poses``; a missing or stale target or a bad pose gives no output, a
-count in the diagnostics and a throttled log line.
+count in the diagnostics and a throttled log line. ``markers`` (``ros.markers``) draws
+r_i, d and r_o about the target in its poses' frame, again when the target moves (a fixed
+target: in the robot poses' frame, once).
 """
 from __future__ import annotations
 
@@ -19,8 +21,9 @@ from sensor_msgs.msg import Range
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.core.pose_range import pose_sample, PoseSample, range_from_poses
 from circumnav_ros.ros.diagnostics import status_array
-from circumnav_ros.config.options import MocapRangeOptions
+from circumnav_ros.config.options import AnnulusOptions, MocapRangeOptions
 from circumnav_ros.ros.executor import run
+from circumnav_ros.ros.markers import AnnulusMarkers
 
 REASONS = ('no_target', 'stale_target', 'bad_pose')
 
@@ -33,8 +36,11 @@ class MocapRange(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(self.NAME, **kwargs)
         options = ros_params.declare(self, MocapRangeOptions, read_only=True)
+        self.markers = AnnulusMarkers(
+            self, ros_params.declare(self, AnnulusOptions, read_only=True).radii)
         self.max_target_age = options.max_target_age
         self.target: PoseSample | None = None
+        self.fixed = options.fixed_target
         if options.fixed_target:
             self.target = PoseSample(0.0, options.target_x, options.target_y)
             self.max_target_age = 0.0
@@ -53,8 +59,10 @@ class MocapRange(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def on_target_pose(self, msg: PoseStamped) -> None:
-        """Keep the latest target pose."""
+        """Keep the latest target pose; draw the annulus about it."""
         self.target = pose_sample(msg)
+        self.markers.update(msg.header.stamp, msg.header.frame_id, self.target.x,
+                            self.target.y)
 
     def on_robot_pose(self, msg: PoseStamped) -> None:
         """Publish the range for this robot pose, or count why not."""
@@ -63,6 +71,9 @@ class MocapRange(Node):
             self.dropped[reason or 'bad_pose'] += 1
             self.get_logger().warn(f'no range: {reason}', throttle_duration_sec=1.0)
             return
+        if self.fixed and self.markers.sent is None:
+            self.markers.update(msg.header.stamp, msg.header.frame_id, self.target.x,
+                                self.target.y)
         out = self.template
         out.header.stamp = msg.header.stamp
         out.range = r

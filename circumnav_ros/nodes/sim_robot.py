@@ -8,7 +8,8 @@ the target moved by ``sim.target``, the range with the same noise and dropout dr
 same seed. Every step it publishes odometry, the target's and its own true pose
 (``target_pose``, ``robot_pose``: simulated MoCap for ``mocap_range``), the range to the
 target, the true range rate and, when ``tf2_msgs`` is importable, the odom -> base_link
-TF. It can own simulated time (``publish_clock``) and step in lockstep with the controller
+TF; and ``markers`` (``ros.markers``: r_i, d, r_o about the target, again when it moves).
+It can own simulated time (``publish_clock``) and step in lockstep with the controller
 (``sim.lockstep.Lockstep`` decides when). ``fleet_sim`` is this node with N robots
 (``make_world``).
 """
@@ -26,9 +27,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Range
 from std_msgs.msg import Float64
 
-from circumnav_ros.config.options import SimRobotOptions
+from circumnav_ros.config.options import AnnulusOptions, SimRobotOptions
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.ros.executor import run
+from circumnav_ros.ros.markers import AnnulusMarkers
 from circumnav_ros.sim import plant
 from circumnav_ros.sim.lockstep import Lockstep, RESEND, START, STEP
 from circumnav_ros.sim.robot import Robot
@@ -158,6 +160,8 @@ class SimRobot(Node):
         self.odom_frame = options.odom_frame
         self.base_frame = options.base_frame
         self.halted = ''
+        # the annulus: the markers (and a fleet's starts); the controller section's values
+        self.annulus = ros_params.declare(self, AnnulusOptions, read_only=True)
         self.world = self.make_world()
         # the last step published: t = stop_steps * dt (None: run on)
         self.stop_steps = int(round(options.stop_after * self.scenario.range_rate_hz)) \
@@ -171,6 +175,7 @@ class SimRobot(Node):
         tf_pub = self.create_publisher(TFMessage, '/tf', 10) \
             if TFMessage and prefixes == [''] else None
         self.topics = [RobotTopics(self, prefix, tf_pub) for prefix in prefixes]
+        self.markers = AnnulusMarkers(self, self.annulus.radii)
         for i, prefix in enumerate(prefixes):
             self.create_subscription(TwistStamped if options.cmd_vel_stamped else Twist,
                                      prefix + 'cmd_vel', self._cmd_callback(i), 10)
@@ -298,6 +303,8 @@ class SimRobot(Node):
             self.clock_pub.publish(ClockMsg(clock=stamp))
         self.publish_more(stamp, redraw)
         world = self.world
+        # the annulus about the target, in the poses' frame (again when the target moved)
+        self.markers.update(stamp, self.odom_frame, world.target[0], world.target[1])
         sent = []
         # the ranges of a step were taken measurement_latency before it, and stamped then
         taken_s = self._t0 + world.t - self.scenario.measurement_latency

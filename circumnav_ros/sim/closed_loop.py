@@ -212,8 +212,9 @@ def judge(summary: dict[str, Any], noise_std: float) -> tuple[bool, str]:
     """Return (met, what) for a run's summary by its ``goal``."""
     kind = goal(noise_std)
     if kind == 'converged':
-        return bool(summary['converged']), (
-            f'|r - d| below {CONVERGED_TOLERANCE:g} m for the last {CONVERGED_HOLD:g} s')
+        met = bool(summary['converged'])
+        return met, (f'|r - d| {"" if met else "not "}below {CONVERGED_TOLERANCE:g} m for '
+                     f'the last {CONVERGED_HOLD:g} s')
     if kind == 'settled':
         value, limit, what = summary['radial_error_max'], SETTLED_TOLERANCE, 'max'
     else:
