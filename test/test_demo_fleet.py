@@ -49,9 +49,13 @@ def test_the_fleet_demo_records_every_robot_and_judges_the_barrier(tmp_path):
             ('odom', 'nav_msgs/msg/Odometry'), ('range_ahead', 'sensor_msgs/msg/Range'),
             ('range_behind', 'sensor_msgs/msg/Range'))),
         ('robot0/target_pose', 'geometry_msgs/msg/PoseStamped'),
-        ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'))}
+        ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
+        ('/markers', 'visualization_msgs/msg/MarkerArray'))}
     messages = read_with_mcap(out / 'fleet_3', {f'/{t.lstrip("/")}': n
                                                 for t, n in counts.items()}, schemas)
+    # the one annulus of the fleet, latched: sent once (a static target), recorded
+    (markers,) = [m for _, m in messages['/markers']]
+    assert [m.ns for m in markers.markers] == ['annulus'] * 3 + ['target']
     odom = [{stamp(m): (m.pose.pose.position.x, m.pose.pose.position.y)
              for _, m in messages[f'/robot{i}/odom']} for i in range(ROBOTS)]
     target = {stamp(m): (m.pose.position.x, m.pose.position.y)
