@@ -2,8 +2,9 @@
 The controller's status as a pure function of its state: level, every reason, key values.
 
 ``/diagnostics`` shows the most severe level and every reason that holds, most severe
-first: an ERROR (stopped at a barrier, no usable range, halted) never hides a WARN of the
-configuration (certificate, preflight) or of the input (a second range source).
+first: an ERROR (stopped at a barrier, no usable range, halted, the emergency stop) never
+hides a WARN of the configuration (certificate, preflight), of the input (a second range
+source) or of the operator (``enable`` false, a lifecycle state other than active).
 """
 from __future__ import annotations
 
@@ -29,6 +30,9 @@ class ControllerState:
     foreign_source: str = ''        # frame_id of a refused second source, if any
     source: str = ''                # the frame_id the controller follows
     warnings: tuple[str, ...] = ()  # configuration warnings: certificate, preflight
+    lifecycle: str = 'active'       # the node's lifecycle state (not active: commands nothing)
+    enabled: bool = True            # the last ``enable`` (false: held stopped)
+    emergency_stop: bool = False    # the last ``emergency_stop`` (true: held stopped)
     values: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -45,6 +49,13 @@ def reasons(s: ControllerState) -> list[tuple[int, str]]:
         out.append((ERROR, f'range at or beyond the {s.escaping} barrier: escaping ({way})'))
     elif s.at_barrier:
         out.append((ERROR, 'stopped: range at or beyond a barrier'))
+    if not s.halted:
+        if s.emergency_stop:
+            out.append((ERROR, 'emergency stop: zero twist until released and a fresh range'))
+        if not s.enabled:
+            out.append((WARN, 'disabled (enable false): zero twist until enabled'))
+        if s.lifecycle != 'active':
+            out.append((WARN, f'lifecycle state {s.lifecycle}: commanding nothing'))
     if not s.started and not s.timed_out and not s.halted:
         out.append((WARN, 'waiting for range'))
     if s.foreign_source:

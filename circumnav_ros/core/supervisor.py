@@ -3,8 +3,9 @@ What the controller node decides, without ROS: input rules, the watchdog, counts
 
 ``Supervisor`` wraps ``RangeController`` with what a node adds around the law: the range
 rate's age, the watchdog on two clocks, the first range and its certificate, the counts of
-every rejection, the background configuration check, the halt, and the state the status is
-computed from (``status.summary``). Times are injected (seconds of the node clock and of a
+every rejection, the background configuration check, the gate of the lifecycle state,
+``enable`` and the emergency stop (``motion_gate.MotionGate``), the halt, and the state the
+status is computed from (``status.summary``). Times are injected (seconds of the node clock and of a
 steady wall clock), so every rule is tested without rclpy; the node only converts messages,
 calls one method and publishes what it returns.
 """
@@ -15,6 +16,7 @@ import math
 from typing import Any, Protocol
 
 from circumnav_ros.core.certificate import Certificate, worst_case
+from circumnav_ros.core.motion_gate import ACTIVE, Change, MotionGate, Verdict
 from circumnav_ros.core.range_controller import Command, RangeController, REASONS, Rejection
 from circumnav_ros.core.range_quality import RangeQuality
 from circumnav_ros.core.params import ControllerParams
@@ -24,6 +26,7 @@ from circumnav_ros.core.target_speed import TargetSpeedEstimator
 
 SIM_TIME_BACKSTOP = 2.0  # s (wall) without a range that stop the robot under use_sim_time
 ESTIMATE_PERIOD = 1.0  # s (node clock) between two target speed estimates
+INACTIVE = 'inactive'  # the Rejection of a range while the lifecycle state is not active
 
 
 class Monitor(Protocol):
@@ -53,11 +56,13 @@ class Supervisor:
     sim_time : bool
         The node clock is simulated time: the wall-clock backstop then waits at least
         SIM_TIME_BACKSTOP (a simulation may run slower than real time).
+    lifecycle : str
+        The lifecycle state to start in (a managed node: ``inactive`` until activated).
 
     """
 
     def __init__(self, params: ControllerParams, monitor: Monitor | None = None,
-                 sim_time: bool = False) -> None:
+                 sim_time: bool = False, lifecycle: str = ACTIVE) -> None:
         self.params = params
         self.core = RangeController(params)
         self.monitor = monitor
@@ -84,10 +89,44 @@ class Supervisor:
         self.quality = RangeQuality()  # the range input's noise, age, rate, outliers
         self.quality_warnings: list[str] = []  # renewed with the estimates
         self._now = math.nan  # the node clock of the latest range or tick
+        self.gate = MotionGate(lifecycle=lifecycle)
 
     def start(self, now: float, wall: float) -> None:
         """Start the clocks of the watchdog (the node's start-up)."""
         self._input = (now, wall)
+
+    def set_lifecycle(self, label: str, now: float, wall: float) -> None:
+        """Take the node's lifecycle state: only ``active`` commands (from the next range)."""
+        self._gate(self.gate.set_lifecycle(label), now, wall)
+
+    def on_enable(self, value: bool, now: float, wall: float) -> bool:
+        """Take an ``enable``; return whether to publish a zero twist now (held, active)."""
+        self._gate(self.gate.set_enabled(value), now, wall)
+        return self.gate.verdict() is Verdict.ZERO
+
+    def on_emergency_stop(self, value: bool, now: float, wall: float) -> bool:
+        """Take an ``emergency_stop``; return whether to publish a zero twist now."""
+        self._gate(self.gate.set_emergency_stop(value), now, wall)
+        return self.gate.verdict() is Verdict.ZERO
+
+    def _gate(self, change: Change, now: float, wall: float) -> None:
+        """
+        Apply a change of the gate: a hold resets z; a release restarts as at start.
+
+        After a release the law restarts from the next range received, z re-initialised by
+        the ``z_init`` rule and the certificate renewed for that new start (the robot may
+        have been moved while it stood); nothing is commanded before it, and the watchdog
+        counts from the release.
+        """
+        if change is Change.HOLD:
+            self.core.reset()
+            self.estimator.reset()
+        elif change is Change.RELEASE:
+            self.core.reset()
+            self.last = None
+            self.first_range = math.nan
+            self.timed_out = False
+            self._input = (now, wall)
 
     def retune(self, params: ControllerParams) -> None:
         """Use ``params`` from the next range on (z is kept); renew the certificate."""
@@ -141,12 +180,21 @@ class Supervisor:
         """
         Take one range (stamp in s, 0: use ``now``); return the command or the rejection.
 
-        A range rate older than ``range_timeout`` is not used (``no_range_rate``). A
-        command whose wheel speeds would not be finite is replaced by a stop (it cannot
-        happen by the core's rules; counted in ``unsafe_outputs``).
+        While the gate holds the robot (``enable`` false, the emergency stop) the command
+        is a zero twist, and while the lifecycle state is not active the range is refused
+        (``INACTIVE``, not counted): the law sees neither. A range rate older than
+        ``range_timeout`` is not used (``no_range_rate``). A command whose wheel speeds
+        would not be finite is replaced by a stop (it cannot happen by the core's rules;
+        counted in ``unsafe_outputs``).
         """
         if self.halted:
             return Rejection(stamp, r, 'halted')
+        verdict = self.gate.verdict()
+        if verdict is Verdict.NOTHING:
+            return Rejection(stamp, r, INACTIVE)
+        if verdict is Verdict.ZERO:
+            return Command(stamp, r, 0.0, 0.0, 0.0, 0.0, factor=0.0, angular_nominal=0.0,
+                           z=math.nan, beta=math.nan, e_r=math.nan, stopped=True)
         value, at = self.range_rate
         rate = value if now - at <= self.params.range_timeout else None
         at = stamp if stamp != 0.0 else now
@@ -202,7 +250,7 @@ class Supervisor:
         ``stop``: publish a zero twist now. Once a range was accepted, the robot is held
         stopped while no range arrives for too long (``silence``); the first tick of a
         silence resets z (re-initialised on resume) and counts a timeout. Before the first
-        range nothing is commanded.
+        range nothing is commanded, nor while the gate does not command (it sent its zero).
         """
         warnings = (self.monitor.poll() if self.monitor is not None else None) or []
         self._now = now
@@ -211,7 +259,8 @@ class Supervisor:
             self.target_speed = self.estimator.estimate()
             self.quality_warnings = self.quality.warnings(self.params.range_noise_std,
                                                           self.params.max_delay)
-        if self.halted or self.last is None or not self.silence(now, wall)[1]:
+        if (self.halted or self.last is None or not self.gate.commanding
+                or not self.silence(now, wall)[1]):
             return False, warnings
         if not self.timed_out:
             self.timed_out = True
@@ -249,7 +298,9 @@ class Supervisor:
             target_speed=self.target_speed, max_target_speed=self.params.max_target_speed,
             silent_for=self.silence(now, wall)[0], timed_out=self.timed_out,
             last_rejection=self.last_rejection, foreign_source=self.foreign_source,
-            source=self.core.source or '', warnings=tuple(self.warnings()))
+            source=self.core.source or '', warnings=tuple(self.warnings()),
+            lifecycle=self.gate.lifecycle, enabled=self.gate.enabled,
+            emergency_stop=self.gate.emergency_stop)
 
     def _escaping(self) -> str:
         """Return which barrier the last range was at or beyond while escaping ('' if none)."""
@@ -266,13 +317,14 @@ class Supervisor:
                 self.target_speed > self.params.max_target_speed > 0.0, self.timed_out,
                 self.foreign_source, self.certificate is not None and self.certificate.covers,
                 len(monitor.warnings) if monitor else 0, monitor.error if monitor else '',
-                tuple(self.quality_warnings))
+                tuple(self.quality_warnings), self.gate.lifecycle, self.gate.held)
 
     def values(self) -> dict[str, Any]:
         """Return the key values of the diagnostics (SI units; counts since start)."""
         last = self.last
         cert = self.certificate
-        moving = last is not None and not self.halted and not self.timed_out
+        moving = (last is not None and not self.halted and not self.timed_out
+                  and self.gate.commanding)
         now = last.stamp if last is not None else math.nan
         gaps = self.spacing.gaps(last.range, now) if last is not None else (math.nan,) * 2
         values: dict[str, Any] = {
@@ -298,6 +350,9 @@ class Supervisor:
             'retunes': self.retunes,
             'unsafe_outputs': self.unsafe_outputs,
             'future_neighbour_stamps': self.future_neighbour_stamps,
+            'lifecycle_state': self.gate.lifecycle,
+            'enabled': self.gate.enabled,
+            'emergency_stop': self.gate.emergency_stop,
             **self.quality.values(self._now),
         }
         values.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
