@@ -18,12 +18,13 @@ def nodes(context: LaunchContext) -> list[Node]:
     sections = read_sections(arg('params_file'))
     robots = Fleet(robots=int(arg('robots'))).robots  # the fleet's own bounds (2 .. 12)
     sim_time = {'use_sim_time': arg('use_sim_time').lower() == 'true'}
+    autostart = {'autostart': arg('autostart').lower() == 'true'}
     out = []
     for i in range(robots):
         ahead, behind = neighbours(i, robots)
         out.append(Node(package='circumnav_ros', executable='controller', name='controller',
                         namespace=namespace(i), output='screen',
-                        parameters=[sections['controller'], sim_time],
+                        parameters=[sections['controller'], sim_time, autostart],
                         remappings=[('neighbor_ahead/range', f'/{namespace(ahead)}/range'),
                                     ('neighbor_behind/range', f'/{namespace(behind)}/range'),
                                     ('cmd_vel', arg('cmd_vel'))]))
@@ -45,5 +46,8 @@ def generate_launch_description() -> LaunchDescription:
                               'namespace (plain Twist)'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='true: simulated time (fleet_sim\'s /clock), no robots'),
+        DeclareLaunchArgument('autostart', default_value='true',
+                              description='the controller configures and activates itself; '
+                              'false: it waits unconfigured for a lifecycle manager'),
         OpaqueFunction(function=nodes),
     ])

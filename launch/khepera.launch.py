@@ -16,7 +16,8 @@ def nodes(context: LaunchContext) -> list[Node]:
     sections = read_sections(arg('params_file'))
     out = [Node(package='circumnav_ros', executable='controller', name='controller',
                 namespace=arg('namespace'), output='screen',
-                parameters=[sections['controller']],
+                parameters=[sections['controller'],
+                            {'autostart': arg('autostart').lower() == 'true'}],
                 remappings=[('cmd_vel', arg('cmd_vel'))])]
     if arg('use_mocap').lower() == 'true':
         out.append(Node(package='circumnav_ros', executable='mocap_range', name='mocap_range',
@@ -44,5 +45,8 @@ def generate_launch_description() -> LaunchDescription:
                               description='MoCap pose topic of the robot'),
         DeclareLaunchArgument('target_pose', default_value='/mocap/target/pose',
                               description='MoCap pose topic of the target'),
+        DeclareLaunchArgument('autostart', default_value='true',
+                              description='the controller configures and activates itself; '
+                              'false: it waits unconfigured for a lifecycle manager'),
         OpaqueFunction(function=nodes),
     ])

@@ -17,6 +17,7 @@ def nodes(context: LaunchContext) -> list[Node]:
     sections = read_sections(LaunchConfiguration('params_file').perform(context))
     namespace = LaunchConfiguration('namespace').perform(context)
     lockstep = LaunchConfiguration('lockstep').perform(context).lower() == 'true'
+    autostart = LaunchConfiguration('autostart').perform(context).lower() == 'true'
     return [
         Node(package='circumnav_ros', executable='sim_robot', name='sim_robot',
              namespace=namespace, output='screen',
@@ -24,7 +25,8 @@ def nodes(context: LaunchContext) -> list[Node]:
                          {'publish_clock': True, 'lockstep': lockstep}]),
         Node(package='circumnav_ros', executable='controller', name='controller',
              namespace=namespace, output='screen',
-             parameters=[sections['controller'], {'use_sim_time': True}]),
+             parameters=[sections['controller'], {'use_sim_time': True,
+                                                  'autostart': autostart}]),
     ]
 
 
@@ -39,5 +41,8 @@ def generate_launch_description() -> LaunchDescription:
                               description='params file with controller and sim_robot'),
         DeclareLaunchArgument('lockstep', default_value='true',
                               description='sim steps after each command (fast, load-free)'),
+        DeclareLaunchArgument('autostart', default_value='true',
+                              description='the controller configures and activates itself; '
+                              'false: it waits unconfigured for a lifecycle manager'),
         OpaqueFunction(function=nodes),
     ])

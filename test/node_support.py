@@ -1,7 +1,16 @@
-"""Helpers for the node tests: a private rclpy Context (``Ros``), a range peer, ``connect``."""
+"""
+Helpers for the node tests: a private rclpy Context (``Ros``), a range peer, ``connect``.
+
+Also a lifecycle manager (``Manager``: the ``controller/change_state`` and ``get_state``
+services over DDS) and a node executable in its own process (``start_process``).
+"""
 from __future__ import annotations
 
 import os
+from pathlib import Path
+import subprocess
+import sys
+import textwrap
 import time
 from typing import Any, Callable, Mapping
 
@@ -11,6 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Range
 
 DOMAIN_ID = os.getpid() % 100 + 100
+ZERO = (0.0, 0.0)
 
 
 class NoCheck:
@@ -127,3 +137,91 @@ def connect(ros: Ros, **overrides: Any):
     assert ros.spin_until(lambda: peer.pub.get_subscription_count() > 0
                           and ctrl.cmd_pub.get_subscription_count() > 0)
     return ctrl, peer
+
+
+class Probe:
+    """Hears the peer's ranges: a range it heard has reached the controller's host too."""
+
+    def __init__(self, ros, peer: Peer) -> None:
+        self.ros, self.peer = ros, peer
+        self.heard: list[Range] = []
+        self.node = ros.add(Node, node_name='probe')
+        self.node.create_subscription(Range, 'range', self.heard.append, 100)
+
+    def send(self, count: int = 5) -> None:
+        """Send ``count`` ranges, one at a time, each heard; then let the controller spin."""
+        assert self.ros.spin_until(lambda: self.peer.pub.get_subscription_count() >= 1
+                                   and self.node.count_publishers('range') >= 1)
+        for _ in range(count):
+            done = len(self.heard) + 1
+            self.peer.send(0.9)
+            assert self.ros.spin_until(lambda: len(self.heard) >= done)
+            self.ros.spin_for(20)
+
+
+def drive_until_moving(ros, peer: Peer) -> None:
+    """Send ranges (one per spin) until the controller answers with motion."""
+    def moving() -> bool:
+        peer.send(0.9)
+        return bool(peer.twists) and peer.twists[-1][0] > 0.0
+    assert ros.spin_until(moving)
+
+
+def said(ros, peer: Peer, key: str, value: str) -> bool:
+    """Spin until the controller's diagnostics give ``key`` = ``value``."""
+    return ros.spin_until(lambda: peer.values.get(key) == value)
+
+
+class Manager:
+    """
+    A lifecycle manager over DDS: the node's ``change_state`` and ``get_state`` services.
+
+    A service can be ready (its request matched) before its response can reach us: each
+    route is first proved by requests without effect (``get_state``, a transition label
+    that does not exist), sent again until one is answered.
+    """
+
+    WARM_UP = 'no_such_transition'
+
+    def __init__(self, ros: Ros, node: str = 'controller', timeout: float = 30.0) -> None:
+        from lifecycle_msgs.srv import ChangeState, GetState
+
+        self.ros = ros
+        self.node = ros.add(Node, node_name='lifecycle_manager')
+        self.change = self.node.create_client(ChangeState, f'{node}/change_state')
+        self.get = self.node.create_client(GetState, f'{node}/get_state')
+        assert ros.spin_until(lambda: self.change.service_is_ready()
+                              and self.get.service_is_ready(), timeout=timeout)
+        deadline = time.monotonic() + timeout
+        for client, request in ((self.get, GetState.Request()),
+                                (self.change, self._request(self.WARM_UP))):
+            while not ros.spin_until(client.call_async(request).done, timeout=1.0):
+                assert time.monotonic() < deadline, f'no answer from {client.srv_name}'
+
+    def _request(self, label: str):
+        request = self.change.srv_type.Request()
+        request.transition.label = label
+        return request
+
+    def _call(self, client, request):
+        future = client.call_async(request)
+        assert self.ros.spin_until(future.done), 'no answer from the lifecycle service'
+        return future.result()
+
+    def transition(self, label: str) -> bool:
+        """Ask for the transition ``label`` (configure, activate, ...); return its success."""
+        return self._call(self.change, self._request(label)).success
+
+    def state(self) -> str:
+        """Return the node's lifecycle state label."""
+        return self._call(self.get, self.get.srv_type.Request()).current_state.label
+
+
+def start_process(code: str, tmp_path: Path, root: Path) -> subprocess.Popen:
+    """Start ``code`` (a node executable) in its own process, on this test's domain."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(DOMAIN_ID), PYTHONUNBUFFERED='1')
+    script = tmp_path / 'node.py'
+    script.write_text(textwrap.dedent(code))
+    return subprocess.Popen([sys.executable, str(script)], cwd=root, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

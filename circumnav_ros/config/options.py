@@ -21,6 +21,8 @@ class ControllerOptions(Parameters):
     wheel_radius: float = parameter(0.021, 'wheel radius for the wheel_velocities JointState '
                                     '(Khepera IV)', 'm', 1e-4, 10.0)
     frame_id: str = parameter('base_link', 'frame_id of TwistStamped and JointState headers')
+    autostart: bool = parameter(True, 'configure and activate at start (lifecycle); false: '
+                                'wait unconfigured for a lifecycle manager')
 
 
 @dataclass(frozen=True)

@@ -4,10 +4,10 @@ What the controller node decides, without ROS: input rules, the watchdog, counts
 ``Supervisor`` wraps ``RangeController`` with what a node adds around the law: the range
 rate's age, the watchdog on two clocks, the first range and its certificate, the counts of
 every rejection, the background configuration check, the gate of the lifecycle state,
-``enable`` and the emergency stop (``motion_gate.MotionGate``), the halt, and the state the
-status is computed from (``status.summary``). Times are injected (seconds of the node clock and of a
-steady wall clock), so every rule is tested without rclpy; the node only converts messages,
-calls one method and publishes what it returns.
+``enable`` and the emergency stop (``motion_gate.MotionGate``), the halt, and the state
+the status is computed from (``status.summary``). Times are injected (seconds of the node
+clock and of a steady wall clock), so every rule is tested without rclpy; the node only
+converts messages, calls one method and publishes what it returns.
 """
 from __future__ import annotations
 

@@ -51,10 +51,19 @@ def declare(node: Node, group: type[T], read_only: bool = False) -> T:
     Declare every ROS parameter of ``group`` on ``node``; return them validated.
 
     Raises ValueError (one line per broken rule) when the values a params file or ``-p``
-    gave do not make a valid set. Integer values of float parameters are stored back as
-    doubles where the parameter can be set. A group with a ``PROFILE_FIELD`` (``Scenario``:
-    ``sensor_profile``) declares it first: the fields its profile sets default to the
-    profile's values, and a value given for a field overrides it.
+    gave do not make a valid set (``declare_values`` and ``current`` in one).
+    """
+    return build(group, declare_values(node, group, read_only))
+
+
+def declare_values(node: Node, group: type, read_only: bool = False) -> dict[str, Any]:
+    """
+    Declare every ROS parameter of ``group`` on ``node``; return their values, unvalidated.
+
+    Integer values of float parameters are stored back as doubles where the parameter can
+    be set. A group with a ``PROFILE_FIELD`` (``Scenario``: ``sensor_profile``) declares it
+    first: the fields its profile sets default to the profile's values, and a value given
+    for a field overrides it. A managed node validates them at configure (``current``).
     """
     declared = [s for s in specs(group).values() if s.ros]
     values: dict[str, Any] = {}
@@ -70,13 +79,18 @@ def declare(node: Node, group: type[T], read_only: bool = False) -> T:
             values[spec.name] = node.declare_parameter(
                 spec.name, profiled.get(spec.name, spec.default),
                 descriptor(spec, read_only)).value
-    result = build(group, values)
     if not read_only:
         doubles = [Parameter(s.name, Parameter.Type.DOUBLE, float(values[s.name]))
                    for s in declared if s.type is float and isinstance(values[s.name], int)]
         if doubles:
             node.set_parameters(doubles)
-    return result
+    return values
+
+
+def current(node: Node, group: type[T]) -> T:
+    """Return the declared parameters of ``group`` as ``node`` holds them now, validated."""
+    return build(group, {s.name: node.get_parameter(s.name).value
+                         for s in specs(group).values() if s.ros})
 
 
 def as_doubles(parameters: list[Parameter], names: Iterable[str]) -> list[Parameter]:

@@ -6,16 +6,12 @@ in-process nodes for the clock, the range rate and a second range source.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 import signal
 import subprocess
-import sys
-import textwrap
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
-from node_support import DOMAIN_ID
 import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, Range
@@ -23,7 +19,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from circumnav_ros.nodes.controller import Controller
 from conftest import ROOT
-from node_support import connect
+from node_support import connect, start_process
 
 
 class Watcher:
@@ -59,12 +55,7 @@ class Watcher:
 
 def _process(code: str, tmp_path: Path) -> subprocess.Popen:
     """Start ``code`` (a controller executable) in its own process on this test's domain."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(DOMAIN_ID), PYTHONUNBUFFERED='1')
-    script = tmp_path / 'node.py'
-    script.write_text(textwrap.dedent(code))
-    return subprocess.Popen([sys.executable, str(script)], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return start_process(code, tmp_path, ROOT)
 
 
 def _drive_until_moving(ros, w: Watcher, proc: subprocess.Popen) -> None:

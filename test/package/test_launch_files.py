@@ -75,10 +75,10 @@ def test_the_fleet_launch_file_remaps_each_controller_to_its_ring_neighbours(mon
     actions = launch.generate_launch_description().args[0]
     defaults = {a.args[0]: a.kwargs['default_value'] for a in actions if a.args}
     assert defaults['robots'] == '3' and defaults['cmd_vel'] == 'cmd_vel'
-    assert defaults['use_sim_time'] == 'false'
+    assert defaults['use_sim_time'] == 'false' and defaults['autostart'] == 'true'
     assert defaults['params_file'].args[0][-1] == 'fleet_3.yaml'
     context = {'robots': '4', 'params_file': str(CONFIG / 'fleet_3.yaml'),
-               'cmd_vel': 'wheels/cmd_vel', 'use_sim_time': 'false'}
+               'cmd_vel': 'wheels/cmd_vel', 'use_sim_time': 'false', 'autostart': 'true'}
     controllers = launch.nodes(context)
     controller = config.read_sections(CONFIG / 'fleet_3.yaml')['controller']
     assert len(controllers) == 4
@@ -86,11 +86,13 @@ def test_the_fleet_launch_file_remaps_each_controller_to_its_ring_neighbours(mon
         kw = node.kwargs
         assert (kw['executable'], kw['name'], kw['namespace']) == ('controller', 'controller',
                                                                    f'robot{i}')
-        assert kw['parameters'] == [controller, {'use_sim_time': False}]
+        assert kw['parameters'] == [controller, {'use_sim_time': False}, {'autostart': True}]
         assert kw['remappings'] == [('neighbor_ahead/range', f'/robot{(i + 1) % 4}/range'),
                                     ('neighbor_behind/range', f'/robot{(i - 1) % 4}/range'),
                                     ('cmd_vel', 'wheels/cmd_vel')]
     assert launch.nodes(dict(context, use_sim_time='true'))[0].kwargs['parameters'][1] == {
         'use_sim_time': True}
+    assert launch.nodes(dict(context, autostart='false'))[0].kwargs['parameters'][2] == {
+        'autostart': False}
     with pytest.raises(ValueError, match='robots'):
         launch.nodes(dict(context, robots='13'))
