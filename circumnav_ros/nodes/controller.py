@@ -109,8 +109,9 @@ class Controller(LifecycleNode):
         self._ready = True
         if options['autostart']:
             if self.trigger_configure() != SUCCESS:
-                self.monitor.close()
-                raise ValueError(self.configure_error)
+                error = self.configure_error
+                self.destroy_node()  # its state machine too, while the context lives
+                raise ValueError(error)
             self.trigger_activate()
 
     @property
@@ -365,8 +366,15 @@ class Controller(LifecycleNode):
         self.monitor.close()
 
     def destroy_node(self) -> None:
-        """Stop the preflight worker, then destroy the node."""
+        """
+        Stop the preflight worker, then destroy the lifecycle state machine and the node.
+
+        rclpy 7.1.6's LifecycleNode leaves its state machine to the garbage collector, which
+        may free it after the node's handle is gone and crash the process (a forked child of
+        a test run, too); it is destroyed here while the handle is valid.
+        """
         self.monitor.close()
+        self._state_machine.destroy_when_not_in_use()
         super().destroy_node()
 
     # --- output -----------------------------------------------------------------------------
