@@ -1,4 +1,12 @@
-"""Launch the controller (and optionally mocap_range) for a real Khepera IV."""
+"""
+Launch the controller (and optionally mocap_range) of a real Khepera IV, in its driver's namespace.
+
+``namespace`` is the driver's robot name (zvafe/khepera4-ros2-stack: its ``robot_name``,
+``khepera_1``; Robotic-Park-Lab/uned_kheperaIV_ros_pkg: its ``id``, ``khepera01``): the
+controller's ``cmd_vel`` is then the driver's (docs/real_robot.md). ``cmd_vel`` remaps it
+instead; the MoCap pose topics default to ``/mocap/<namespace>/pose`` and
+``/mocap/target/pose``.
+"""
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
@@ -24,7 +32,8 @@ def nodes(context: LaunchContext) -> list[Node]:
                         namespace=arg('namespace'), output='screen',
                         # its section, and the annulus of its markers from the controller's
                         parameters=[simulator_parameters('mocap_range', sections)],
-                        remappings=[('robot_pose', arg('robot_pose')),
+                        remappings=[('robot_pose', arg('robot_pose')
+                                     or f"/mocap/{arg('namespace').strip('/')}/pose"),
                                     ('target_pose', arg('target_pose'))]))
     return out
 
@@ -35,15 +44,17 @@ def generate_launch_description() -> LaunchDescription:
                                     'khepera_iv.yaml'])
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='khepera1',
-                              description='namespace of this robot (several compose)'),
+                              description='namespace of this robot: the driver\'s robot name '
+                              '(zvafe: robot_name, khepera_1; UNED: id, khepera01)'),
         DeclareLaunchArgument('params_file', default_value=default,
                               description='params file with a controller section'),
         DeclareLaunchArgument('cmd_vel', default_value='cmd_vel',
                               description='the driver\'s velocity topic (plain Twist)'),
         DeclareLaunchArgument('use_mocap', default_value='true',
                               description='compute range from MoCap poses (mocap_range)'),
-        DeclareLaunchArgument('robot_pose', default_value='/mocap/khepera1/pose',
-                              description='MoCap pose topic of the robot'),
+        DeclareLaunchArgument('robot_pose', default_value='',
+                              description='MoCap pose topic of the robot (default: '
+                              '/mocap/<namespace>/pose)'),
         DeclareLaunchArgument('target_pose', default_value='/mocap/target/pose',
                               description='MoCap pose topic of the target'),
         DeclareLaunchArgument('autostart', default_value='true',

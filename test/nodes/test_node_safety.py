@@ -87,3 +87,13 @@ def test_a_burst_of_ranges_is_answered_from_the_newest(ros):
     assert ctrl.supervisor.last.range == pytest.approx(0.95, abs=1e-6)
     assert peer.twists[-1] == pytest.approx((ctrl.supervisor.last.linear,
                                              ctrl.supervisor.last.angular))
+
+
+def test_silent_ranges_give_zero_twists_over_and_over_for_a_driver_without_watchdog(ros):
+    """docs/real_robot.md: a lost zero (depth 1, no framing) is followed by another."""
+    ctrl, peer = connect(ros, range_timeout=0.2)
+    peer.send(0.9)
+    assert ros.spin_until(lambda: len(peer.twists) == 1 and peer.twists[0][0] > 0.0)
+    # every watchdog tick of the silence sends one more zero (one timeout counted)
+    assert ros.spin_until(lambda: len(peer.twists) >= 7)
+    assert set(peer.twists[1:]) == {(0.0, 0.0)} and ctrl.supervisor.timeouts == 1
