@@ -154,3 +154,15 @@ def test_preflight_cli_refuses_what_does_not_apply(capsys, monkeypatch, config_f
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('circumnav preflight: error: '), err
     assert message in err[0]
+
+
+def test_ten_robots_share_the_circle_of_three_and_six_and_stay_inside():
+    """config/fleet_10.yaml: fleet_6's circle and design with ten robots (docs/fleet.md)."""
+    ten = config.load(CONFIG / 'fleet_10.yaml')
+    six = config.load(CONFIG / 'fleet_6.yaml')
+    assert config.load_fleet(CONFIG / 'fleet_10.yaml').robots == 10
+    for name in ('desired_radius', 'safe_radius', 'sensing_radius', 'k1', 'k2', 'kappa'):
+        assert getattr(ten[0], name) == getattr(six[0], name)
+    fleet = replace(config.load_fleet(CONFIG / 'fleet_10.yaml'), fleet_seed=0)
+    s = fleet_preflight.summarize(fleet_preflight.run(*ten, fleet, 4))
+    assert s['runs'] == 4 and s['safe_fraction'] == 1.0
