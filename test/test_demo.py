@@ -350,10 +350,12 @@ def test_a_lost_range_leaves_its_step_in_the_summary_with_the_command_in_force()
     np.testing.assert_array_equal(traj.linear, [0.1, 0.2, 0.2, 0.4, 0.5])
     np.testing.assert_array_equal(traj.angular, [1.0, 2.0, 2.0, 4.0, 5.0])
     np.testing.assert_allclose(traj.range, 1.0 + t)
-    assert np.isnan(traj.measured).all()  # no range carries a step's own stamp here
+    # the range each command in force answered (the stamp it carries), held with it
+    np.testing.assert_allclose(traj.measured, [1.0, 1.01, 1.01, 1.03, 1.04])
     plain = trajectory({'odom': odom, 'target': target,
                         'cmd': np.column_stack([np.full(5, np.nan), t, t]), 'range': ranges})
     np.testing.assert_array_equal(plain.linear, t)  # unstamped: lockstep order
+    assert np.isnan(plain.measured).all()  # and no stamp to find its range by
 
 
 @pytest.mark.parametrize('config, args, judged', [

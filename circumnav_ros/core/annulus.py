@@ -10,8 +10,6 @@ from __future__ import annotations
 import math
 
 POINTS = 72  # vertices per circle: 5 degrees, under 0.05 % of the radius off the circle
-# the circles, in the order the markers number them, with the parameter each draws
-CIRCLES = ('safe_radius', 'desired_radius', 'sensing_radius')
 
 
 def circle(cx: float, cy: float, radius: float, points: int = POINTS
@@ -24,5 +22,5 @@ def circle(cx: float, cy: float, radius: float, points: int = POINTS
 
 def annulus(cx: float, cy: float, safe_radius: float, desired_radius: float,
             sensing_radius: float, points: int = POINTS) -> list[list[tuple[float, float]]]:
-    """Return the circles r_i, d and r_o about the target (cx, cy), in ``CIRCLES`` order."""
+    """Return the circles r_i, d and r_o about the target (cx, cy), in that order."""
     return [circle(cx, cy, r, points) for r in (safe_radius, desired_radius, sensing_radius)]

@@ -87,10 +87,10 @@ def trajectory(run: dict[str, Any]) -> Trajectory:
 
     The command in force at a step is the last one answering a range stamped at or before
     it (a lost range leaves the previous command in force, as the robot holds it; none
-    before the first: 0); without
-    stamps (plain Twist) the commands pair with the steps in lockstep order. The range is
-    the distance to the target (DemoError when a target pose is missing); ``measured`` the
-    range received of that step's stamp, NaN where none was.
+    before the first: 0); without stamps (plain Twist) the commands pair with the steps in
+    lockstep order. The range is the distance to the target (DemoError when a target pose
+    is missing); ``measured`` the range that the command in force answered (the commands
+    carry its stamp), NaN where there is none.
     """
     import numpy as np
 
@@ -103,10 +103,12 @@ def trajectory(run: dict[str, Any]) -> Trajectory:
         cmd = cmd[order]
         at = np.searchsorted(cmd[:, 0], odom[:, 0], side='right') - 1
         v, w = np.where(at[:, None] >= 0, cmd[np.maximum(at, 0), 1:], 0.0).T  # 0: none yet
+        answered = np.where(at >= 0, cmd[np.maximum(at, 0), 0], math.nan)
         n = len(odom)
     else:
         n = min(len(odom), len(cmd))
         v, w = cmd[:n, 1:].T
+        answered = np.full(n, math.nan)
     t, x, y, yaw = odom[:n].T
     targets = distinct_steps(run['target'])
     where = dict(zip(targets[:, 0], range(len(targets))))
@@ -119,5 +121,5 @@ def trajectory(run: dict[str, Any]) -> Trajectory:
     nan = np.full(n, math.nan)
     ranges = run['range']
     received = dict(zip(ranges[:, 0], ranges[:, 1])) if len(ranges) else {}
-    measured = np.array([received.get(stamp, math.nan) for stamp in t])
+    measured = np.array([received.get(stamp, math.nan) for stamp in answered])
     return Trajectory(t, x, y, yaw, r, measured, v, w, nan, nan, nan, nan, tx, ty)

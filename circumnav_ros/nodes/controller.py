@@ -34,7 +34,7 @@ from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
@@ -45,6 +45,7 @@ from circumnav_ros.core.samples import stamp_seconds
 from circumnav_ros.core.status import summary
 from circumnav_ros.core.supervisor import INACTIVE, Supervisor
 from circumnav_ros.ros.diagnostics import status_array
+from circumnav_ros.ros.qos import LATCHED_QOS
 from circumnav_ros.config.options import ControllerOptions
 from circumnav_ros.ros.preflight_monitor import PreflightMonitor, ProcessRunner, Runner
 from circumnav_ros.ros.executor import run
@@ -54,11 +55,6 @@ from circumnav_ros.ros.executor import run
 # integrates over the longer hold), and none can wait behind a missed executor notification.
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.BEST_EFFORT)
-# enable and emergency_stop: the last value is kept for a late joiner (a controller started or
-# configured after the e-stop was pressed still hears it)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 WATCHDOG_PERIOD = 0.05  # s (wall clock): the watchdog, the preflight poll, the diagnostics
 DIAGNOSTICS_PERIOD = 1.0  # s of the node clock, and at least this often in wall time

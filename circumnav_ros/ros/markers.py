@@ -14,15 +14,11 @@ from typing import Any
 
 from geometry_msgs.msg import Point
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from circumnav_ros.core.annulus import annulus
-
-MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from circumnav_ros.ros.qos import LATCHED_QOS as MARKER_QOS
 MOVED = 0.005  # m: the array is sent again once the target moved this far
 LINE_WIDTH = 0.01  # m
 # r_i, d, r_o

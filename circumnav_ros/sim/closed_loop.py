@@ -22,6 +22,7 @@ from circumnav_ros.core.target_speed import speed_over_last_turn
 from circumnav_ros.sim import plant
 from circumnav_ros.sim.robot import Reading
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.sensing import EXACT_NOISE
 from circumnav_ros.sim.world import World
 
 CONVERGED_TOLERANCE = 0.01  # m: |r - d| below this ...
@@ -200,12 +201,15 @@ def goal(noise_std: float) -> str:
     """
     Return what a run with this range noise (m) is judged by (``judge``).
 
-    ``converged`` (|r - d| < CONVERGED_TOLERANCE for CONVERGED_HOLD s) up to 2 mm of
-    noise; ``settled`` (|r - d| <= SETTLED_TOLERANCE over the last RADIAL_ERROR_WINDOW s)
-    up to 1 cm, a motion-capture sensor; beyond, ``near`` (that window's p95 of |r - d| <=
+    ``converged`` (|r - d| < CONVERGED_TOLERANCE for CONVERGED_HOLD s) up to
+    ``sensing.EXACT_NOISE``; ``settled`` (|r - d| <= SETTLED_TOLERANCE over the last
+    RADIAL_ERROR_WINDOW s) while the noise's 2 sigma fit in SETTLED_TOLERANCE (1 cm, a
+    motion-capture sensor); beyond, ``near`` (that window's p95 of |r - d| <=
     NEAR_TOLERANCE), the preflight's columns of the same names.
     """
-    return 'converged' if noise_std <= 0.002 else 'settled' if noise_std <= 0.01 else 'near'
+    if noise_std <= EXACT_NOISE:
+        return 'converged'
+    return 'settled' if 2.0 * noise_std <= SETTLED_TOLERANCE else 'near'
 
 
 def judge(summary: dict[str, Any], noise_std: float) -> tuple[bool, str]:
@@ -219,7 +223,7 @@ def judge(summary: dict[str, Any], noise_std: float) -> tuple[bool, str]:
         value, limit, what = summary['radial_error_max'], SETTLED_TOLERANCE, 'max'
     else:
         value, limit, what = summary['radial_error_p95'], NEAR_TOLERANCE, 'p95'
-    met = value is not None and math.isfinite(value) and value <= limit
+    met = math.isfinite(value) and value <= limit
     return met, (f'{what} |r - d| {value * 100:.1f} cm over the last {RADIAL_ERROR_WINDOW:g} s'
                  f' (goal for {noise_std * 100:g} cm noise: <= {limit * 100:g} cm)')
 

@@ -57,6 +57,9 @@ PROFILES: dict[str, dict[str, Any]] = {
 MODEL_FIELDS = tuple(PROFILES['ideal'])
 DEFAULT_PROFILE = 'ideal'
 _EXACT = 1e-9  # a delay within this fraction of a whole number of periods is that number
+# m: range noise a design needs no envelope for (the default design's 1-2 mm); beyond it a
+# run is held to what the noise allows (``closed_loop.goal``)
+EXACT_NOISE = 0.002
 
 
 def innovation_gain(correlation: float) -> float:
@@ -152,6 +155,5 @@ def envelope(model: Any) -> dict[str, float]:
 
 def exact(model: Any) -> bool:
     """Return True for a model a design needs no envelope for: mm ranges, commands at once."""
-    return all(value <= tol for value, tol in (
-        (model.noise_std, 0.002), (abs(model.range_bias), 0.0),
-        (model.outlier_probability, 0.0), (envelope(model)['max_delay'], 0.0)))
+    return (model.noise_std <= EXACT_NOISE and model.range_bias == 0.0
+            and model.outlier_probability == 0.0 and envelope(model)['max_delay'] == 0.0)

@@ -6,7 +6,8 @@ import pytest
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
-from circumnav_ros.nodes.controller import Controller, LATCHED_QOS
+from circumnav_ros.nodes.controller import Controller
+from circumnav_ros.ros.qos import LATCHED_QOS
 from node_support import connect, drive_until_moving, Peer, Probe, said, ZERO
 
 
