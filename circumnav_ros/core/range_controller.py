@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from circumnav_ros.core import law
+from circumnav_ros.core import law, probe
 from circumnav_ros.core.barrier import inside
 from circumnav_ros.core.kinematics import wheel_speeds
 from circumnav_ros.core.params import ControllerParams
@@ -59,6 +59,7 @@ class Command(NamedTuple):
     stopped: bool
     boost: float = 1.0
     escape: bool = False  # moving target: the range is at or beyond a barrier, the law runs on
+    probe: int = probe.LAW  # the margin probe's phase (core.probe): LAW, the law commands
 
 
 class Rejection(NamedTuple):
@@ -120,6 +121,10 @@ class RangeController:
         self._boost = self.law.boosted
         self._offset = params.range_offset
         self._gate_speed, self._gate_width = gate(params)
+        # the margin probe (core.probe): a noisy range, a static target, the range-only law
+        self._probe = params.range_noise_std > 0.0 and not self.law.moving and not self._rate
+        self._probe_turn = probe.turn_rate(params)
+        self._v_sign = math.copysign(1.0, params.linear_speed)
 
     def reset(self) -> None:
         """Forget the sample history: the next sample re-initialises z."""
@@ -129,6 +134,10 @@ class RangeController:
         self._last_clock = 1.0
         self._r_f = math.nan
         self._lam = 1.0
+        self._phase = probe.LAW
+        self._r_p = math.nan
+        self._p_dt, self._p_weight = math.nan, 1.0
+        self._sent = (0.0, 0.0)  # the last command sent (v, omega): the one in force
 
     def corrected(self, r: float) -> float:
         """Return a range with the calibration ``range_offset`` taken off (m)."""
@@ -198,6 +207,12 @@ class RangeController:
         self.last_range = r
         escape = not inside(r, p.safe_radius, p.sensing_radius)
         if escape and not self.law.moving:
+            if self._phase != probe.LAW:  # the probe goes on (its range counts), stopped
+                self._probe_step(r, stamp - self.last_stamp)
+                self.last_stamp = stamp
+                self._sent = (0.0, 0.0)
+                return Command(stamp, r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, math.nan,
+                               r - p.desired_radius, True, 1.0, False, self._phase)
             self.reset()
             self.last_stamp = stamp
             return Command(stamp, r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, math.nan,
@@ -208,6 +223,12 @@ class RangeController:
         dt = stamp - self.last_stamp
         z = self.z
         fresh = z != z or dt > p.range_timeout or resync  # z is NaN until started
+        if self._probe:
+            move = self._probe_step(r, dt)
+            if move is True:  # the leg has just ended: the law afresh
+                fresh = True
+            elif move is not False:
+                return self._probe_command(stamp, r, y, dt, fresh, move)
         if fresh:
             z = self.initial_z(r)
         else:
@@ -237,5 +258,95 @@ class RangeController:
         self.z = z
         self.last_stamp = stamp
         self._last_y = y
+        self._sent = (lin, ang)
         return _new(Command, (stamp, r, lin, ang, left, right, factor, nominal, z,
-                              b, r - p.desired_radius, False, lam, escape))
+                              b, r - p.desired_radius, False, lam, escape, probe.LAW))
+
+    def _probe_step(self, r: float, dt: float) -> tuple[float, float] | bool:
+        """
+        Advance the margin probe (``core.probe``) by one accepted range ``dt`` after the last.
+
+        Return the probe's (v, omega); False where the law commands (phase LAW); True when
+        the leg has just ended (phase LAW again, and the caller takes the law afresh). A gap
+        longer than ``range_timeout`` (the robot was stopped) begins the probe afresh.
+        """
+        p = self.params
+        lw = self.law
+        if dt > p.range_timeout or self._r_p != self._r_p:
+            self._phase = probe.LAW
+            r_p = self._r_p = r
+            self._age = 0.0
+        else:
+            if dt != self._p_dt:
+                self._p_dt, self._p_weight = dt, law.filter_weight(dt, probe.FILTER)
+            r_p = self._r_p = law.lowpass(self._r_p, r, self._p_weight)
+            self._age += dt
+        phase = self._phase
+        if phase == probe.LAW:
+            side = probe.beyond(r_p, lw.lo, lw.hi)
+            if side == 0.0 or self._age < probe.SETTLE:
+                return False
+            self._start_loop(r_p, side, dt)
+            phase = probe.LOOP
+        else:
+            self._theta += self._sent[1] * dt
+        sigma = p.range_noise_std
+        side = self._side
+        w = self._probe_turn
+        if phase == probe.TURN:
+            rest = probe.wrap(self._goal - self._theta - self._sent[1] * p.max_delay)
+            if abs(rest) > probe.TURN_TOLERANCE:
+                return 0.0, probe.turn_step(rest, dt, w)
+            self._phase = phase = probe.LEG
+            self._leg_start, self._travel = r_p, 0.0
+        if phase == probe.LEG:
+            self._travel += abs(self._sent[0]) * dt
+            if probe.back_in(r_p, side, lw.lo, lw.hi, probe.EXIT_SIGMAS * sigma):
+                self._phase = probe.LAW
+                return True
+            wrong = side * (r_p - self._leg_start) > probe.ABORT_SIGMAS * probe.spread(dt, sigma)
+            if not wrong and self._travel <= self._leg_limit:
+                return probe.leg_speed(r_p, side, dt, p), 0.0
+            self._start_loop(r_p, side, dt)  # lost: probe again from here
+        # LOOP
+        turn = side * w
+        lin = self._v_sign * w * self._rho
+        self._sums = probe.accumulate(self._sums, self._theta - turn * p.max_delay, r)
+        loops = abs(self._theta) / (2.0 * math.pi)
+        if loops >= 1.0 and self._sums[0] >= self._need or loops >= probe.MAX_LOOPS:
+            phi, _ = probe.fit(self._sums, turn, lin)
+            self._goal = probe.leg_heading(phi, side, self._v_sign)
+            self._phase = probe.TURN
+            rest = probe.wrap(self._goal - self._theta - turn * p.max_delay)
+            return 0.0, probe.turn_step(rest, dt, w)
+        return lin, turn
+
+    def _start_loop(self, r_p: float, side: float, dt: float) -> None:
+        """Begin a loop of the probe at the low-passed range ``r_p``, beyond ``side``."""
+        p = self.params
+        self._phase = probe.LOOP
+        self._side = side
+        self._rho = rho = probe.radius(r_p, side, dt, p)
+        self._need = probe.samples_needed(rho, p.range_noise_std)
+        self._theta = 0.0
+        self._sums = (0.0,) * probe.SUMS
+        self._leg_limit = probe.leg_limit(r_p, side, p)
+
+    def _probe_command(self, stamp: float, r: float, y: float, dt: float, fresh: bool,
+                       move: tuple[float, float]) -> Command:
+        """Return the probe's command; z is kept on the law's clock meanwhile."""
+        p = self.params
+        if fresh:
+            z = self.initial_z(r)
+        else:
+            z = law.z_hold(self.z, self._last_y, p.kappa, dt * self._last_clock)
+        lin, ang = move
+        left, right = wheel_speeds(lin, ang, p.wheel_base)
+        self.z = z
+        self.last_stamp = stamp
+        self._last_y = y
+        self._last_clock = 1.0
+        self._sent = move
+        return _new(Command, (stamp, r, lin, ang, left, right, 1.0, ang, z,
+                              law.beta(z, y, p.kappa), r - p.desired_radius, False, 1.0,
+                              False, self._phase))

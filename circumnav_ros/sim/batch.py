@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from circumnav_ros.core import law
+from circumnav_ros.core import law, probe
 from circumnav_ros.core.barrier import inside
 from circumnav_ros.core.kinematics import peak_wheel_speed
 from circumnav_ros.core.params import ControllerParams
@@ -208,6 +208,113 @@ class _Link:
         return [(offset, arrived, v, w) for offset, _, arrived, v, w in out]
 
 
+class _Probe:
+    """
+    The vector form of the margin probe's state machine (``RangeController._probe_step``).
+
+    ``step`` advances the runs of ``mask`` by one range; ``move`` says which of them the
+    probe commands (``lin``, ``ang``), ``back`` which have just ended a leg (the law afresh).
+    The equations are ``core.probe``'s.
+    """
+
+    def __init__(self, p: ControllerParams, m: int) -> None:
+        self.p = p
+        self.lw = law.Law(p)
+        self.rate = probe.turn_rate(p)
+        self.v_sign = math.copysign(1.0, p.linear_speed)
+        nan = np.full(m, np.nan)
+        zero = np.zeros(m)
+        self.phase: Any = zero.copy()
+        self.r_p: Any = nan
+        self.theta: Any = zero.copy()
+        self.side: Any = zero.copy()
+        self.rho: Any = np.ones(m)
+        self.need: Any = zero.copy()
+        self.limit: Any = zero.copy()
+        self.goal: Any = zero.copy()
+        self.start: Any = zero.copy()
+        self.travel: Any = zero.copy()
+        self.age: Any = zero.copy()
+        self.sums: tuple[Any, ...] = (zero.copy(),) * probe.SUMS
+        self.sent: tuple[Any, Any] = (zero.copy(), zero.copy())
+
+    def _begin(self, where: Any, side: Any, dt: Any) -> None:
+        """Begin a loop where ``where``, beyond ``side``, at the current r_p."""
+        p, r_p = self.p, self.r_p
+        self.phase = np.where(where, probe.LOOP, self.phase)
+        self.side = np.where(where, side, self.side)
+        rho = probe.radius(r_p, side, dt, p, np)
+        self.rho = np.where(where, rho, self.rho)
+        self.need = np.where(where, probe.samples_needed(rho, p.range_noise_std), self.need)
+        self.theta = np.where(where, 0.0, self.theta)
+        self.sums = tuple(np.where(where, 0.0, a) for a in self.sums)
+        self.limit = np.where(where, probe.leg_limit(r_p, side, p), self.limit)
+
+    def forget(self, where: Any) -> None:
+        """Reset the runs ``where`` (a stop at a barrier in the law): phase LAW, no r_p."""
+        self.phase = np.where(where, probe.LAW, self.phase)
+        self.r_p = np.where(where, np.nan, self.r_p)
+
+    def step(self, mask: Any, r: Any, dt: Any) -> tuple[Any, Any, Any, Any]:
+        """Advance the runs of ``mask``; return (move, back, lin, ang)."""
+        p, lw, w = self.p, self.lw, self.rate
+        sigma, delay = p.range_noise_std, p.max_delay
+        restart = mask & ((dt > p.range_timeout) | np.isnan(self.r_p))
+        smoothed = law.lowpass(self.r_p, r, law.filter_weight(dt, probe.FILTER, np))
+        self.r_p = r_p = np.where(restart, r, np.where(mask, smoothed, self.r_p))
+        self.phase = np.where(restart, probe.LAW, self.phase)
+        self.age = np.where(restart, 0.0, np.where(mask, self.age + dt, self.age))
+        at_law = mask & (self.phase == probe.LAW)
+        side_now = probe.beyond(r_p, lw.lo, lw.hi)
+        enter = at_law & (side_now != 0.0) & (self.age >= probe.SETTLE)
+        self.theta = np.where(mask & ~at_law, self.theta + self.sent[1] * dt, self.theta)
+        self._begin(enter, side_now, dt)
+        side = self.side
+        lin = np.zeros_like(r_p)
+        ang = np.zeros_like(r_p)
+        # TURN
+        turning = mask & (self.phase == probe.TURN)
+        rest = probe.wrap(self.goal - self.theta - self.sent[1] * delay, np)
+        turns = turning & (np.abs(rest) > probe.TURN_TOLERANCE)
+        ang = np.where(turns, probe.turn_step(rest, dt, w, np), ang)
+        to_leg = turning & ~turns
+        self.phase = np.where(to_leg, probe.LEG, self.phase)
+        self.start = np.where(to_leg, r_p, self.start)
+        self.travel = np.where(to_leg, 0.0, self.travel)
+        # LEG
+        legging = mask & (self.phase == probe.LEG)
+        self.travel = np.where(legging, self.travel + np.abs(self.sent[0]) * dt, self.travel)
+        back = legging & probe.back_in(r_p, side, lw.lo, lw.hi, probe.EXIT_SIGMAS * sigma)
+        self.phase = np.where(back, probe.LAW, self.phase)
+        wrong = side * (r_p - self.start) > probe.ABORT_SIGMAS * probe.spread(dt, sigma, np)
+        keep = legging & ~back & ~wrong & (self.travel <= self.limit)
+        lin = np.where(keep, probe.leg_speed(r_p, side, dt, p, np), lin)
+        self._begin(legging & ~back & ~keep, side, dt)
+        # LOOP
+        looping = mask & (self.phase == probe.LOOP)
+        turn = side * w
+        loop_lin = self.v_sign * w * self.rho
+        self.sums = tuple(np.where(looping, a, b) for a, b in zip(
+            probe.accumulate(self.sums, self.theta - turn * delay, r, np), self.sums))
+        loops = np.abs(self.theta) / (2.0 * math.pi)
+        done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
+                          | (loops >= probe.MAX_LOOPS))
+        if done.any():
+            phi, _ = probe.fit(self.sums, turn, loop_lin, np)
+            self.goal = np.where(done, probe.leg_heading(phi, side, self.v_sign), self.goal)
+            self.phase = np.where(done, probe.TURN, self.phase)
+            rest = probe.wrap(self.goal - self.theta - turn * delay, np)
+            ang = np.where(done, probe.turn_step(rest, dt, w, np), ang)
+        lin = np.where(looping & ~done, loop_lin, lin)
+        ang = np.where(looping & ~done, turn, ang)
+        move = turns | keep | looping
+        return move, back, lin, ang
+
+    def sent_now(self, accepted: Any, lin: Any, ang: Any) -> None:
+        """Note the commands the accepted runs sent (the controller's, in force)."""
+        self.sent = (np.where(accepted, lin, self.sent[0]), np.where(accepted, ang, self.sent[1]))
+
+
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
     """
     Run the vector form of ``closed_loop.simulate_world`` for one robot per run.
@@ -241,6 +348,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     outliers = np.zeros(m, dtype=int)  # in a row
     boost = lw.boosted
     tau = p.damping_boost_filter
+    # the margin probe (RangeController._probe): a noisy range, a static target, range_only
+    prb = _Probe(p, m) if p.range_noise_std > 0.0 and not lw.moving and not rate_law \
+        else None
     mover = target.motion(s, starts.target_heading, np)
     ones = np.ones(m)
     goal = tuple(ones * a for a in mover.pose)
@@ -308,13 +418,24 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
             all_live = bool(live.all())
             at_barrier = accepted & ~live
+            at_law_barrier = at_barrier  # a stop at a barrier that resets the law
             y_out = law.output(meas)
             z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
             fresh = None if steady else ~started | (dtk > timeout)
             if resync is not None and resync.any():
                 fresh = resync if fresh is None else fresh | resync
+            moved: Any = False
+            if prb is not None:
+                held = at_barrier & (prb.phase != probe.LAW)  # the probe goes on, stopped
+                at_law_barrier = at_barrier & ~held
+                moved, back, p_lin, p_ang = prb.step(live | held, meas, dtk)
+                prb.forget(at_law_barrier)
+                moved = moved & live
+                if back.any():
+                    fresh = back if fresh is None else fresh | back
             if fresh is not None and fresh.any():
                 z_new = np.where(fresh, law.initial_z(meas, p), z_new)
+            z_plain = z_new
             if rate_law:
                 b = arg = meas * rate
             else:
@@ -332,6 +453,16 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     arg = lam * b
             period = dtk if fresh is None else np.where(fresh, timeout, dtk)
             lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
+            if prb is not None:
+                if moved.any():  # the probe's command; z on the law's clock, r_f kept
+                    lin, ang = np.where(moved, p_lin, lin), np.where(moved, p_ang, ang)
+                    z_new = np.where(moved, z_plain, z_new)
+                    clock = np.where(moved, 1.0, clock)
+                    if boost:
+                        r_f_new = np.where(moved, r_f, r_f_new)
+                        lam = np.where(moved, last_lam, lam)
+                prb.sent_now(accepted, np.where(at_barrier, 0.0, lin),
+                             np.where(at_barrier, 0.0, ang))
             # the robot takes each command wheel-limited (plant.executed, as Robot.command)
             lin, ang = plant.executed(lin, ang, s.limit_wheels, s.wheel_base,
                                       s.max_wheel_speed, np)
@@ -349,14 +480,14 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             else:
                 if steady:
                     last_stamp = np.full(m, (k - 1) * dt - latency)
-                z = np.where(live, z_new, np.where(at_barrier, np.nan, z))
-                started = np.where(live, True, np.where(at_barrier, False, started))
+                z = np.where(live, z_new, np.where(at_law_barrier, np.nan, z))
+                started = np.where(live, True, np.where(at_law_barrier, False, started))
                 last_stamp = np.where(accepted, stamp, last_stamp)
-                last_y = np.where(live, y_out, np.where(at_barrier, np.nan, last_y))
-                last_clock = np.where(live, clock, np.where(at_barrier, 1.0, last_clock))
+                last_y = np.where(live, y_out, np.where(at_law_barrier, np.nan, last_y))
+                last_clock = np.where(live, clock, np.where(at_law_barrier, 1.0, last_clock))
                 if boost:
-                    r_f = np.where(live, r_f_new, np.where(at_barrier, np.nan, r_f))
-                    last_lam = np.where(live, lam, np.where(at_barrier, 1.0, last_lam))
+                    r_f = np.where(live, r_f_new, np.where(at_law_barrier, np.nan, r_f))
+                    last_lam = np.where(live, lam, np.where(at_law_barrier, 1.0, last_lam))
                 lin = np.where(at_barrier, 0.0, lin)
                 ang = np.where(at_barrier, 0.0, ang)
                 # a rejected range sends nothing; the watchdog a zero twist (as simulate_world)

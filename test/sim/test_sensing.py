@@ -191,12 +191,26 @@ def test_the_noise_cap_settles_mocap_wifi_from_5_cm_and_without_it_fewer_do(monk
     assert capped['settled_fraction'] - plain['settled_fraction'] >= 0.05
 
 
-def test_the_uwb_config_at_2_cm_sigma_holds_the_10_cm_goal():
-    """docs/sensing.md: uwb.yaml's nearest envelope, sigma 2 cm: 100 % safe, >= 95 % near."""
-    row = _row('uwb.yaml', 120.0, 0.10, {'range_noise_std': 0.02}, {'noise_std': 0.02},
-               ranges=12, headings=48)
+def test_the_uwb_config_holds_its_goal_from_10_cm_and_without_the_probe_it_does_not(
+        monkeypatch):
+    """docs/sensing.md: uwb.yaml at bag 02's 6.2 cm, 100 % safe, >= 95 % near (core.probe)."""
+    from circumnav_ros.core import probe
+    row = _row('uwb.yaml', 120.0, 0.10, ranges=12, headings=48)
     assert row['safe_fraction'] == 1.0 and row['near_fraction'] >= 0.95
-    assert row['near_fraction'] >= row['settled_fraction']
+    monkeypatch.setattr(probe, 'SETTLE', math.inf)  # never probes: the law at its barrier
+    plain = _row('uwb.yaml', 120.0, 0.10, ranges=12, headings=48)
+    assert plain['near_fraction'] < 0.9
+
+
+def test_the_probe_settles_mocap_wifi_from_5_cm_and_without_it_fewer_do(monkeypatch):
+    """docs/sensing.md: khepera_iv.yaml, mocap_wifi and E from 5 cm, >= 99 % settled."""
+    from circumnav_ros.core import probe
+    wifi = {'sensor_profile': 'mocap_wifi'}
+    row = _row('khepera_iv.yaml', 120.0, 0.05, ENVELOPE, wifi)
+    monkeypatch.setattr(probe, 'SETTLE', math.inf)
+    plain = _row('khepera_iv.yaml', 120.0, 0.05, ENVELOPE, wifi)
+    assert row['safe_fraction'] == plain['safe_fraction'] == 1.0
+    assert row['settled_fraction'] >= 0.99 > plain['settled_fraction']
 
 
 def test_a_model_gives_the_envelope_docs_design_section_7_states():

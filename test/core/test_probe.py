@@ -1,0 +1,128 @@
+"""The margin probe (core.probe): its equations, and the controller's state machine of it."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from circumnav_ros.core import probe
+from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.range_controller import Command, RangeController
+
+# config/khepera_iv.yaml's design with the mocap_wifi envelope: law barriers 3.5 cm in
+NOISY = dict(k1=3.0, k2=1.0, kappa=4.0, range_noise_std=0.01, max_delay=0.13)
+
+
+def _loop_ranges(bearing: float, rho: float, turn: float, lin: float, centre: float,
+                 n: int, noise: float = 0.0, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Ranges of a robot on a loop (heading theta from 0) whose centre lies ``centre`` away."""
+    theta = np.linspace(0.0, 2.0 * math.pi * n / (n - 1), n) * math.copysign(1.0, turn)
+    c = centre * np.array([math.cos(bearing), math.sin(bearing)])
+    k = lin / turn  # p(theta) = c + (v / omega) (sin theta, -cos theta)
+    x, y = c[0] + k * np.sin(theta), c[1] - k * np.cos(theta)
+    r = np.hypot(x, y) + noise * np.random.default_rng(seed).standard_normal(n)
+    return theta, r
+
+
+@pytest.mark.parametrize('bearing', [0.3, 2.0, -2.5])
+@pytest.mark.parametrize('turn, lin', [(1.0, 0.02), (-1.0, 0.02), (1.0, -0.02)])
+def test_the_fit_finds_the_bearing_of_the_target_from_one_loop(bearing, turn, lin):
+    """A loop's ranges give g, the target-to-robot direction, and the loop's radius."""
+    theta, r = _loop_ranges(bearing, abs(lin / turn), turn, lin, 1.0, 200)
+    sums = (0.0,) * probe.SUMS
+    for t, ri in zip(theta, r):
+        sums = probe.accumulate(sums, t, ri)
+    phi, amplitude = probe.fit(sums, turn, lin)
+    assert probe.wrap(phi - bearing) == pytest.approx(0.0, abs=2e-3)
+    assert amplitude == pytest.approx(abs(lin / turn), rel=0.01)
+
+
+def test_the_fit_holds_its_bearing_under_noise_at_the_samples_it_asks_for():
+    """samples_needed: at SNR 3 the bearing's error stays well under the leg's BLEND."""
+    sigma, rho = 0.062, 0.02
+    n = int(math.ceil(probe.samples_needed(rho, sigma)))
+    errors = []
+    for seed in range(40):
+        theta, r = _loop_ranges(1.0, rho, 1.0, rho, 1.2, n, sigma, seed)
+        sums = (0.0,) * probe.SUMS
+        for t, ri in zip(theta, r):
+            sums = probe.accumulate(sums, t, ri)
+        errors.append(abs(probe.wrap(probe.fit(sums, 1.0, rho)[0] - 1.0)))
+    assert np.percentile(errors, 95) < probe.BLEND + math.pi / 4.0
+    assert np.median(errors) < 0.4
+
+
+def test_the_leg_heads_back_in_and_towards_the_circling_direction():
+    """Inner: out along phi, BLEND towards the tangent; outer: in; backwards: turned round."""
+    phi = 0.4
+    assert probe.leg_heading(phi, -1.0, 1.0) == pytest.approx(phi + probe.BLEND)
+    assert probe.leg_heading(phi, 1.0, 1.0) == pytest.approx(phi + math.pi - probe.BLEND)
+    assert probe.wrap(probe.leg_heading(phi, -1.0, -1.0)) == pytest.approx(
+        probe.wrap(phi - probe.BLEND + math.pi))
+
+
+def test_the_loop_stays_inside_the_annulus_whatever_the_heading():
+    """The loop's diameter 2 rho is under the gap to the barrier, less r_p's spread."""
+    p = ControllerParams(**NOISY)
+    for r_p in (0.505, 0.52, 0.534):
+        rho = probe.radius(r_p, -1.0, 0.01, p)
+        assert 2.0 * rho < probe.gap(r_p, -1.0, p) - 2.0 * probe.spread(0.01, 0.01) \
+            or rho == probe.RHO_FLOOR
+    assert probe.radius(0.501, -1.0, 0.01, p) == probe.RHO_FLOOR
+
+
+def _drive(c: RangeController, r: float, dt: float, n: int) -> list[Command]:
+    out = []
+    for k in range(n):
+        cmd = c.update(k * dt, r)
+        assert isinstance(cmd, Command)
+        out.append(cmd)
+    return out
+
+
+def test_beyond_a_law_barrier_the_probe_loops_instead_of_turning_in_place():
+    """A range held 1 cm beyond the inner law barrier: after SETTLE, a loop of rho, not a spin."""
+    p = ControllerParams(**NOISY)
+    lo = p.desired_radius - p.delta_a
+    c = RangeController(p)
+    cmds = _drive(c, lo - 0.01, 0.01, 300)
+    settle = int(probe.SETTLE / 0.01)
+    assert all(cmd.probe == probe.LAW for cmd in cmds[:settle])
+    assert cmds[settle - 1].linear < 1e-3  # the law at its barrier: (nearly) in place
+    loop = cmds[settle + 5]
+    assert loop.probe == probe.LOOP
+    rho = probe.radius(lo - 0.01, -1.0, 0.01, p)
+    assert loop.angular == -probe.turn_rate(p)  # the inner barrier's way
+    assert loop.linear == pytest.approx(probe.turn_rate(p) * rho)
+
+
+def test_an_exact_range_never_probes():
+    """range_noise_std 0: the law of earlier releases, bit for bit (the probe is off)."""
+    p = ControllerParams(k1=3.0, k2=1.0, kappa=4.0)
+    lo = p.desired_radius - p.delta_a
+    cmds = _drive(RangeController(p), lo - 0.005, 0.01, 400)
+    assert all(cmd.probe == probe.LAW for cmd in cmds)
+
+
+def test_a_range_beyond_the_barrier_stops_the_probe_for_one_sample_and_it_goes_on():
+    """At the annulus's barrier the command is zero (the stop), and the loop resumes after."""
+    p = ControllerParams(**NOISY)
+    lo = p.desired_radius - p.delta_a
+    c = RangeController(p)
+    _drive(c, lo - 0.01, 0.01, 150)
+    assert c._phase == probe.LOOP
+    stop = c.update(1.5, p.safe_radius - 0.001)
+    assert isinstance(stop, Command) and stop.stopped and stop.linear == stop.angular == 0.0
+    after = c.update(1.51, lo - 0.01)
+    assert isinstance(after, Command) and after.probe == probe.LOOP and after.linear > 0.0
+
+
+def test_a_silence_longer_than_range_timeout_begins_the_probe_afresh():
+    """The watchdog stopped the robot: the dead-reckoned heading is void, the law first."""
+    p = ControllerParams(**NOISY)
+    lo = p.desired_radius - p.delta_a
+    c = RangeController(p)
+    _drive(c, lo - 0.01, 0.01, 150)
+    after = c.update(1.5 + 2.0 * p.range_timeout, lo - 0.01)
+    assert isinstance(after, Command) and after.probe == probe.LAW
