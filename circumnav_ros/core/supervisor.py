@@ -16,6 +16,7 @@ import math
 from typing import Any, Protocol
 
 from circumnav_ros.core.certificate import Certificate, worst_case
+from circumnav_ros.core import probe
 from circumnav_ros.core.motion_gate import ACTIVE, Change, MotionGate, Verdict
 from circumnav_ros.core.range_controller import Command, RangeController, REASONS, Rejection
 from circumnav_ros.core.range_quality import RangeQuality
@@ -294,7 +295,7 @@ class Supervisor:
         return ControllerState(
             halted=self.halted, started=last is not None,
             at_barrier=last is not None and last.stopped,
-            escaping=self._escaping(),
+            escaping=self._escaping(), probing=self._probing(),
             target_speed=self.target_speed, max_target_speed=self.params.max_target_speed,
             silent_for=self.silence(now, wall)[0], timed_out=self.timed_out,
             last_rejection=self.last_rejection, foreign_source=self.foreign_source,
@@ -309,13 +310,19 @@ class Supervisor:
             return ''
         return 'inner' if last.e_r < 0.0 else 'outer'
 
+    def _probing(self) -> str:
+        """Return the margin probe's phase of the last command ('' in the law)."""
+        last = self.last
+        return probe.PHASES[last.probe] if last is not None and last.probe else ''
+
     def status_key(self) -> tuple:
         """Return what a range can change of the status (cheap, compared per range)."""
         last = self.last
         monitor = self.monitor
         return (last is None, last is not None and last.stopped, self._escaping(),
-                self.target_speed > self.params.max_target_speed > 0.0, self.timed_out,
-                self.foreign_source, self.certificate is not None and self.certificate.covers,
+                self._probing(), self.target_speed > self.params.max_target_speed > 0.0,
+                self.timed_out, self.foreign_source,
+                self.certificate is not None and self.certificate.covers,
                 len(monitor.warnings) if monitor else 0, monitor.error if monitor else '',
                 tuple(self.quality_warnings), self.gate.lifecycle, self.gate.held)
 
@@ -336,6 +343,7 @@ class Supervisor:
             'linear': last.linear if moving else 0.0,
             'angular': last.angular if moving else 0.0,
             'escaping': self._escaping(),
+            'margin_probe': self._probing(),
             'speed_factor': self.speed_factor,
             'gap_ahead': gaps[0],
             'gap_behind': gaps[1],

@@ -157,3 +157,18 @@ def test_each_neighbour_topic_follows_its_first_frame_id():
     assert s.spacing.target_ranges['ahead'] == (1.0, 0.75)  # the foreign datum not taken
     assert s.on_neighbour('range', 'ahead', 1.2, 0.74, 1.2, source='robot1')
     assert s.values()['rejected_neighbour'] == 1
+
+
+def test_the_margin_probe_is_named_in_the_diagnostics_and_warns():
+    """Beyond a law barrier with a noisy range: margin_probe's phase, and a WARN naming it."""
+    p = ControllerParams(range_timeout=0.5, range_noise_std=0.01)
+    lo = p.desired_radius - p.delta_a
+    s = started(p)
+    for k in range(150):
+        s.on_range(0.01 * k, lo - 0.01, 0.0, 0.0, '', 0.01 * k, 100.0 + 0.01 * k)
+    assert s.values()['margin_probe'] == 'loop'
+    level, message = summary(s.state(1.5, 101.5))
+    assert level == WARN and 'the margin probe (loop)' in message
+    exact = started()
+    exact.on_range(0.0, 0.9, 0.0, 0.0, '', 0.0, 100.0)
+    assert exact.values()['margin_probe'] == ''
