@@ -11,7 +11,7 @@ controller:
     sensing_radius: 2.3
     k1: 3.0
     k2: 1.0
-    kappa: 3.0
+    kappa: 2.0              # z follows y slowly: a NLOS range kicks beta less (docs/sensing.md)
     design_function: linear
     design_power: 3
     law: range_only
@@ -22,7 +22,7 @@ controller:
     saturation: scale
     wheel_base: 0.1054      # the robot's hardware: the simulators take it from here
     max_wheel_speed: 0.814
-    max_turn_rate: 1.0
+    max_turn_rate: 1.0      # a kicked turn, held through lost ranges, is half as large
     step_guard: 0.3
     range_timeout: 0.5
     damping_boost: 120.0
