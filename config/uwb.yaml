@@ -9,8 +9,8 @@ controller:
     desired_radius: 1.5
     safe_radius: 0.8
     sensing_radius: 2.3
-    k1: 3.0
-    k2: 1.0
+    k1: 4.0                 # more damping of beta (10 cm sigma: docs/sensing.md)
+    k2: 0.7                 # a softer barrier turn on noisy ranges
     kappa: 2.0              # z follows y slowly: a NLOS range kicks beta less (docs/sensing.md)
     design_function: linear
     design_power: 3

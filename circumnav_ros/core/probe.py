@@ -5,21 +5,26 @@ With ``range_noise_std`` > 0 the law's barriers lie ``NOISE_MARGIN`` sigmas insi
 annulus (``ControllerParams.law_margin``). A robot between a law barrier and the annulus's
 barrier (the margin) is one the law treats as at its barrier: the clamped eta turns it in
 place and the rescaling holds its speed near 0, so it learns nothing and stays (docs/design.md,
-section 7). The probe replaces the law there by three moves, each safe whatever the heading:
+section 7). The probe replaces the law there by four moves, each safe whatever the heading:
 
-1. ``LOOP``: a circle of radius rho, a quarter of the gap to the annulus's barrier (so the
-   robot stays within half the gap of where it was), at least once round and until enough
-   ranges were taken. On a circle of radius rho the range is r_c + rho (g_x sin(theta) -
-   g_y cos(theta)) times the sign of v/omega, theta the heading since the probe began
+1. ``WAIT``: stand still and average the ranges until the gap to the annulus's barrier is
+   known to ``WAIT_SHARE`` of itself (2 sd of the mean), at most ``WAIT_MAX`` s
+   (``waited``); a mean back inside the law's barrier ends the probe.
+2. ``LOOP``: a circle of radius rho, ``SHARE`` of the sure gap (the gap less 2 sd: the robot
+   stays within 2 rho of where it was), at least once round and until enough ranges were
+   taken (``samples_needed``). On a circle of radius rho the range is r_c + (v/omega)
+   (g_x sin(theta) - g_y cos(theta)), theta the heading since the probe began
    (dead-reckoned from the turns sent) and g the unit vector from the target to the
    circle's centre: a least-squares fit of the ranges on (1, sin, cos) gives g, the
    target's bearing, with its noise averaged over the whole loop (``fit``).
-2. ``TURN``: in place to the heading that leads back in, at ``BLEND`` from the radial
+3. ``TURN``: in place to the heading that leads back in, at ``BLEND`` from the radial
    towards the circling direction (``leg_heading``).
-3. ``LEG``: straight on, at half the law's speed and no faster than the step guard allows
-   over the gap, until the low-passed range is ``EXIT_SIGMAS`` sigmas inside the law's
-   barrier (the law takes over, z afresh), or back to ``LOOP`` if the range moves towards
-   the barrier by ``ABORT_SIGMAS`` sigmas instead, or the leg grows too long.
+4. ``LEG``: straight on, at ``LEG_SHARE`` of the law's speed and no faster than the step
+   guard allows over the gap, in segments of ``SEGMENT`` of the sure gap (``segment``):
+   whatever the heading, a segment leaves the robot part of its gap. After each, WAIT
+   again: nearer the circle (``progress``), one more segment; not, a new LOOP from there.
+   The low-passed range ``EXIT_SIGMAS`` sigmas inside the law's barrier (or a WAIT's mean
+   2 sd inside it) ends the probe: the law takes over, z afresh.
 
 Every function takes floats or arrays (``xp``); the per-sample state machine that calls them
 has a scalar form (``range_controller.RangeController``) and a vector one (``sim.batch``).
@@ -32,21 +37,24 @@ from typing import Any
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.xp import SCALAR
 
-LAW, LOOP, TURN, LEG = 0, 1, 2, 3
-PHASES = ('law', 'loop', 'turn', 'leg')
+LAW, LOOP, TURN, LEG, WAIT = 0, 1, 2, 3, 4
+PHASES = ('law', 'loop', 'turn', 'leg', 'wait')
 FILTER = 0.5  # s: the time constant of the probe's low-passed range r_p
-SHARE = 0.3  # rho = SHARE * the gap to the annulus's barrier (less 2 sigma of r_p)
+SHARE = 0.3  # rho = SHARE * the gap to the annulus's barrier (less 2 sigma of its mean)
+WAIT_SHARE = 0.25  # WAIT ends once 2 sigma of the mean range is within this share of the gap
+WAIT_MIN = 5  # ... and at least this many ranges were averaged
+WAIT_MAX = 10.0  # s: ... or after this long
 SETTLE = 1.0  # s: r_p is averaged this long (since the probe's start) before a loop begins
 RHO_FLOOR = 1e-3  # m
 TURN_RATE = 1.0  # rad/s: the loop's and the turn's rate (at most max_turn_rate)
-SNR = 3.0  # the fit's amplitude rho over its standard error sigma sqrt(2 / n)
+SNR = 2.5  # the fit's amplitude rho over its standard error sigma sqrt(2 / n)
 MAX_LOOPS = 6.0  # the fit is taken after this many loops whatever n
 BLEND = math.pi / 6.0  # the leg's heading from the radial towards the circling direction
 TURN_TOLERANCE = 0.05  # rad: the turn is done within this
 LEG_SHARE = 0.25  # the leg's speed, of |linear_speed|
 EXIT_SIGMAS = 2.0  # the leg ends this many range_noise_std inside the law's barrier
-ABORT_SIGMAS = 2.0  # ... or goes back to LOOP this many sigmas of r_p towards the barrier
-LEG_LENGTH = 3.0  # ... or when longer than this many times (gap + law margin + exit depth)
+PROGRESS = 0.0  # a segment led back in when the range moved this many sd of it circlewards
+SEGMENT = 0.7  # a leg goes this share of the sure gap at a time, then WAITs: nearer the circle?
 SUMS = 9  # n, sum s, c, ss, cc, sc, r, rs, rc
 
 
@@ -65,15 +73,24 @@ def gap(r_p: Any, side: Any, p: ControllerParams) -> Any:
     return (side > 0.0) * (p.sensing_radius - r_p) + (side < 0.0) * (r_p - p.safe_radius)
 
 
-def spread(dt: Any, sigma: float, xp: Any = SCALAR) -> Any:
-    """Return the std of r_p at a period ``dt``: sigma sqrt(dt / (2 ``FILTER``)) (m)."""
-    return sigma * xp.sqrt(dt / (2.0 * FILTER))
+def radius(mean: Any, side: Any, sd: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
+    """
+    Return the loop's radius: ``SHARE`` (gap - 2 sd), at least ``RHO_FLOOR`` (m).
+
+    ``mean``: the range WAIT averaged (m), ``sd`` its standard deviation (m).
+    """
+    return xp.maximum(SHARE * (gap(mean, side, p) - 2.0 * sd), RHO_FLOOR)
 
 
-def radius(r_p: Any, side: Any, dt: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
-    """Return the loop's radius: ``SHARE`` (gap - 2 ``spread``), at least ``RHO_FLOOR`` (m)."""
-    sure = gap(r_p, side, p) - 2.0 * spread(dt, p.range_noise_std, xp)
-    return xp.maximum(SHARE * sure, RHO_FLOOR)
+def waited(n: Any, mean: Any, side: Any, elapsed: Any, p: ControllerParams) -> Any:
+    """
+    Tell whether WAIT knows the gap well enough: 2 sd of the mean within ``WAIT_SHARE`` of it.
+
+    At least ``WAIT_MIN`` ranges, or after ``WAIT_MAX`` s whatever it knows.
+    """
+    sd = p.range_noise_std / n ** 0.5
+    return ((n >= WAIT_MIN) & (2.0 * sd <= WAIT_SHARE * gap(mean, side, p))) | (
+        elapsed >= WAIT_MAX)
 
 
 def accumulate(sums: tuple[Any, ...], theta: Any, r: Any, xp: Any = SCALAR
@@ -85,9 +102,10 @@ def accumulate(sums: tuple[Any, ...], theta: Any, r: Any, xp: Any = SCALAR
             rc + r * c)
 
 
-def fit(sums: tuple[Any, ...], turn: Any, lin: Any, xp: Any = SCALAR) -> tuple[Any, Any]:
+def fit(sums: tuple[Any, ...], turn: Any, lin: Any, xp: Any = SCALAR
+        ) -> tuple[Any, Any, Any]:
     """
-    Return (phi, amplitude): the bearing of g, the target-to-robot direction, and the fit's rho.
+    Return (phi, amplitude, r_c): g's bearing (target to robot), the fit's rho, the centre's range.
 
     The least-squares fit r = r_c + a sin(theta) + b cos(theta) over the loop (Cramer's rule on
     the normal equations); on a loop of turn ``turn`` and speed ``lin``, g = (a, -b) times the
@@ -101,8 +119,9 @@ def fit(sums: tuple[Any, ...], turn: Any, lin: Any, xp: Any = SCALAR) -> tuple[A
     det = n * m00 - s1 * m01 + c1 * m02
     a = (n * (rs * cc - sc * rc) - r1 * (s1 * cc - c1 * sc) + c1 * (s1 * rc - c1 * rs)) / det
     b = (n * (ss * rc - rs * sc) - s1 * (s1 * rc - c1 * rs) + r1 * m02) / det
+    r_c = (r1 * m00 - s1 * (rs * cc - sc * rc) + c1 * (rs * sc - ss * rc)) / det
     sign = xp.copysign(1.0, turn) * xp.copysign(1.0, lin)
-    return xp.arctan2(-b * sign, a * sign), xp.sqrt(a * a + b * b)
+    return xp.arctan2(-b * sign, a * sign), xp.sqrt(a * a + b * b), r_c
 
 
 def leg_heading(phi: Any, side: Any, v_sign: float) -> Any:
@@ -123,9 +142,19 @@ def turn_step(rest: Any, dt: Any, rate: float, xp: Any = SCALAR) -> Any:
     return xp.clip(rest / xp.maximum(dt, 1e-9), -rate, rate)
 
 
-def leg_limit(r_p: Any, side: Any, p: ControllerParams) -> Any:
-    """Return the longest leg (m): ``LEG_LENGTH`` (gap + law margin + the exit depth)."""
-    return LEG_LENGTH * (gap(r_p, side, p) + p.law_margin + EXIT_SIGMAS * p.range_noise_std)
+def segment(mean: Any, side: Any, sd: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
+    """
+    Return how far a leg goes before the next WAIT (m): ``SEGMENT`` of the sure gap.
+
+    Whatever the heading, a segment leaves the robot (1 - ``SEGMENT``) of the sure gap: the
+    WAIT after it tells whether it led back in.
+    """
+    return xp.maximum(SEGMENT * (gap(mean, side, p) - 2.0 * sd), RHO_FLOOR)
+
+
+def progress(mean: Any, sd: Any, ref: Any, ref_sd: Any, side: Any, xp: Any = SCALAR) -> Any:
+    """Tell whether ``mean`` is nearer the circle than ``ref``, by ``PROGRESS`` sd of the two."""
+    return -side * (mean - ref) > PROGRESS * xp.sqrt(sd * sd + ref_sd * ref_sd)
 
 
 def wrap(angle: Any, xp: Any = SCALAR) -> Any:

@@ -286,8 +286,8 @@ class RangeController:
             side = probe.beyond(r_p, lw.lo, lw.hi)
             if side == 0.0 or self._age < probe.SETTLE:
                 return False
-            self._start_loop(r_p, side, dt)
-            phase = probe.LOOP
+            self._start_wait(side)
+            phase = probe.WAIT
         else:
             self._theta += self._sent[1] * dt
         sigma = p.range_noise_std
@@ -298,39 +298,69 @@ class RangeController:
             if abs(rest) > probe.TURN_TOLERANCE:
                 return 0.0, probe.turn_step(rest, dt, w)
             self._phase = phase = probe.LEG
-            self._leg_start, self._travel = r_p, 0.0
+            self._travel = 0.0
         if phase == probe.LEG:
             self._travel += abs(self._sent[0]) * dt
             if probe.back_in(r_p, side, lw.lo, lw.hi, probe.EXIT_SIGMAS * sigma):
                 self._phase = probe.LAW
                 return True
-            wrong = side * (r_p - self._leg_start) > probe.ABORT_SIGMAS * probe.spread(dt, sigma)
-            if not wrong and self._travel <= self._leg_limit:
+            if self._travel < self._segment:
                 return probe.leg_speed(r_p, side, dt, p), 0.0
-            self._start_loop(r_p, side, dt)  # lost: probe again from here
+            self._start_wait(side, True)  # the segment is done: where is the barrier now?
+            phase = probe.WAIT
+        if phase == probe.WAIT:  # still, averaging the range: how far is the barrier?
+            self._w_n += 1.0
+            self._w_sum += r
+            self._w_time += dt
+            n, mean = self._w_n, self._w_sum / self._w_n
+            sd = sigma / math.sqrt(n)
+            if n >= probe.WAIT_MIN and probe.back_in(mean, side, lw.lo, lw.hi, 2.0 * sd):
+                self._phase = probe.LAW  # not beyond after all: the law afresh
+                return True
+            if not probe.waited(n, mean, side, self._w_time, p):
+                return 0.0, 0.0
+            if self._known and probe.progress(mean, sd, self._ref, self._ref_sd, side):
+                self._phase = probe.LEG  # the heading leads back in: one more segment
+                self._ref, self._ref_sd, self._travel = mean, sd, 0.0
+                self._segment = probe.segment(mean, side, sd, p)
+                return probe.leg_speed(r_p, side, dt, p), 0.0
+            self._start_loop(mean, side, sd)
         # LOOP
         turn = side * w
         lin = self._v_sign * w * self._rho
         self._sums = probe.accumulate(self._sums, self._theta - turn * p.max_delay, r)
         loops = abs(self._theta) / (2.0 * math.pi)
         if loops >= 1.0 and self._sums[0] >= self._need or loops >= probe.MAX_LOOPS:
-            phi, _ = probe.fit(self._sums, turn, lin)
+            phi, _, r_c = probe.fit(self._sums, turn, lin)
+            sd_c = sigma / math.sqrt(self._sums[0])
+            # the leg begins somewhere on the loop: at worst rho nearer the barrier
+            self._ref, self._ref_sd = r_c + side * self._rho, sd_c
+            self._segment = probe.segment(self._ref, side, sd_c, p)
+            self._known = True
             self._goal = probe.leg_heading(phi, side, self._v_sign)
             self._phase = probe.TURN
             rest = probe.wrap(self._goal - self._theta - turn * p.max_delay)
             return 0.0, probe.turn_step(rest, dt, w)
         return lin, turn
 
-    def _start_loop(self, r_p: float, side: float, dt: float) -> None:
-        """Begin a loop of the probe at the low-passed range ``r_p``, beyond ``side``."""
+    def _start_wait(self, side: float, known: bool = False) -> None:
+        """Begin the probe's WAIT beyond ``side``: stand still and average the range."""
+        self._phase = probe.WAIT
+        self._side = side
+        self._known = known  # a heading the fit gave, which a segment followed
+        self._w_n = self._w_sum = self._w_time = 0.0
+        if not known:
+            self._theta = 0.0
+
+    def _start_loop(self, mean: float, side: float, sd: float) -> None:
+        """Begin a loop at the mean range ``mean`` (std ``sd``) WAIT took, beyond ``side``."""
         p = self.params
         self._phase = probe.LOOP
-        self._side = side
-        self._rho = rho = probe.radius(r_p, side, dt, p)
+        self._rho = rho = probe.radius(mean, side, sd, p)
         self._need = probe.samples_needed(rho, p.range_noise_std)
         self._theta = 0.0
         self._sums = (0.0,) * probe.SUMS
-        self._leg_limit = probe.leg_limit(r_p, side, p)
+        self._known = False
 
     def _probe_command(self, stamp: float, r: float, y: float, dt: float, fresh: bool,
                        move: tuple[float, float]) -> Command:

@@ -230,25 +230,40 @@ class _Probe:
         self.side: Any = zero.copy()
         self.rho: Any = np.ones(m)
         self.need: Any = zero.copy()
-        self.limit: Any = zero.copy()
+        self.segment: Any = zero.copy()
         self.goal: Any = zero.copy()
-        self.start: Any = zero.copy()
+        self.ref: Any = zero.copy()
+        self.ref_sd: Any = zero.copy()
+        self.known: Any = np.zeros(m, dtype=bool)
         self.travel: Any = zero.copy()
         self.age: Any = zero.copy()
+        self.w_n: Any = zero.copy()
+        self.w_sum: Any = zero.copy()
+        self.w_time: Any = zero.copy()
         self.sums: tuple[Any, ...] = (zero.copy(),) * probe.SUMS
         self.sent: tuple[Any, Any] = (zero.copy(), zero.copy())
 
-    def _begin(self, where: Any, side: Any, dt: Any) -> None:
-        """Begin a loop where ``where``, beyond ``side``, at the current r_p."""
-        p, r_p = self.p, self.r_p
-        self.phase = np.where(where, probe.LOOP, self.phase)
+    def _wait(self, where: Any, side: Any, known: bool) -> None:
+        """Begin WAIT where ``where``, beyond ``side`` (``known``: after a segment)."""
+        self.phase = np.where(where, probe.WAIT, self.phase)
         self.side = np.where(where, side, self.side)
-        rho = probe.radius(r_p, side, dt, p, np)
+        self.known = np.where(where, known, self.known)
+        self.w_n = np.where(where, 0.0, self.w_n)
+        self.w_sum = np.where(where, 0.0, self.w_sum)
+        self.w_time = np.where(where, 0.0, self.w_time)
+        if not known:
+            self.theta = np.where(where, 0.0, self.theta)
+
+    def _begin(self, where: Any, mean: Any, sd: Any) -> None:
+        """Begin a loop where ``where``, at the mean range WAIT took (std ``sd``)."""
+        p, side = self.p, self.side
+        self.phase = np.where(where, probe.LOOP, self.phase)
+        rho = probe.radius(mean, side, sd, p, np)
         self.rho = np.where(where, rho, self.rho)
         self.need = np.where(where, probe.samples_needed(rho, p.range_noise_std), self.need)
         self.theta = np.where(where, 0.0, self.theta)
         self.sums = tuple(np.where(where, 0.0, a) for a in self.sums)
-        self.limit = np.where(where, probe.leg_limit(r_p, side, p), self.limit)
+        self.known = np.where(where, False, self.known)
 
     def forget(self, where: Any) -> None:
         """Reset the runs ``where`` (a stop at a barrier in the law): phase LAW, no r_p."""
@@ -268,7 +283,7 @@ class _Probe:
         side_now = probe.beyond(r_p, lw.lo, lw.hi)
         enter = at_law & (side_now != 0.0) & (self.age >= probe.SETTLE)
         self.theta = np.where(mask & ~at_law, self.theta + self.sent[1] * dt, self.theta)
-        self._begin(enter, side_now, dt)
+        self._wait(enter, side_now, False)
         side = self.side
         lin = np.zeros_like(r_p)
         ang = np.zeros_like(r_p)
@@ -279,17 +294,38 @@ class _Probe:
         ang = np.where(turns, probe.turn_step(rest, dt, w, np), ang)
         to_leg = turning & ~turns
         self.phase = np.where(to_leg, probe.LEG, self.phase)
-        self.start = np.where(to_leg, r_p, self.start)
         self.travel = np.where(to_leg, 0.0, self.travel)
         # LEG
         legging = mask & (self.phase == probe.LEG)
         self.travel = np.where(legging, self.travel + np.abs(self.sent[0]) * dt, self.travel)
         back = legging & probe.back_in(r_p, side, lw.lo, lw.hi, probe.EXIT_SIGMAS * sigma)
         self.phase = np.where(back, probe.LAW, self.phase)
-        wrong = side * (r_p - self.start) > probe.ABORT_SIGMAS * probe.spread(dt, sigma, np)
-        keep = legging & ~back & ~wrong & (self.travel <= self.limit)
+        keep = legging & ~back & (self.travel < self.segment)
         lin = np.where(keep, probe.leg_speed(r_p, side, dt, p, np), lin)
-        self._begin(legging & ~back & ~keep, side, dt)
+        self._wait(legging & ~back & ~keep, side, True)
+        # WAIT
+        waiting = mask & (self.phase == probe.WAIT)
+        self.w_n = np.where(waiting, self.w_n + 1.0, self.w_n)
+        self.w_sum = np.where(waiting, self.w_sum + r, self.w_sum)
+        self.w_time = np.where(waiting, self.w_time + dt, self.w_time)
+        n = np.maximum(self.w_n, 1.0)
+        mean = self.w_sum / n
+        sd = sigma / np.sqrt(n)
+        inside_again = probe.back_in(mean, side, lw.lo, lw.hi, 2.0 * sd)
+        home = waiting & (self.w_n >= probe.WAIT_MIN) & inside_again
+        self.phase = np.where(home, probe.LAW, self.phase)
+        back = back | home
+        known = waiting & ~home & probe.waited(n, mean, side, self.w_time, p)
+        still = waiting & ~home & ~known
+        onward = known & self.known & probe.progress(mean, sd, self.ref, self.ref_sd, side, np)
+        if onward.any():  # the heading leads back in: one more segment
+            self.phase = np.where(onward, probe.LEG, self.phase)
+            self.ref = np.where(onward, mean, self.ref)
+            self.ref_sd = np.where(onward, sd, self.ref_sd)
+            self.travel = np.where(onward, 0.0, self.travel)
+            self.segment = np.where(onward, probe.segment(mean, side, sd, p, np), self.segment)
+            lin = np.where(onward, probe.leg_speed(r_p, side, dt, p, np), lin)
+        self._begin(known & ~onward, mean, sd)
         # LOOP
         looping = mask & (self.phase == probe.LOOP)
         turn = side * w
@@ -300,14 +336,20 @@ class _Probe:
         done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
                           | (loops >= probe.MAX_LOOPS))
         if done.any():
-            phi, _ = probe.fit(self.sums, turn, loop_lin, np)
+            phi, _, r_c = probe.fit(self.sums, turn, loop_lin, np)
+            sd_c = sigma / np.sqrt(self.sums[0])
+            ref = r_c + side * self.rho  # at worst rho nearer the barrier
+            self.ref = np.where(done, ref, self.ref)
+            self.ref_sd = np.where(done, sd_c, self.ref_sd)
+            self.segment = np.where(done, probe.segment(ref, side, sd_c, p, np), self.segment)
+            self.known = self.known | done
             self.goal = np.where(done, probe.leg_heading(phi, side, self.v_sign), self.goal)
             self.phase = np.where(done, probe.TURN, self.phase)
             rest = probe.wrap(self.goal - self.theta - turn * delay, np)
             ang = np.where(done, probe.turn_step(rest, dt, w, np), ang)
         lin = np.where(looping & ~done, loop_lin, lin)
         ang = np.where(looping & ~done, turn, ang)
-        move = turns | keep | looping
+        move = turns | keep | still | onward | looping
         return move, back, lin, ang
 
     def sent_now(self, accepted: Any, lin: Any, ang: Any) -> None:

@@ -33,9 +33,10 @@ def test_the_fit_finds_the_bearing_of_the_target_from_one_loop(bearing, turn, li
     sums = (0.0,) * probe.SUMS
     for t, ri in zip(theta, r):
         sums = probe.accumulate(sums, t, ri)
-    phi, amplitude = probe.fit(sums, turn, lin)
+    phi, amplitude, r_c = probe.fit(sums, turn, lin)
     assert probe.wrap(phi - bearing) == pytest.approx(0.0, abs=2e-3)
     assert amplitude == pytest.approx(abs(lin / turn), rel=0.01)
+    assert r_c == pytest.approx(1.0, abs=1e-3)  # the loop's centre, 1 m from the target
 
 
 def test_the_fit_holds_its_bearing_under_noise_at_the_samples_it_asks_for():
@@ -63,13 +64,13 @@ def test_the_leg_heads_back_in_and_towards_the_circling_direction():
 
 
 def test_the_loop_stays_inside_the_annulus_whatever_the_heading():
-    """The loop's diameter 2 rho is under the gap to the barrier, less r_p's spread."""
+    """The loop's diameter 2 rho is under the sure gap (the gap less 2 sd of its mean)."""
     p = ControllerParams(**NOISY)
-    for r_p in (0.505, 0.52, 0.534):
-        rho = probe.radius(r_p, -1.0, 0.01, p)
-        assert 2.0 * rho < probe.gap(r_p, -1.0, p) - 2.0 * probe.spread(0.01, 0.01) \
-            or rho == probe.RHO_FLOOR
-    assert probe.radius(0.501, -1.0, 0.01, p) == probe.RHO_FLOOR
+    sd = 0.002
+    for mean in (0.51, 0.52, 0.534):
+        rho = probe.radius(mean, -1.0, sd, p)
+        assert 2.0 * rho < probe.gap(mean, -1.0, p) - 2.0 * sd
+    assert probe.radius(0.503, -1.0, sd, p) == probe.RHO_FLOOR
 
 
 def _drive(c: RangeController, r: float, dt: float, n: int) -> list[Command]:
@@ -81,8 +82,8 @@ def _drive(c: RangeController, r: float, dt: float, n: int) -> list[Command]:
     return out
 
 
-def test_beyond_a_law_barrier_the_probe_loops_instead_of_turning_in_place():
-    """A range held 1 cm beyond the inner law barrier: after SETTLE, a loop of rho, not a spin."""
+def test_beyond_a_law_barrier_the_probe_waits_then_loops_instead_of_turning_in_place():
+    """A range held 1 cm beyond the inner law barrier: after SETTLE, WAIT still, then a loop."""
     p = ControllerParams(**NOISY)
     lo = p.desired_radius - p.delta_a
     c = RangeController(p)
@@ -90,11 +91,26 @@ def test_beyond_a_law_barrier_the_probe_loops_instead_of_turning_in_place():
     settle = int(probe.SETTLE / 0.01)
     assert all(cmd.probe == probe.LAW for cmd in cmds[:settle])
     assert cmds[settle - 1].linear < 1e-3  # the law at its barrier: (nearly) in place
-    loop = cmds[settle + 5]
-    assert loop.probe == probe.LOOP
-    rho = probe.radius(lo - 0.01, -1.0, 0.01, p)
+    phases = [cmd.probe for cmd in cmds]
+    waits = phases.count(probe.WAIT)
+    assert waits >= probe.WAIT_MIN - 1
+    assert all(cmd.linear == cmd.angular == 0.0 for cmd in cmds if cmd.probe == probe.WAIT)
+    loop = cmds[phases.index(probe.LOOP)]
+    # the gap, known to sigma / sqrt(n) after n ranges, sets the loop's radius
+    rho = probe.radius(lo - 0.01, -1.0, 0.01 / math.sqrt(waits + 1), p)
+    assert 2.0 * rho < probe.gap(lo - 0.01, -1.0, p)
     assert loop.angular == -probe.turn_rate(p)  # the inner barrier's way
     assert loop.linear == pytest.approx(probe.turn_rate(p) * rho)
+
+
+def test_a_segment_leaves_the_robot_part_of_the_gap_whatever_the_heading():
+    """SEGMENT of the sure gap at a time; progress only when the range moved circlewards."""
+    p = ControllerParams(**NOISY)
+    for mean in (0.51, 0.52, 0.53):
+        assert probe.segment(mean, -1.0, 0.002, p) <= probe.SEGMENT * probe.gap(mean, -1.0, p)
+    assert probe.progress(0.53, 0.001, 0.52, 0.001, -1.0)      # inner: a longer range
+    assert not probe.progress(0.51, 0.001, 0.52, 0.001, -1.0)
+    assert probe.progress(1.35, 0.001, 1.36, 0.001, 1.0)       # outer: a shorter one
 
 
 def test_an_exact_range_never_probes():

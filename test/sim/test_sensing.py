@@ -202,6 +202,13 @@ def test_the_uwb_config_holds_its_goal_from_10_cm_and_without_the_probe_it_does_
     assert plain['near_fraction'] < 0.9
 
 
+def test_the_uwb_config_holds_its_goal_at_10_cm_sigma_too():
+    """docs/sensing.md: uwb.yaml at 10 cm sigma from 10 cm: 100 % safe, >= 95 % near."""
+    row = _row('uwb.yaml', 120.0, 0.10, {'range_noise_std': 0.1}, {'noise_std': 0.1},
+               ranges=12, headings=48)
+    assert row['safe_fraction'] == 1.0 and row['near_fraction'] >= 0.95
+
+
 def test_the_probe_settles_mocap_wifi_from_5_cm_and_without_it_fewer_do(monkeypatch):
     """docs/sensing.md: khepera_iv.yaml, mocap_wifi and E from 5 cm, >= 99 % settled."""
     from circumnav_ros.core import probe
