@@ -208,40 +208,47 @@ class _Link:
         return [(offset, arrived, v, w) for offset, _, arrived, v, w in out]
 
 
-class _Probe:
+class _ProbeRuns:
     """
-    The vector form of the margin probe's state machine (``RangeController._probe_step``).
+    The margin probe's state of the runs in it, compact (``_Probe`` keeps which they are).
 
-    ``step`` advances the runs of ``mask`` by one range; ``move`` says which of them the
-    probe commands (``lin``, ``ang``), ``back`` which have just ended a leg (the law afresh).
-    The equations are ``core.probe``'s.
+    The vector form of ``RangeController._probe_step`` from WAIT on; the equations are
+    ``core.probe``'s.
     """
 
-    def __init__(self, p: ControllerParams, m: int) -> None:
-        self.p = p
-        self.lw = law.Law(p)
+    STATE = ('phase', 'theta', 'side', 'rho', 'need', 'segment', 'goal', 'ref', 'ref_sd',
+             'known', 'travel', 'w_n', 'w_sum', 'w_time', 'v', 'w')
+
+    def __init__(self, p: ControllerParams, lw: law.Law) -> None:
+        self.p, self.lw = p, lw
         self.rate = probe.turn_rate(p)
         self.v_sign = math.copysign(1.0, p.linear_speed)
-        nan = np.full(m, np.nan)
-        zero = np.zeros(m)
-        self.phase: Any = zero.copy()
-        self.r_p: Any = nan
-        self.theta: Any = zero.copy()
-        self.side: Any = zero.copy()
-        self.rho: Any = np.ones(m)
-        self.need: Any = zero.copy()
-        self.segment: Any = zero.copy()
-        self.goal: Any = zero.copy()
-        self.ref: Any = zero.copy()
-        self.ref_sd: Any = zero.copy()
-        self.known: Any = np.zeros(m, dtype=bool)
-        self.travel: Any = zero.copy()
-        self.age: Any = zero.copy()
-        self.w_n: Any = zero.copy()
-        self.w_sum: Any = zero.copy()
-        self.w_time: Any = zero.copy()
-        self.sums: tuple[Any, ...] = (zero.copy(),) * probe.SUMS
-        self.sent: tuple[Any, Any] = (zero.copy(), zero.copy())
+        for name in self.STATE:
+            setattr(self, name, np.zeros(0, dtype=bool if name == 'known' else float))
+        self.sums: tuple[Any, ...] = tuple(np.zeros(0) for _ in range(probe.SUMS))
+
+    @property
+    def sent(self) -> tuple[Any, Any]:
+        """Return the commands in force (v, omega): the probe's, 0 where a barrier stopped it."""
+        return self.v, self.w
+
+    def add(self, side: Any) -> None:
+        """Take in runs entering the probe beyond ``side`` (one per element): WAIT."""
+        k = len(side)
+        fresh = {name: np.zeros(k, dtype=bool if name == 'known' else float)
+                 for name in self.STATE}
+        fresh['phase'][:] = probe.WAIT
+        fresh['side'][:] = side
+        fresh['rho'][:] = 1.0
+        for name in self.STATE:
+            setattr(self, name, np.concatenate([getattr(self, name), fresh[name]]))
+        self.sums = tuple(np.concatenate([a, np.zeros(k)]) for a in self.sums)
+
+    def keep(self, which: Any) -> None:
+        """Keep the runs ``which`` (a mask over them); the others have left the probe."""
+        for name in self.STATE:
+            setattr(self, name, getattr(self, name)[which])
+        self.sums = tuple(a[which] for a in self.sums)
 
     def _wait(self, where: Any, side: Any, known: bool) -> None:
         """Begin WAIT where ``where``, beyond ``side`` (``known``: after a segment)."""
@@ -265,96 +272,178 @@ class _Probe:
         self.sums = tuple(np.where(where, 0.0, a) for a in self.sums)
         self.known = np.where(where, False, self.known)
 
-    def forget(self, where: Any) -> None:
-        """Reset the runs ``where`` (a stop at a barrier in the law): phase LAW, no r_p."""
-        self.phase = np.where(where, probe.LAW, self.phase)
-        self.r_p = np.where(where, np.nan, self.r_p)
+    def step(self, mask: Any, r: Any, dt: Any, r_p: Any, fresh: Any
+             ) -> tuple[Any, Any, Any, Any]:
+        """
+        Step the members of ``mask`` by one range; ``fresh``: they enter the probe now.
 
-    def step(self, mask: Any, r: Any, dt: Any) -> tuple[Any, Any, Any, Any]:
-        """Advance the runs of ``mask``; return (move, back, lin, ang)."""
+        Return (move, back, lin, ang) over the members: which the probe commands, which
+        have just left it (the law afresh), and the commands.
+        """
         p, lw, w = self.p, self.lw, self.rate
         sigma, delay = p.range_noise_std, p.max_delay
-        restart = mask & ((dt > p.range_timeout) | np.isnan(self.r_p))
-        smoothed = law.lowpass(self.r_p, r, law.filter_weight(dt, probe.FILTER, np))
-        self.r_p = r_p = np.where(restart, r, np.where(mask, smoothed, self.r_p))
-        self.phase = np.where(restart, probe.LAW, self.phase)
-        self.age = np.where(restart, 0.0, np.where(mask, self.age + dt, self.age))
-        at_law = mask & (self.phase == probe.LAW)
-        side_now = probe.beyond(r_p, lw.lo, lw.hi)
-        enter = at_law & (side_now != 0.0) & (self.age >= probe.SETTLE)
-        self.theta = np.where(mask & ~at_law, self.theta + self.sent[1] * dt, self.theta)
-        self._wait(enter, side_now, False)
-        side = self.side
+        self.theta = np.where(mask & ~fresh, self.theta + self.sent[1] * dt, self.theta)
         lin = np.zeros_like(r_p)
         ang = np.zeros_like(r_p)
+        none = np.zeros(len(r), dtype=bool)
+        turns = keep = still = onward = looping = back = none
+        side = self.side
         # TURN
         turning = mask & (self.phase == probe.TURN)
-        rest = probe.wrap(self.goal - self.theta - self.sent[1] * delay, np)
-        turns = turning & (np.abs(rest) > probe.TURN_TOLERANCE)
-        ang = np.where(turns, probe.turn_step(rest, dt, w, np), ang)
-        to_leg = turning & ~turns
-        self.phase = np.where(to_leg, probe.LEG, self.phase)
-        self.travel = np.where(to_leg, 0.0, self.travel)
+        if turning.any():
+            rest = probe.wrap(self.goal - self.theta - self.sent[1] * delay, np)
+            turns = turning & (np.abs(rest) > probe.TURN_TOLERANCE)
+            ang = np.where(turns, probe.turn_step(rest, dt, w, np), ang)
+            to_leg = turning & ~turns
+            self.phase = np.where(to_leg, probe.LEG, self.phase)
+            self.travel = np.where(to_leg, 0.0, self.travel)
         # LEG
         legging = mask & (self.phase == probe.LEG)
-        self.travel = np.where(legging, self.travel + np.abs(self.sent[0]) * dt, self.travel)
-        back = legging & probe.back_in(r_p, side, lw.lo, lw.hi, probe.EXIT_SIGMAS * sigma)
-        self.phase = np.where(back, probe.LAW, self.phase)
-        keep = legging & ~back & (self.travel < self.segment)
-        lin = np.where(keep, probe.leg_speed(r_p, side, dt, p, np), lin)
-        self._wait(legging & ~back & ~keep, side, True)
+        if legging.any():
+            self.travel = np.where(legging, self.travel + np.abs(self.sent[0]) * dt,
+                                   self.travel)
+            back = legging & probe.back_in(r_p, side, lw.lo, lw.hi, probe.EXIT_SIGMAS * sigma)
+            self.phase = np.where(back, probe.LAW, self.phase)
+            keep = legging & ~back & (self.travel < self.segment)
+            lin = np.where(keep, probe.leg_speed(r_p, side, dt, p, np), lin)
+            self._wait(legging & ~back & ~keep, side, True)
         # WAIT
         waiting = mask & (self.phase == probe.WAIT)
-        self.w_n = np.where(waiting, self.w_n + 1.0, self.w_n)
-        self.w_sum = np.where(waiting, self.w_sum + r, self.w_sum)
-        self.w_time = np.where(waiting, self.w_time + dt, self.w_time)
-        n = np.maximum(self.w_n, 1.0)
-        mean = self.w_sum / n
-        sd = sigma / np.sqrt(n)
-        inside_again = probe.back_in(mean, side, lw.lo, lw.hi, 2.0 * sd)
-        home = waiting & (self.w_n >= probe.WAIT_MIN) & inside_again
-        self.phase = np.where(home, probe.LAW, self.phase)
-        back = back | home
-        known = waiting & ~home & probe.waited(n, mean, side, self.w_time, p)
-        still = waiting & ~home & ~known
-        onward = known & self.known & probe.progress(mean, sd, self.ref, self.ref_sd, side, np)
-        if onward.any():  # the heading leads back in: one more segment
-            self.phase = np.where(onward, probe.LEG, self.phase)
-            self.ref = np.where(onward, mean, self.ref)
-            self.ref_sd = np.where(onward, sd, self.ref_sd)
-            self.travel = np.where(onward, 0.0, self.travel)
-            self.segment = np.where(onward, probe.segment(mean, side, sd, p, np), self.segment)
-            lin = np.where(onward, probe.leg_speed(r_p, side, dt, p, np), lin)
-        self._begin(known & ~onward, mean, sd)
+        if waiting.any():
+            self.w_n = np.where(waiting, self.w_n + 1.0, self.w_n)
+            self.w_sum = np.where(waiting, self.w_sum + r, self.w_sum)
+            self.w_time = np.where(waiting, self.w_time + dt, self.w_time)
+            n = np.maximum(self.w_n, 1.0)
+            mean = self.w_sum / n
+            sd = sigma / np.sqrt(n)
+            inside_again = probe.back_in(mean, side, lw.lo, lw.hi, 2.0 * sd)
+            home = waiting & (self.w_n >= probe.WAIT_MIN) & inside_again
+            self.phase = np.where(home, probe.LAW, self.phase)
+            back = back | home
+            known = waiting & ~home & probe.waited(n, mean, side, self.w_time, p)
+            still = waiting & ~home & ~known
+            onward = known & self.known & probe.progress(mean, sd, self.ref, self.ref_sd, side,
+                                                         np)
+            if onward.any():  # the heading leads back in: one more segment
+                self.phase = np.where(onward, probe.LEG, self.phase)
+                self.ref = np.where(onward, mean, self.ref)
+                self.ref_sd = np.where(onward, sd, self.ref_sd)
+                self.travel = np.where(onward, 0.0, self.travel)
+                self.segment = np.where(onward, probe.segment(mean, side, sd, p, np),
+                                        self.segment)
+                lin = np.where(onward, probe.leg_speed(r_p, side, dt, p, np), lin)
+            if (known & ~onward).any():
+                self._begin(known & ~onward, mean, sd)
         # LOOP
         looping = mask & (self.phase == probe.LOOP)
-        turn = side * w
-        loop_lin = self.v_sign * w * self.rho
-        self.sums = tuple(np.where(looping, a, b) for a, b in zip(
-            probe.accumulate(self.sums, self.theta - turn * delay, r, np), self.sums))
-        loops = np.abs(self.theta) / (2.0 * math.pi)
-        done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
-                          | (loops >= probe.MAX_LOOPS))
-        if done.any():
-            phi, _, r_c = probe.fit(self.sums, turn, loop_lin, np)
-            sd_c = sigma / np.sqrt(self.sums[0])
-            ref = r_c + side * self.rho  # at worst rho nearer the barrier
-            self.ref = np.where(done, ref, self.ref)
-            self.ref_sd = np.where(done, sd_c, self.ref_sd)
-            self.segment = np.where(done, probe.segment(ref, side, sd_c, p, np), self.segment)
-            self.known = self.known | done
-            self.goal = np.where(done, probe.leg_heading(phi, side, self.v_sign), self.goal)
-            self.phase = np.where(done, probe.TURN, self.phase)
-            rest = probe.wrap(self.goal - self.theta - turn * delay, np)
-            ang = np.where(done, probe.turn_step(rest, dt, w, np), ang)
-        lin = np.where(looping & ~done, loop_lin, lin)
-        ang = np.where(looping & ~done, turn, ang)
+        if looping.any():
+            turn = side * w
+            loop_lin = self.v_sign * w * self.rho
+            added = probe.accumulate(self.sums, self.theta - turn * delay, r, np)
+            self.sums = added if looping.all() else tuple(
+                np.where(looping, a, b) for a, b in zip(added, self.sums))
+            loops = np.abs(self.theta) / (2.0 * math.pi)
+            done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
+                              | (loops >= probe.MAX_LOOPS))
+            if done.any():
+                phi, _, r_c = probe.fit(self.sums, turn, loop_lin, np)
+                sd_c = sigma / np.sqrt(self.sums[0])
+                ref = r_c + side * self.rho  # at worst rho nearer the barrier
+                self.ref = np.where(done, ref, self.ref)
+                self.ref_sd = np.where(done, sd_c, self.ref_sd)
+                self.segment = np.where(done, probe.segment(ref, side, sd_c, p, np),
+                                        self.segment)
+                self.known = self.known | done
+                self.goal = np.where(done, probe.leg_heading(phi, side, self.v_sign),
+                                     self.goal)
+                self.phase = np.where(done, probe.TURN, self.phase)
+                rest = probe.wrap(self.goal - self.theta - turn * delay, np)
+                ang = np.where(done, probe.turn_step(rest, dt, w, np), ang)
+            lin = np.where(looping & ~done, loop_lin, lin)
+            ang = np.where(looping & ~done, turn, ang)
         move = turns | keep | still | onward | looping
+        self.v, self.w = np.where(move, lin, self.v), np.where(move, ang, self.w)
         return move, back, lin, ang
 
-    def sent_now(self, accepted: Any, lin: Any, ang: Any) -> None:
-        """Note the commands the accepted runs sent (the controller's, in force)."""
-        self.sent = (np.where(accepted, lin, self.sent[0]), np.where(accepted, ang, self.sent[1]))
+
+class _Probe:
+    """
+    The vector form of the margin probe (``RangeController._probe_step``) over every run.
+
+    The low-passed range r_p and its age are kept for every run; the state of the runs
+    that are in the probe is ``_ProbeRuns``' (a few of many, so they step on their own).
+    ``step`` returns the indices the probe commands and their commands, and those that
+    have just left it.
+    """
+
+    def __init__(self, p: ControllerParams, m: int) -> None:
+        self.p = p
+        self.lw = law.Law(p)
+        self.r_p: Any = np.full(m, np.nan)
+        self.age: Any = np.zeros(m)
+        self.at: Any = np.zeros(0, dtype=int)  # the runs in the probe, in _ProbeRuns' order
+        self.member: Any = np.zeros(m, dtype=bool)
+        self.runs = _ProbeRuns(p, self.lw)
+        self.weight_dt, self.weight = math.nan, 1.0
+
+    def forget(self, where: Any) -> None:
+        """Reset the runs ``where`` (a stop at a barrier in the law): no r_p."""
+        self.r_p = np.where(where, np.nan, self.r_p)
+
+    def step(self, mask: Any, held: Any, r: Any, dt: Any
+             ) -> tuple[Any, Any, Any, Any] | None:
+        """
+        Advance the runs of ``mask`` by one range (``held``: stopped at a barrier, in the probe).
+
+        Return (moved, lin, ang, back): the run indices the probe commands and the
+        commands, and the indices that have just left it; None where nothing moved or left.
+        """
+        p, lw = self.p, self.lw
+        restart = mask & ((dt > p.range_timeout) | np.isnan(self.r_p))
+        if np.ndim(dt):
+            weight = law.filter_weight(dt, probe.FILTER, np)
+        else:  # a uniform period: its weight once
+            if dt != self.weight_dt:
+                self.weight_dt, self.weight = dt, law.filter_weight(dt, probe.FILTER)
+            weight = self.weight
+        r_p = np.where(mask, law.lowpass(self.r_p, r, weight), self.r_p)
+        age = np.where(mask, self.age + dt, self.age)
+        runs = self.runs
+        if restart.any():
+            r_p = np.where(restart, r, r_p)
+            age = np.where(restart, 0.0, age)
+            gone = restart[self.at]
+            if gone.any():  # the robot was stopped: the probe begins afresh
+                self.member[self.at[gone]] = False
+                self.at = self.at[~gone]
+                runs.keep(~gone)
+        self.r_p, self.age = r_p, age
+        side_now = probe.beyond(r_p, lw.lo, lw.hi)
+        enter = mask & ~self.member & (side_now != 0.0) & (age >= probe.SETTLE)
+        if enter.any():
+            new = np.flatnonzero(enter)
+            self.at = np.concatenate([self.at, new])
+            self.member[new] = True
+            runs.add(side_now[new])
+        at = self.at
+        if not len(at):
+            return None
+        sub = mask[at]
+        if not sub.any():
+            return None
+        step_dt = dt[at] if np.ndim(dt) else dt
+        fresh = enter[at]
+        move, back, lin, ang = runs.step(sub, r[at], step_dt, r_p[at], fresh)
+        if held is not None:
+            stopped = held[at]
+            runs.v, runs.w = np.where(stopped, 0.0, runs.v), np.where(stopped, 0.0, runs.w)
+        moved = move & ~held[at] if held is not None else move
+        left = at[back]
+        if back.any():
+            self.member[left] = False
+            self.at = at[~back]
+            runs.keep(~back)
+        return at[moved], lin[moved], ang[moved], left
 
 
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
@@ -466,15 +555,21 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             fresh = None if steady else ~started | (dtk > timeout)
             if resync is not None and resync.any():
                 fresh = resync if fresh is None else fresh | resync
-            moved: Any = False
+            moved: Any = None  # the runs the probe commands (indices)
+            held: Any = None
             if prb is not None:
-                held = at_barrier & (prb.phase != probe.LAW)  # the probe goes on, stopped
-                at_law_barrier = at_barrier & ~held
-                moved, back, p_lin, p_ang = prb.step(live | held, meas, dtk)
-                prb.forget(at_law_barrier)
-                moved = moved & live
-                if back.any():
-                    fresh = back if fresh is None else fresh | back
+                if not all_live:
+                    held = at_barrier & prb.member  # the probe goes on, stopped
+                    at_law_barrier = at_barrier & ~held
+                stepped = prb.step(live if held is None else live | held, held, meas, dtk)
+                if held is not None:
+                    prb.forget(at_law_barrier)
+                if stepped is not None:
+                    moved, p_lin, p_ang, left = stepped
+                    if len(left):  # back from the probe: the law afresh
+                        back = np.zeros(m, dtype=bool)
+                        back[left] = True
+                        fresh = back if fresh is None else fresh | back
             if fresh is not None and fresh.any():
                 z_new = np.where(fresh, law.initial_z(meas, p), z_new)
             z_plain = z_new
@@ -495,16 +590,14 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     arg = lam * b
             period = dtk if fresh is None else np.where(fresh, timeout, dtk)
             lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
-            if prb is not None:
-                if moved.any():  # the probe's command; z on the law's clock, r_f kept
-                    lin, ang = np.where(moved, p_lin, lin), np.where(moved, p_ang, ang)
-                    z_new = np.where(moved, z_plain, z_new)
-                    clock = np.where(moved, 1.0, clock)
-                    if boost:
-                        r_f_new = np.where(moved, r_f, r_f_new)
-                        lam = np.where(moved, last_lam, lam)
-                prb.sent_now(accepted, np.where(at_barrier, 0.0, lin),
-                             np.where(at_barrier, 0.0, ang))
+            if moved is not None and len(moved):  # the probe's; z on the law's clock, r_f kept
+                lin, ang, z_new = lin.copy(), ang.copy(), z_new.copy()
+                lin[moved], ang[moved], z_new[moved] = p_lin, p_ang, z_plain[moved]
+                clock = np.full(m, clock) if np.ndim(clock) == 0 else clock.copy()
+                clock[moved] = 1.0
+                if boost:
+                    r_f_new, lam = r_f_new.copy(), lam.copy()
+                    r_f_new[moved], lam[moved] = r_f[moved], last_lam[moved]
             # the robot takes each command wheel-limited (plant.executed, as Robot.command)
             lin, ang = plant.executed(lin, ang, s.limit_wheels, s.wheel_base,
                                       s.max_wheel_speed, np)
