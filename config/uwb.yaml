@@ -11,7 +11,7 @@ controller:
     sensing_radius: 2.3
     k1: 4.0                 # more damping of beta (10 cm sigma: docs/sensing.md)
     k2: 0.7                 # a softer barrier turn on noisy ranges
-    kappa: 2.0              # z follows y slowly: a NLOS range kicks beta less (docs/sensing.md)
+    kappa: 2.5              # z follows y slowly: a NLOS range kicks beta less (docs/sensing.md)
     design_function: linear
     design_power: 3
     law: range_only
