@@ -172,3 +172,19 @@ def test_the_margin_probe_is_named_in_the_diagnostics_and_warns():
     exact = started()
     exact.on_range(0.0, 0.9, 0.0, 0.0, '', 0.0, 100.0)
     assert exact.values()['margin_probe'] == ''
+
+
+def test_a_hold_ends_the_margin_probe_and_the_release_begins_with_the_law():
+    """enable false while probing: zeros; after true, the next range is the law's, afresh."""
+    p = ControllerParams(range_timeout=0.5, range_noise_std=0.01)
+    lo = p.desired_radius - p.delta_a
+    s = started(p)
+    for k in range(150):
+        s.on_range(0.01 * k, lo - 0.01, 0.0, 0.0, '', 0.01 * k, 100.0 + 0.01 * k)
+    assert s.values()['margin_probe'] == 'loop'
+    s.on_enable(False, 1.5, 101.5)
+    held = s.on_range(1.51, lo - 0.01, 0.0, 0.0, '', 1.51, 101.51)
+    assert isinstance(held, Command) and held.linear == held.angular == 0.0
+    s.on_enable(True, 1.52, 101.52)
+    after = s.on_range(1.53, lo - 0.01, 0.0, 0.0, '', 1.53, 101.53)
+    assert isinstance(after, Command) and after.probe == 0  # the law, SETTLE before a probe
