@@ -175,7 +175,7 @@ def test_the_margin_probe_is_named_in_the_diagnostics_and_warns():
 
 
 def test_a_hold_ends_the_margin_probe_and_the_release_begins_with_the_law():
-    """enable false while probing: zeros; after true, the next range is the law's, afresh."""
+    """While probing, enable false gives zeros; after true the next range is the law's, afresh."""
     p = ControllerParams(range_timeout=0.5, range_noise_std=0.01)
     lo = p.desired_radius - p.delta_a
     s = started(p)
