@@ -44,7 +44,7 @@ SHARE = 0.3  # rho = SHARE * the gap to the annulus's barrier (less 2 sigma of i
 WAIT_SHARE = 0.25  # WAIT ends once 2 sigma of the mean range is within this share of the gap
 WAIT_MIN = 5  # ... and at least this many ranges were averaged
 WAIT_MAX = 10.0  # s: ... or after this long
-SETTLE = 1.0  # s: r_p is averaged this long (since the probe's start) before a loop begins
+SETTLE = 1.0  # s: r_p is averaged this long (since its start) before the probe may begin
 RHO_FLOOR = 1e-3  # m
 TURN_RATE = 1.0  # rad/s: the loop's and the turn's rate (at most max_turn_rate)
 SNR = 2.5  # the fit's amplitude rho over its standard error sigma sqrt(2 / n)
@@ -73,13 +73,19 @@ def gap(r_p: Any, side: Any, p: ControllerParams) -> Any:
     return (side > 0.0) * (p.sensing_radius - r_p) + (side < 0.0) * (r_p - p.safe_radius)
 
 
-def radius(mean: Any, side: Any, sd: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
+def sure_part(share: float, mean: Any, side: Any, sd: Any, p: ControllerParams,
+              xp: Any = SCALAR) -> Any:
     """
-    Return the loop's radius: ``SHARE`` (gap - 2 sd), at least ``RHO_FLOOR`` (m).
+    Return ``share`` of the sure gap, gap(mean) - 2 sd, at least ``RHO_FLOOR`` (m).
 
-    ``mean``: the range WAIT averaged (m), ``sd`` its standard deviation (m).
+    ``mean``: a range averaged over n ranges (m), ``sd`` its standard deviation (m).
     """
-    return xp.maximum(SHARE * (gap(mean, side, p) - 2.0 * sd), RHO_FLOOR)
+    return xp.maximum(share * (gap(mean, side, p) - 2.0 * sd), RHO_FLOOR)
+
+
+def radius(mean: Any, side: Any, sd: Any, p: ControllerParams, xp: Any = SCALAR) -> Any:
+    """Return the loop's radius: ``SHARE`` of the sure gap (``sure_part``, m)."""
+    return sure_part(SHARE, mean, side, sd, p, xp)
 
 
 def waited(n: Any, mean: Any, side: Any, elapsed: Any, p: ControllerParams) -> Any:
@@ -149,7 +155,7 @@ def segment(mean: Any, side: Any, sd: Any, p: ControllerParams, xp: Any = SCALAR
     Whatever the heading, a segment leaves the robot (1 - ``SEGMENT``) of the sure gap: the
     WAIT after it tells whether it led back in.
     """
-    return xp.maximum(SEGMENT * (gap(mean, side, p) - 2.0 * sd), RHO_FLOOR)
+    return sure_part(SEGMENT, mean, side, sd, p, xp)
 
 
 def progress(mean: Any, sd: Any, ref: Any, ref_sd: Any, side: Any, xp: Any = SCALAR) -> Any:

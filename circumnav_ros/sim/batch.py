@@ -376,9 +376,9 @@ class _Probe:
     have just left it.
     """
 
-    def __init__(self, p: ControllerParams, m: int) -> None:
+    def __init__(self, p: ControllerParams, m: int, lw: law.Law) -> None:
         self.p = p
-        self.lw = law.Law(p)
+        self.lw = lw
         self.r_p: Any = np.full(m, np.nan)
         self.age: Any = np.zeros(m)
         self.at: Any = np.zeros(0, dtype=int)  # the runs in the probe, in _ProbeRuns' order
@@ -480,7 +480,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     boost = lw.boosted
     tau = p.damping_boost_filter
     # the margin probe (RangeController._probe): a noisy range, a static target, range_only
-    prb = _Probe(p, m) if p.range_noise_std > 0.0 and not lw.moving and not rate_law \
+    prb = _Probe(p, m, lw) if p.range_noise_std > 0.0 and not lw.moving and not rate_law \
         else None
     mover = target.motion(s, starts.target_heading, np)
     ones = np.ones(m)

@@ -159,13 +159,19 @@ def test_each_neighbour_topic_follows_its_first_frame_id():
     assert s.values()['rejected_neighbour'] == 1
 
 
-def test_the_margin_probe_is_named_in_the_diagnostics_and_warns():
-    """Beyond a law barrier with a noisy range: margin_probe's phase, and a WARN naming it."""
+def probing() -> tuple[Supervisor, float]:
+    """Return a supervisor 1.5 s into a range held 1 cm beyond the inner law barrier, and it."""
     p = ControllerParams(range_timeout=0.5, range_noise_std=0.01)
-    lo = p.desired_radius - p.delta_a
+    r = p.desired_radius - p.delta_a - 0.01
     s = started(p)
     for k in range(150):
-        s.on_range(0.01 * k, lo - 0.01, 0.0, 0.0, '', 0.01 * k, 100.0 + 0.01 * k)
+        s.on_range(0.01 * k, r, 0.0, 0.0, '', 0.01 * k, 100.0 + 0.01 * k)
+    return s, r
+
+
+def test_the_margin_probe_is_named_in_the_diagnostics_and_warns():
+    """Beyond a law barrier with a noisy range: margin_probe's phase, and a WARN naming it."""
+    s, _ = probing()
     assert s.values()['margin_probe'] == 'loop'
     level, message = summary(s.state(1.5, 101.5))
     assert level == WARN and 'the margin probe (loop)' in message
@@ -176,15 +182,11 @@ def test_the_margin_probe_is_named_in_the_diagnostics_and_warns():
 
 def test_a_hold_ends_the_margin_probe_and_the_release_begins_with_the_law():
     """While probing, enable false gives zeros; after true the next range is the law's, afresh."""
-    p = ControllerParams(range_timeout=0.5, range_noise_std=0.01)
-    lo = p.desired_radius - p.delta_a
-    s = started(p)
-    for k in range(150):
-        s.on_range(0.01 * k, lo - 0.01, 0.0, 0.0, '', 0.01 * k, 100.0 + 0.01 * k)
+    s, r = probing()
     assert s.values()['margin_probe'] == 'loop'
     s.on_enable(False, 1.5, 101.5)
-    held = s.on_range(1.51, lo - 0.01, 0.0, 0.0, '', 1.51, 101.51)
+    held = s.on_range(1.51, r, 0.0, 0.0, '', 1.51, 101.51)
     assert isinstance(held, Command) and held.linear == held.angular == 0.0
     s.on_enable(True, 1.52, 101.52)
-    after = s.on_range(1.53, lo - 0.01, 0.0, 0.0, '', 1.53, 101.53)
+    after = s.on_range(1.53, r, 0.0, 0.0, '', 1.53, 101.53)
     assert isinstance(after, Command) and after.probe == 0  # the law, SETTLE before a probe
