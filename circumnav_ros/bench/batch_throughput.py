@@ -34,6 +34,7 @@ WHOLE_MODEL = dict(noise_std=0.01, noise_correlation=0.3, range_bias=0.05,
                    measurement_latency=0.02, actuation_delay=0.05,
                    delay_spike_probability=0.05, delay_spike_size=0.06)
 WHOLE_DESIGN = dict(range_offset=0.05, range_noise_std=0.01, max_delay=0.13)
+REPEATS = 3  # runs of the ideal and of the whole model, in turn
 
 
 def _throughput(params: ControllerParams, starts, duration: float, workers: int,
@@ -51,16 +52,26 @@ def subset(starts: Starts, pick: np.ndarray) -> Starts:
 
 
 def rows(quick: bool) -> list[Row]:
-    """10,000 starts x 60 s at 100 Hz (quick: 1,000 x 10 s), beside solve_ivp on 10 of them."""
+    """
+    10,000 starts x 60 s at 100 Hz (quick: 1,000 x 10 s), beside solve_ivp on 10 of them.
+
+    The 1-process rows are the best of ``REPEATS`` runs each, the ideal and the whole model
+    in turn (quick: one of each).
+    """
     n_r, n_h, duration = (10, 100, 10.0) if quick else (100, 100, 60.0)
     params = ControllerParams(k1=14.0, k2=0.5, kappa=7.0)
     starts = grid_starts(params.safe_radius + 0.01, params.sensing_radius - 0.01, n_r, n_h)
     steps_per_run = round(duration * 100.0) + 1
-    one = _throughput(params, starts, duration, 1)
+    # the ideal and the whole model in turn, the best of each: a slow spell of a shared
+    # machine (they come and go over seconds) then slows both, not one
+    ones, wholes = [], []
+    for _ in range(1 if quick else REPEATS):
+        ones.append(_throughput(params, starts, duration, 1))
+        wholes.append(_throughput(params.with_changes(**WHOLE_DESIGN), starts, duration, 1,
+                                  **WHOLE_MODEL))
+    one, whole = max(ones), max(wholes)
     cpus = os.cpu_count() or 1
     many = _throughput(params, starts, duration, cpus) if cpus > 1 else one
-    whole = _throughput(params.with_changes(**WHOLE_DESIGN), starts, duration, 1,
-                        **WHOLE_MODEL)
     pick = np.linspace(0, len(starts.x) - 1, 10).astype(int)
     sub = subset(starts, pick)
     paper = params.paper()

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from circumnav_ros.core.xp import SCALAR
 
 # rad/s: no command turns faster, whatever the saturation (``none`` is the law as written, for
@@ -58,11 +60,19 @@ def arc(x: Any, y: Any, c: Any, s: Any, v: Any, omega: Any, dt: float,
     else:
         cos_d = xp.where(size <= COS_FROM_SIN, xp.sqrt(xp.maximum(1.0 - sin_d * sin_d, 0.0)),
                          xp.cos(dth))
-    if xp.any(size < SERIES):
-        small = size < SERIES
-        safe = xp.where(small, 1.0, dth)
-        sinc = xp.where(small, 1.0 - dth * dth / 6.0, sin_d / safe)
-        cosc = xp.where(small, 0.5 * dth * (1.0 - dth * dth / 12.0), (1.0 - cos_d) / safe)
+    small = size < SERIES
+    if xp.any(small):
+        if np.ndim(dth):  # arrays: the few tiny turns (a robot standing still) by index
+            tiny = np.flatnonzero(small)
+            safe = np.array(dth)
+            safe[tiny] = 1.0
+            sinc, cosc = sin_d / safe, (1.0 - cos_d) / safe
+            d = dth[tiny]
+            sinc[tiny] = 1.0 - d * d / 6.0
+            cosc[tiny] = 0.5 * d * (1.0 - d * d / 12.0)
+        else:
+            sinc = 1.0 - dth * dth / 6.0
+            cosc = 0.5 * dth * (1.0 - dth * dth / 12.0)
     else:
         sinc, cosc = sin_d / dth, (1.0 - cos_d) / dth
     dist = v * dt

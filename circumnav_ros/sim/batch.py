@@ -23,8 +23,8 @@ from circumnav_ros.sim.closed_loop import (CONVERGED_HOLD, CONVERGED_TOLERANCE,
                                            RADIAL_ERROR_WINDOW)
 from circumnav_ros.sim.processes import map_processes
 from circumnav_ros.sim.scenario import Scenario
-from circumnav_ros.sim.streams import (DELAY, Draws, DROPOUT, NOISE, OUTLIER, OUTLIER_SIZE,
-                                       stream, target_stream)
+from circumnav_ros.sim.streams import (BatchDraws, DELAY, DROPOUT, NOISE, OUTLIER,
+                                       OUTLIER_SIZE, streams, TARGET)
 
 
 class Starts(NamedTuple):
@@ -107,6 +107,53 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
                       for f in Outcomes._fields[:-1]), steps)
 
 
+def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
+    """
+    Return every run's draws of a step (``sim.streams``' keys), each as the step uses it.
+
+    The sensor's noise (times its sigma), loss (the comparisons ``sensing.lost`` makes),
+    outlier (``sensing.outlier``'s extra range) and the link's delay spike (whether one),
+    and a random target's turn; None when the model draws nothing.
+    """
+    sources: dict[str, Any] = {}
+
+    def add(name: str, key: int, kind: str) -> None:
+        sources[name] = (streams(seeds, key), kind)
+
+    if s.noise_std != 0.0:
+        add('noise', NOISE, 'standard_normal')
+    if s.dropout != 0.0:
+        add('drop', DROPOUT, 'random')
+    if s.outlier_probability != 0.0:
+        add('outlier', OUTLIER, 'random')
+        add('size', OUTLIER_SIZE, 'standard_exponential')
+    if s.delay_spike_probability > 0.0:
+        add('delay', DELAY, 'random')
+    if s.target_motion == 'random' and s.target_speed > 0.0:
+        add('turn', TARGET, 'standard_normal')  # the target's random walk (target_stream)
+    if not sources:
+        return None
+    stay, enter = sensing.burst_chances(s.dropout, s.dropout_burst)
+
+    def derive(rows: dict[str, Any]) -> dict[str, Any]:
+        out = {}
+        if 'noise' in rows:
+            out['noise'] = rows['noise'] * s.noise_std
+        if 'drop' in rows:
+            out.update(zip(('stay', 'enter'), sensing.loss_chances(
+                rows['drop'], s.dropout, s.dropout_burst, stay, enter)))
+        if 'outlier' in rows:
+            out['extra'] = sensing.outlier(rows['outlier'], rows['size'],
+                                           s.outlier_probability, s.outlier_scale, np)
+        if 'delay' in rows:
+            out['spiked'] = rows['delay'] < s.delay_spike_probability
+        if 'turn' in rows:
+            out['turn'] = rows['turn']
+        return out
+
+    return BatchDraws(sources, derive)
+
+
 class _Sensor:
     """
     The vector form of ``Robot.sense``: every run's range reading of a step, drawn alike.
@@ -115,51 +162,39 @@ class _Sensor:
     ranges measured on the way and delivered ``late`` steps after (``sim.sensing``).
     """
 
-    def __init__(self, s: Scenario, seeds: list[int], period: float) -> None:
+    def __init__(self, s: Scenario, m: int, period: float) -> None:
         self.s = s
-        m = len(seeds)
-        self.noises = None if s.noise_std == 0.0 else Draws(
-            [stream(k, NOISE) for k in seeds], 'standard_normal', scale=s.noise_std)
-        self.drops = None if s.dropout == 0.0 else Draws([stream(k, DROPOUT) for k in seeds],
-                                                         'random')
-        self.outliers = None if s.outlier_probability == 0.0 else (
-            Draws([stream(k, OUTLIER) for k in seeds], 'random'),
-            Draws([stream(k, OUTLIER_SIZE) for k in seeds], 'standard_exponential'))
         self.state: Any = np.zeros(m)
         self.lost: Any = np.zeros(m, dtype=bool)
         self.gain = sensing.innovation_gain(s.noise_correlation)
-        self.stay, self.enter = sensing.burst_chances(s.dropout, s.dropout_burst)
         self.late, self.offset = sensing.sensing_offset(s.measurement_latency, period)
         self.record = None if s.measurement_latency == 0.0 else self.offset
         self.measured: deque[tuple[np.ndarray, np.ndarray]] = deque()
 
-    def reading(self, now: tuple[np.ndarray, np.ndarray]) -> tuple[Any, Any, Any]:
+    def reading(self, now: tuple[np.ndarray, np.ndarray], draws: dict[str, Any]
+                ) -> tuple[Any, Any, Any]:
         """
         Return (measured, rate, usable) of the step; ``now``: (range, rate) at the step.
 
-        ``usable``: a range was delivered (not lost, not before the first measurement).
+        ``draws``: the step's (``_draws``). ``usable``: a range was delivered (not lost, not
+        before the first measurement).
         """
         s = self.s
-        if self.noises is not None:
-            self.state = sensing.noise_step(self.state, self.noises.next(),
-                                            s.noise_correlation, self.gain)
+        noise = draws.get('noise')
+        if noise is not None:
+            self.state = sensing.noise_step(self.state, noise, s.noise_correlation, self.gain)
         usable: Any = True
-        if self.drops is not None:
-            self.lost = sensing.lost(self.lost, self.drops.next(), s.dropout, s.dropout_burst,
-                                     self.stay, self.enter, np)
+        if 'stay' in draws:
+            self.lost = sensing.lost_after(self.lost, draws['stay'], draws['enter'], np)
             usable = ~self.lost
-        extra: Any = 0.0
-        if self.outliers is not None:
-            u, size = self.outliers
-            extra = sensing.outlier(u.next(), size.next(), s.outlier_probability,
-                                    s.outlier_scale, np)
+        extra = draws.get('extra', 0.0)
         if self.record is None:
             taken, rate = now
         elif len(self.measured) >= self.late:
             taken, rate = self.measured.popleft()
         else:  # nothing measured that long ago yet
             return now[0], now[1], False
-        if self.noises is None and s.range_bias == 0.0 and self.outliers is None:
+        if noise is None and s.range_bias == 0.0 and 'extra' not in draws:
             return taken, rate, usable
         return taken + s.range_bias + self.state + extra, rate, usable
 
@@ -208,12 +243,19 @@ class _Link:
         return [(offset, arrived, v, w) for offset, _, arrived, v, w in out]
 
 
+def _any(mask: Any) -> bool:
+    """Return whether any element of a boolean array is set (``any`` at a fraction of its cost)."""
+    return bool(np.count_nonzero(mask))
+
+
 class _ProbeRuns:
     """
     The margin probe's state of the runs in it, compact (``_Probe`` keeps which they are).
 
     The vector form of ``RangeController._probe_step`` from WAIT on; the equations are
-    ``core.probe``'s.
+    ``core.probe``'s. The state is one array, a row per quantity (``STATE``, then the loop
+    fit's ``probe.SUMS`` sums), a column per run, updated in place: runs enter and leave
+    with one copy of it, and each phase writes only its runs.
     """
 
     STATE = ('phase', 'theta', 'side', 'rho', 'need', 'segment', 'goal', 'ref', 'ref_sd',
@@ -223,9 +265,14 @@ class _ProbeRuns:
         self.p, self.lw = p, lw
         self.rate = probe.turn_rate(p)
         self.v_sign = math.copysign(1.0, p.linear_speed)
-        for name in self.STATE:
-            setattr(self, name, np.zeros(0, dtype=bool if name == 'known' else float))
-        self.sums: tuple[Any, ...] = tuple(np.zeros(0) for _ in range(probe.SUMS))
+        self._set(np.zeros((len(self.STATE) + probe.SUMS, 0)))
+
+    def _set(self, state: Any) -> None:
+        """Take ``state`` as the runs' state; each quantity a view of its row."""
+        self.state = state
+        for i, name in enumerate(self.STATE):
+            setattr(self, name, state[i])
+        self.sums = state[len(self.STATE):]
 
     @property
     def sent(self) -> tuple[Any, Any]:
@@ -234,43 +281,35 @@ class _ProbeRuns:
 
     def add(self, side: Any) -> None:
         """Take in runs entering the probe beyond ``side`` (one per element): WAIT."""
-        k = len(side)
-        fresh = {name: np.zeros(k, dtype=bool if name == 'known' else float)
-                 for name in self.STATE}
-        fresh['phase'][:] = probe.WAIT
-        fresh['side'][:] = side
-        fresh['rho'][:] = 1.0
-        for name in self.STATE:
-            setattr(self, name, np.concatenate([getattr(self, name), fresh[name]]))
-        self.sums = tuple(np.concatenate([a, np.zeros(k)]) for a in self.sums)
+        fresh = np.zeros((len(self.state), len(side)))
+        fresh[self.STATE.index('phase')] = probe.WAIT
+        fresh[self.STATE.index('side')] = side
+        fresh[self.STATE.index('rho')] = 1.0
+        self._set(np.concatenate([self.state, fresh], axis=1))
 
     def keep(self, which: Any) -> None:
         """Keep the runs ``which`` (a mask over them); the others have left the probe."""
-        for name in self.STATE:
-            setattr(self, name, getattr(self, name)[which])
-        self.sums = tuple(a[which] for a in self.sums)
+        self._set(self.state[:, which])
 
-    def _wait(self, where: Any, side: Any, known: bool) -> None:
-        """Begin WAIT where ``where``, beyond ``side`` (``known``: after a segment)."""
-        self.phase = np.where(where, probe.WAIT, self.phase)
-        self.side = np.where(where, side, self.side)
-        self.known = np.where(where, known, self.known)
-        self.w_n = np.where(where, 0.0, self.w_n)
-        self.w_sum = np.where(where, 0.0, self.w_sum)
-        self.w_time = np.where(where, 0.0, self.w_time)
+    def _wait(self, where: Any, known: bool) -> None:
+        """Begin WAIT where ``where``, beyond the same side (``known``: after a segment)."""
+        np.copyto(self.phase, probe.WAIT, where=where)
+        np.copyto(self.known, float(known), where=where)
+        for quantity in (self.w_n, self.w_sum, self.w_time):
+            np.copyto(quantity, 0.0, where=where)
         if not known:
-            self.theta = np.where(where, 0.0, self.theta)
+            np.copyto(self.theta, 0.0, where=where)
 
     def _begin(self, where: Any, mean: Any, sd: Any) -> None:
         """Begin a loop where ``where``, at the mean range WAIT took (std ``sd``)."""
-        p, side = self.p, self.side
-        self.phase = np.where(where, probe.LOOP, self.phase)
-        rho = probe.radius(mean, side, sd, p, np)
-        self.rho = np.where(where, rho, self.rho)
-        self.need = np.where(where, probe.samples_needed(rho, p.range_noise_std), self.need)
-        self.theta = np.where(where, 0.0, self.theta)
-        self.sums = tuple(np.where(where, 0.0, a) for a in self.sums)
-        self.known = np.where(where, False, self.known)
+        p = self.p
+        np.copyto(self.phase, probe.LOOP, where=where)
+        rho = probe.radius(mean, self.side, sd, p, np)
+        np.copyto(self.rho, rho, where=where)
+        np.copyto(self.need, probe.samples_needed(rho, p.range_noise_std), where=where)
+        np.copyto(self.theta, 0.0, where=where)
+        np.copyto(self.sums, 0.0, where=where)
+        np.copyto(self.known, 0.0, where=where)
 
     def step(self, mask: Any, r: Any, dt: Any, r_p: Any, fresh: Any
              ) -> tuple[Any, Any, Any, Any]:
@@ -282,87 +321,86 @@ class _ProbeRuns:
         """
         p, lw, w = self.p, self.lw, self.rate
         sigma, delay = p.range_noise_std, p.max_delay
-        self.theta = np.where(mask & ~fresh, self.theta + self.sent[1] * dt, self.theta)
+        v_sent, w_sent = self.sent
+        np.add(self.theta, w_sent * dt, out=self.theta, where=mask & ~fresh)
         lin = np.zeros_like(r_p)
         ang = np.zeros_like(r_p)
         none = np.zeros(len(r), dtype=bool)
         turns = keep = still = onward = looping = back = none
-        side = self.side
+        side, phase = self.side, self.phase
         # TURN
-        turning = mask & (self.phase == probe.TURN)
-        if turning.any():
-            rest = probe.wrap(self.goal - self.theta - self.sent[1] * delay, np)
+        turning = mask & (phase == probe.TURN)
+        if _any(turning):
+            rest = probe.wrap(self.goal - self.theta - w_sent * delay, np)
             turns = turning & (np.abs(rest) > probe.TURN_TOLERANCE)
-            ang = np.where(turns, probe.turn_step(rest, dt, w, np), ang)
+            np.copyto(ang, probe.turn_step(rest, dt, w, np), where=turns)
             to_leg = turning & ~turns
-            self.phase = np.where(to_leg, probe.LEG, self.phase)
-            self.travel = np.where(to_leg, 0.0, self.travel)
+            np.copyto(phase, probe.LEG, where=to_leg)
+            np.copyto(self.travel, 0.0, where=to_leg)
         # LEG
-        legging = mask & (self.phase == probe.LEG)
-        if legging.any():
-            self.travel = np.where(legging, self.travel + np.abs(self.sent[0]) * dt,
-                                   self.travel)
+        legging = mask & (phase == probe.LEG)
+        if _any(legging):
+            np.add(self.travel, np.abs(v_sent) * dt, out=self.travel, where=legging)
             back = legging & probe.back_in(r_p, side, lw.lo, lw.hi, probe.EXIT_SIGMAS * sigma)
-            self.phase = np.where(back, probe.LAW, self.phase)
+            np.copyto(phase, probe.LAW, where=back)
             keep = legging & ~back & (self.travel < self.segment)
-            lin = np.where(keep, probe.leg_speed(r_p, side, dt, p, np), lin)
-            self._wait(legging & ~back & ~keep, side, True)
+            np.copyto(lin, probe.leg_speed(r_p, side, dt, p, np), where=keep)
+            self._wait(legging & ~back & ~keep, True)
         # WAIT
-        waiting = mask & (self.phase == probe.WAIT)
-        if waiting.any():
-            self.w_n = np.where(waiting, self.w_n + 1.0, self.w_n)
-            self.w_sum = np.where(waiting, self.w_sum + r, self.w_sum)
-            self.w_time = np.where(waiting, self.w_time + dt, self.w_time)
+        waiting = mask & (phase == probe.WAIT)
+        if _any(waiting):
+            np.add(self.w_n, 1.0, out=self.w_n, where=waiting)
+            np.add(self.w_sum, r, out=self.w_sum, where=waiting)
+            np.add(self.w_time, dt, out=self.w_time, where=waiting)
             n = np.maximum(self.w_n, 1.0)
             mean = self.w_sum / n
             sd = sigma / np.sqrt(n)
             inside_again = probe.back_in(mean, side, lw.lo, lw.hi, 2.0 * sd)
             home = waiting & (self.w_n >= probe.WAIT_MIN) & inside_again
-            self.phase = np.where(home, probe.LAW, self.phase)
+            np.copyto(phase, probe.LAW, where=home)
             back = back | home
             known = waiting & ~home & probe.waited(n, mean, side, self.w_time, p)
             still = waiting & ~home & ~known
-            onward = known & self.known & probe.progress(mean, sd, self.ref, self.ref_sd, side,
-                                                         np)
-            if onward.any():  # the heading leads back in: one more segment
-                self.phase = np.where(onward, probe.LEG, self.phase)
-                self.ref = np.where(onward, mean, self.ref)
-                self.ref_sd = np.where(onward, sd, self.ref_sd)
-                self.travel = np.where(onward, 0.0, self.travel)
-                self.segment = np.where(onward, probe.segment(mean, side, sd, p, np),
-                                        self.segment)
-                lin = np.where(onward, probe.leg_speed(r_p, side, dt, p, np), lin)
-            if (known & ~onward).any():
-                self._begin(known & ~onward, mean, sd)
+            ahead = probe.progress(mean, sd, self.ref, self.ref_sd, side, np)
+            onward = known & (self.known != 0.0) & ahead
+            if _any(onward):  # the heading leads back in: one more segment
+                np.copyto(phase, probe.LEG, where=onward)
+                np.copyto(self.ref, mean, where=onward)
+                np.copyto(self.ref_sd, sd, where=onward)
+                np.copyto(self.travel, 0.0, where=onward)
+                np.copyto(self.segment, probe.segment(mean, side, sd, p, np), where=onward)
+                np.copyto(lin, probe.leg_speed(r_p, side, dt, p, np), where=onward)
+            anew = known & ~onward
+            if _any(anew):
+                self._begin(anew, mean, sd)
         # LOOP
-        looping = mask & (self.phase == probe.LOOP)
-        if looping.any():
+        looping = mask & (phase == probe.LOOP)
+        if _any(looping):
             turn = side * w
             loop_lin = self.v_sign * w * self.rho
-            added = probe.accumulate(self.sums, self.theta - turn * delay, r, np)
-            self.sums = added if looping.all() else tuple(
-                np.where(looping, a, b) for a, b in zip(added, self.sums))
+            np.copyto(self.sums, probe.accumulate(self.sums, self.theta - turn * delay, r, np),
+                      where=looping)
             loops = np.abs(self.theta) / (2.0 * math.pi)
             done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
                               | (loops >= probe.MAX_LOOPS))
-            if done.any():
+            if _any(done):
                 phi, _, r_c = probe.fit(self.sums, turn, loop_lin, np)
                 sd_c = sigma / np.sqrt(self.sums[0])
                 ref = r_c + side * self.rho  # at worst rho nearer the barrier
-                self.ref = np.where(done, ref, self.ref)
-                self.ref_sd = np.where(done, sd_c, self.ref_sd)
-                self.segment = np.where(done, probe.segment(ref, side, sd_c, p, np),
-                                        self.segment)
-                self.known = self.known | done
-                self.goal = np.where(done, probe.leg_heading(phi, side, self.v_sign),
-                                     self.goal)
-                self.phase = np.where(done, probe.TURN, self.phase)
+                np.copyto(self.ref, ref, where=done)
+                np.copyto(self.ref_sd, sd_c, where=done)
+                np.copyto(self.segment, probe.segment(ref, side, sd_c, p, np), where=done)
+                np.copyto(self.known, 1.0, where=done)
+                np.copyto(self.goal, probe.leg_heading(phi, side, self.v_sign), where=done)
+                np.copyto(phase, probe.TURN, where=done)
                 rest = probe.wrap(self.goal - self.theta - turn * delay, np)
-                ang = np.where(done, probe.turn_step(rest, dt, w, np), ang)
-            lin = np.where(looping & ~done, loop_lin, lin)
-            ang = np.where(looping & ~done, turn, ang)
+                np.copyto(ang, probe.turn_step(rest, dt, w, np), where=done)
+            circling = looping & ~done
+            np.copyto(lin, loop_lin, where=circling)
+            np.copyto(ang, turn, where=circling)
         move = turns | keep | still | onward | looping
-        self.v, self.w = np.where(move, lin, self.v), np.where(move, ang, self.w)
+        np.copyto(self.v, lin, where=move)
+        np.copyto(self.w, ang, where=move)
         return move, back, lin, ang
 
 
@@ -388,12 +426,15 @@ class _Probe:
 
     def forget(self, where: Any) -> None:
         """Reset the runs ``where`` (a stop at a barrier in the law): no r_p."""
-        self.r_p = np.where(where, np.nan, self.r_p)
+        if _any(where):
+            self.r_p = np.where(where, np.nan, self.r_p)
 
-    def step(self, mask: Any, held: Any, r: Any, dt: Any
+    def step(self, mask: Any, held: Any, r: Any, dt: Any, usual: float
              ) -> tuple[Any, Any, Any, Any] | None:
         """
         Advance the runs of ``mask`` by one range (``held``: stopped at a barrier, in the probe).
+
+        ``dt``: each run's period, or one for all; ``usual``: the period of most runs.
 
         Return (moved, lin, ang, back): the run indices the probe commands and the
         commands, and the indices that have just left it; None where nothing moved or left.
@@ -409,41 +450,52 @@ class _Probe:
         r_p = np.where(mask, law.lowpass(self.r_p, r, weight), self.r_p)
         age = np.where(mask, self.age + dt, self.age)
         runs = self.runs
-        if restart.any():
-            r_p = np.where(restart, r, r_p)
-            age = np.where(restart, 0.0, age)
+        if _any(restart):
+            again = np.flatnonzero(restart)
+            r_p[again] = r[again]
+            age[again] = 0.0
             gone = restart[self.at]
-            if gone.any():  # the robot was stopped: the probe begins afresh
+            if _any(gone):  # the robot was stopped: the probe begins afresh
                 self.member[self.at[gone]] = False
                 self.at = self.at[~gone]
                 runs.keep(~gone)
         self.r_p, self.age = r_p, age
-        side_now = probe.beyond(r_p, lw.lo, lw.hi)
-        enter = mask & ~self.member & (side_now != 0.0) & (age >= probe.SETTLE)
-        if enter.any():
+        enter = mask & ~self.member & (age >= probe.SETTLE) & ((r_p >= lw.hi) | (r_p <= lw.lo))
+        if _any(enter):  # beyond a law barrier (probe.beyond): the probe begins
             new = np.flatnonzero(enter)
             self.at = np.concatenate([self.at, new])
             self.member[new] = True
-            runs.add(side_now[new])
+            runs.add(probe.beyond(r_p[new], lw.lo, lw.hi))
         at = self.at
         if not len(at):
             return None
         sub = mask[at]
-        if not sub.any():
+        if not _any(sub):
             return None
         step_dt = dt[at] if np.ndim(dt) else dt
         fresh = enter[at]
         move, back, lin, ang = runs.step(sub, r[at], step_dt, r_p[at], fresh)
         if held is not None:
             stopped = held[at]
-            runs.v, runs.w = np.where(stopped, 0.0, runs.v), np.where(stopped, 0.0, runs.w)
+            np.copyto(runs.v, 0.0, where=stopped)
+            np.copyto(runs.w, 0.0, where=stopped)
         moved = move & ~held[at] if held is not None else move
         left = at[back]
-        if back.any():
+        if _any(back):
             self.member[left] = False
             self.at = at[~back]
             runs.keep(~back)
         return at[moved], lin[moved], ang[moved], left
+
+
+def _at(a: Any, which: Any) -> Any:
+    """Return ``a[which]``, or ``a`` itself where it is one number for every run."""
+    return a[which] if np.ndim(a) else a
+
+
+def _own(a: Any, m: int) -> Any:
+    """Return ``a`` as an array of m values (one number: repeated), to be written in place."""
+    return np.full(m, a) if np.ndim(a) == 0 else a
 
 
 def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcomes:
@@ -460,12 +512,10 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     dt = 1.0 / s.range_rate_hz
     m = len(starts.x)
     seeds = [int(seed) for seed in starts.seed]
-    sensor = _Sensor(s, seeds, dt)
+    sensor = _Sensor(s, m, dt)
     link = _Link(s, m, dt)
-    delays = Draws([stream(k, DELAY) for k in seeds], 'random') \
-        if s.delay_spike_probability > 0.0 else None
-    turns = Draws([target_stream(k) for k in seeds], 'standard_normal') \
-        if s.target_motion == 'random' and s.target_speed > 0.0 else None
+    draws = _draws(s, seeds)
+    nothing: dict[str, Any] = {}
     lw = law.Law(p)
     d, kappa = p.desired_radius, p.kappa
     r_i, r_o = p.safe_radius, p.sensing_radius
@@ -474,6 +524,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     cmd_timeout = s.cmd_timeout
     latency = s.measurement_latency
     range_offset = p.range_offset
+    floor = max(range_offset, 0.0)
     gate_speed, gate_width = gate(p)
     last_range = np.full(m, np.nan)  # the last accepted range (the outlier gate's)
     outliers = np.zeros(m, dtype=int)  # in a row
@@ -527,23 +578,31 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 tail[k - tail_from] = error
             rate_now = plant.range_rate(x, y, c, sn, v_held, tx, ty, r, mover.speed * tc,
                                         mover.speed * ts) if rate_law else None
-            meas, rate, usable = sensor.reading((r, rate_now))
-            spiked = no_spike if delays is None else delays.next() < s.delay_spike_probability
-            accepted = meas >= 0.0 if usable is True else (meas >= 0.0) & usable
-            if range_offset != 0.0:  # the calibration (RangeController.corrected)
+            drawn = nothing if draws is None else draws.next()
+            meas, rate, usable = sensor.reading((r, rate_now), drawn)
+            spiked = drawn.get('spiked', no_spike)
+            # a range is >= 0, and so is the range less the calibration (RangeController
+            # .corrected): meas - offset >= 0 is meas >= offset in floating point
+            accepted = meas >= floor if usable is True else (meas >= floor) & usable
+            if range_offset != 0.0:
                 meas = meas - range_offset
-                accepted = accepted & (meas >= 0.0)
             # steady: every run was live at the previous sample, (k - 1) dt ago
             steady = k > 0 and prev_all_live and dt <= timeout
-            dtk = stamp - ((k - 1) * dt - latency) if steady else stamp - last_stamp
+            usual = stamp - ((k - 1) * dt - latency)  # the period of a run live at k - 1
+            dtk = usual if steady else stamp - last_stamp
             resync = None
             if gate_width < math.inf:  # the outlier gate (RangeController.update)
                 jump = accepted & (dtk <= timeout) & (
                     np.abs(meas - last_range) > gate_speed * dtk + gate_width)
-                outliers = np.where(jump, outliers + 1, np.where(accepted, 0, outliers))
-                resync = jump & (outliers > OUTLIER_RESYNC)
-                accepted = accepted & ~(jump & ~resync)
-                outliers = np.where(accepted, 0, outliers)
+                if _any(jump):  # few: counted; a run of them resynchronises
+                    jumped = np.flatnonzero(jump)
+                    count = outliers[jumped] + 1
+                    over = count > OUTLIER_RESYNC
+                    accepted[jumped[~over]] = False
+                    resync = np.zeros(m, dtype=bool)
+                    resync[jumped[over]] = True
+                    outliers[jumped] = count
+                np.multiply(outliers, ~accepted, out=outliers)  # 0 where accepted
                 last_range = np.where(accepted, meas, last_range)
             # a moving target's law runs on at and beyond a barrier (escape)
             live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
@@ -553,7 +612,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             y_out = law.output(meas)
             z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
             fresh = None if steady else ~started | (dtk > timeout)
-            if resync is not None and resync.any():
+            if resync is not None and _any(resync):
                 fresh = resync if fresh is None else fresh | resync
             moved: Any = None  # the runs the probe commands (indices)
             held: Any = None
@@ -561,7 +620,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if not all_live:
                     held = at_barrier & prb.member  # the probe goes on, stopped
                     at_law_barrier = at_barrier & ~held
-                stepped = prb.step(live if held is None else live | held, held, meas, dtk)
+                stepped = prb.step(live if held is None else live | held, held, meas, dtk,
+                                   usual)
                 if held is not None:
                     prb.forget(at_law_barrier)
                 if stepped is not None:
@@ -570,8 +630,10 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                         back = np.zeros(m, dtype=bool)
                         back[left] = True
                         fresh = back if fresh is None else fresh | back
-            if fresh is not None and fresh.any():
-                z_new = np.where(fresh, law.initial_z(meas, p), z_new)
+            again: Any = None  # the runs whose law starts afresh (indices), if any
+            if fresh is not None and _any(fresh):
+                again = np.flatnonzero(fresh)
+                z_new[again] = law.initial_z(meas[again], p)
             z_plain = z_new
             if rate_law:
                 b = arg = meas * rate
@@ -580,15 +642,19 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 arg = b
                 if boost:
                     smoothed = law.lowpass(r_f, meas, law.filter_weight(dtk, tau, np))
-                    r_f_new = smoothed if fresh is None else np.where(fresh, meas, smoothed)
+                    r_f_new = smoothed
+                    if again is not None:
+                        r_f_new[again] = meas[again]
                     lam = lw.boost(r_f_new, np)
                     b_r, z_r = law.ratchet(b, z_new, y_out, last_lam, lam, kappa, np)
-                    if fresh is None:
-                        b, z_new = b_r, z_r
-                    else:
-                        b, z_new = np.where(fresh, b, b_r), np.where(fresh, z_new, z_r)
+                    if again is not None:  # afresh: no ratchet (the arrays are the step's own)
+                        b_r[again], z_r[again] = b[again], z_new[again]
+                    b, z_new = b_r, z_r
                     arg = lam * b
-            period = dtk if fresh is None else np.where(fresh, timeout, dtk)
+            period = dtk
+            if again is not None:
+                period = _own(dtk, m).copy()
+                period[again] = timeout
             lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
             if moved is not None and len(moved):  # the probe's; z on the law's clock, r_f kept
                 lin, ang, z_new = lin.copy(), ang.copy(), z_new.copy()
@@ -615,23 +681,41 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             else:
                 if steady:
                     last_stamp = np.full(m, (k - 1) * dt - latency)
-                z = np.where(live, z_new, np.where(at_law_barrier, np.nan, z))
-                started = np.where(live, True, np.where(at_law_barrier, False, started))
-                last_stamp = np.where(accepted, stamp, last_stamp)
-                last_y = np.where(live, y_out, np.where(at_law_barrier, np.nan, last_y))
-                last_clock = np.where(live, clock, np.where(at_law_barrier, 1.0, last_clock))
+                # the runs not live (few): each keeps its state, or loses it at a law barrier;
+                # the arrays of this step are its own, so they are written in place
+                out = np.flatnonzero(~live)
+                reset, took = at_law_barrier[out], accepted[out]
+                kept = out[~took]  # rejected or lost: no range this step
+                z_new[out] = np.where(reset, np.nan, z[out])
+                y_out[out] = np.where(reset, np.nan, last_y[out])
+                clock = _own(clock, m)
+                clock[out] = np.where(reset, 1.0, _at(last_clock, out))
+                z, last_y, last_clock = z_new, y_out, clock
                 if boost:
-                    r_f = np.where(live, r_f_new, np.where(at_law_barrier, np.nan, r_f))
-                    last_lam = np.where(live, lam, np.where(at_law_barrier, 1.0, last_lam))
-                lin = np.where(at_barrier, 0.0, lin)
-                ang = np.where(at_barrier, 0.0, ang)
-                # a rejected range sends nothing; the watchdog a zero twist (as simulate_world)
-                watchdog = ~accepted & (t - last_ok > timeout)
-                lin = np.where(accepted, lin, 0.0)
-                ang = np.where(accepted, ang, 0.0)
-                sent = accepted | watchdog
-                v_cmd, w_cmd = np.where(sent, lin, v_cmd), np.where(sent, ang, w_cmd)
-                last_ok = np.where(accepted, t, last_ok)
+                    r_f_new[out] = np.where(reset, np.nan, r_f[out])
+                    lam[out] = np.where(reset, 1.0, _at(last_lam, out))
+                    r_f, last_lam = r_f_new, lam
+                was_started = started[out]
+                started = np.ones(m, dtype=bool)
+                started[out] = ~reset & was_started
+                stamps = np.full(m, stamp)
+                stamps[kept] = last_stamp[kept]
+                last_stamp = stamps
+                # at a barrier a zero twist; a rejected range sends nothing, the watchdog a zero
+                # twist (as simulate_world)
+                lin, ang = _own(lin, m), _own(ang, m)
+                lin[out] = 0.0
+                ang[out] = 0.0
+                sent_out = took | (t - _at(last_ok, out) > timeout)
+                sent = np.ones(m, dtype=bool)
+                sent[out] = sent_out
+                v_out, w_out = _at(v_cmd, out), _at(w_cmd, out)
+                v_cmd, w_cmd = lin.copy(), ang.copy()
+                v_cmd[out] = np.where(sent_out, 0.0, v_out)
+                w_cmd[out] = np.where(sent_out, 0.0, w_out)
+                oks = np.full(m, t)
+                oks[kept] = _at(last_ok, kept)
+                last_ok = oks
             link.send(k, sent, lin, ang, spiked)
             # the robot: stopped once stale (Robot.stale), then the step's arrivals
             stale = t - last_arrival > cmd_timeout
@@ -643,7 +727,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             events = link.events(k)
             for offset, arrived, _, _ in events:
                 last_arrival = np.where(arrived, t + offset, last_arrival)
-            turn = None if turns is None else turns.next()
+            turn = drawn.get('turn')
             (x, y, c, sn), (v_held, w_held), seen = plant.advance(
                 (x, y, c, sn), (v_held, w_held), events, dt, sensor.record, np)
             if seen is not None:

@@ -151,8 +151,8 @@ class Radio:
         self.fleet = fleet
         noise, loss = inter_streams(fleet.fleet_seed)
         shape = (fleet.robots, 2)
-        self._noise = Draws([noise], 'standard_normal', shape, fleet.inter_noise_std)
-        self._loss = Draws([loss], 'random', shape)
+        self._noise = Draws(noise, 'standard_normal', shape, fleet.inter_noise_std)
+        self._loss = Draws(loss, 'random', shape)
         self._ahead, self._behind = zip(*(neighbours(i, fleet.robots)
                                           for i in range(fleet.robots)))
 

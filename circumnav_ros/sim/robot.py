@@ -62,19 +62,19 @@ class Robot:
         self.last_arrival = 0.0  # when the last command took effect (cmd_timeout)
         self._in_flight: list[tuple[int, float, int, float, float]] = []
         self._sent = 0  # commands sent: ties of arrival go to the later one
-        self._noise = Draws([stream(seed, NOISE)], 'standard_normal', scale=s.noise_std)
-        self._drop = Draws([stream(seed, DROPOUT)], 'random')
+        self._noise = Draws(stream(seed, NOISE), 'standard_normal', scale=s.noise_std)
+        self._drop = Draws(stream(seed, DROPOUT), 'random')
         self._noise_state = 0.0
         self._lost = False
         self._gain = sensing.innovation_gain(s.noise_correlation)
         self._stay, self._enter = sensing.burst_chances(s.dropout, s.dropout_burst)
         self._outliers = s.outlier_probability > 0.0
         if self._outliers:
-            self._outlier = Draws([stream(seed, OUTLIER)], 'random')
-            self._outlier_size = Draws([stream(seed, OUTLIER_SIZE)], 'standard_exponential')
+            self._outlier = Draws(stream(seed, OUTLIER), 'random')
+            self._outlier_size = Draws(stream(seed, OUTLIER_SIZE), 'standard_exponential')
         self._spikes = s.delay_spike_probability > 0.0
         if self._spikes:
-            self._delay_draw = Draws([stream(seed, DELAY)], 'random')
+            self._delay_draw = Draws(stream(seed, DELAY), 'random')
         self._arrival = sensing.arrival(s.command_delay, self.dt)
         self._spiked = sensing.arrival(s.command_delay + s.delay_spike_size, self.dt)
         self._step_arrival = self._arrival  # of a command sent in the current step

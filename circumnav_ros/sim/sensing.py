@@ -98,12 +98,30 @@ def lost(previous: Any, draw: Any, dropout: float, burst: float, stay: float,
     """
     if burst == 1.0:
         return draw < dropout
-    return xp.where(previous, draw < stay, draw < enter)
+    return lost_after(previous, *loss_chances(draw, dropout, burst, stay, enter), xp)
+
+
+def loss_chances(draw: Any, dropout: float, burst: float, stay: float, enter: float
+                 ) -> tuple[Any, Any]:
+    """
+    Return (after a loss, after a range): whether ``draw`` makes the range lost in each case.
+
+    Independent losses (``burst`` 1) are the same either way: ``draw < dropout``.
+    """
+    if burst == 1.0:
+        alone = draw < dropout
+        return alone, alone
+    return draw < stay, draw < enter
+
+
+def lost_after(previous: Any, after_loss: Any, after_range: Any, xp: Any = SCALAR) -> Any:
+    """Return whether a range is lost: ``after_loss`` if the last was, else ``after_range``."""
+    return xp.where(previous, after_loss, after_range)
 
 
 def outlier(draw: Any, size: Any, probability: float, scale: float, xp: Any = SCALAR) -> Any:
     """Return the extra range of an NLOS outlier: ``scale * size`` when draw < p, else 0."""
-    return xp.where(draw < probability, scale * size, 0.0)
+    return (draw < probability) * (scale * size)  # size >= 0: the same as a where, cheaper
 
 
 def delay(draw: Any, base: float, probability: float, spike: float, xp: Any = SCALAR) -> Any:

@@ -54,7 +54,7 @@ class World:
         self.robots = [Robot(scenario, pose, seed) for pose, seed in zip(poses, seeds)]
         self.radio = radio
         self.k = 0
-        self._turns = Draws([target_stream(scenario.seed)], 'standard_normal') \
+        self._turns = Draws(target_stream(scenario.seed), 'standard_normal') \
             if self.motion.kind == 'random' else None
 
     @classmethod

@@ -13,8 +13,8 @@ from circumnav_ros.sim.closed_loop import simulate
 from circumnav_ros.sim.fleet import Fleet, links_down, Radio
 from circumnav_ros.sim.robot import Robot
 from circumnav_ros.sim.scenario import Scenario
-from circumnav_ros.sim.streams import (DROPOUT, inter_streams, NOISE, stream,
-                                       target_stream)
+from circumnav_ros.sim.streams import (BatchDraws, DROPOUT, inter_streams, NOISE, stream,
+                                       streams, target_stream)
 from circumnav_ros.sim.world import World
 
 SCENARIO = Scenario(noise_std=0.01, dropout=0.3, seed=11, duration=1.0)
@@ -32,6 +32,34 @@ def test_a_robots_draws_are_its_seeds_streams_one_per_step():
         if reading.measured is not None:
             assert reading.measured == reading.range + noise[k]
         world.advance()
+
+
+@pytest.mark.parametrize('key', range(6))
+def test_many_streams_are_each_seeds_stream(key):
+    """``streams`` hashes seeds as numpy's SeedSequence does: the same generators."""
+    seeds = [*range(200), 2**32 - 1, 2**32, 2**40 + 7, 2**64 - 1, 123456789]
+    for seed, fast in zip(seeds, streams(seeds, key)):
+        assert np.array_equal(fast.random(3), stream(seed, key).random(3)), seed
+    assert [g.random() for g in streams([2**64, 5], key)] == \
+        [stream(2**64, key).random(), stream(5, key).random()]  # beyond 64 bits: one at a time
+
+
+@pytest.mark.parametrize('m', [1, 5, 300])
+def test_a_batch_draws_each_runs_streams_in_order_and_derives_them(m):
+    """Step k's values are what each run's k-th draws give, past a block and a tile."""
+    def derive(rows):
+        return {'noise': rows['noise'] * 0.5, 'lost': rows['drop'] < 0.3}
+
+    draws = BatchDraws({'noise': ([stream(seed, NOISE) for seed in range(m)], 'standard_normal'),
+                        'drop': ([stream(seed, DROPOUT) for seed in range(m)], 'random')},
+                       derive)
+    n = 2 * draws.block + 10  # past two blocks
+    steps = [{name: a.copy() for name, a in draws.next().items()} for _ in range(n)]
+    assert all(a.flags.c_contiguous for a in draws.next().values())
+    noise = np.stack([stream(seed, NOISE).standard_normal(n) * 0.5 for seed in range(m)], axis=1)
+    lost = np.stack([stream(seed, DROPOUT).random(n) < 0.3 for seed in range(m)], axis=1)
+    assert np.array_equal(np.array([step['noise'] for step in steps]), noise)
+    assert np.array_equal(np.array([step['lost'] for step in steps]), lost)
 
 
 def test_a_step_sent_again_reads_the_same_draws():
