@@ -41,8 +41,8 @@ def _throughput(params: ControllerParams, starts, duration: float, workers: int,
                 **model: float) -> float:
     start = time.perf_counter()
     sensing = Scenario(range_rate_hz=100.0, noise_std=0.001, duration=duration)
-    out = simulate_batch(params, starts, sensing.with_changes(**model), chunk=5000,
-                         workers=workers)
+    # at the simulator's own chunk, as `circumnav preflight` runs it
+    out = simulate_batch(params, starts, sensing.with_changes(**model), workers=workers)
     return out.steps * len(starts.x) / (time.perf_counter() - start)
 
 
