@@ -429,12 +429,12 @@ class _Probe:
         if _any(where):
             self.r_p = np.where(where, np.nan, self.r_p)
 
-    def step(self, mask: Any, held: Any, r: Any, dt: Any, usual: float
+    def step(self, mask: Any, held: Any, r: Any, dt: Any
              ) -> tuple[Any, Any, Any, Any] | None:
         """
         Advance the runs of ``mask`` by one range (``held``: stopped at a barrier, in the probe).
 
-        ``dt``: each run's period, or one for all; ``usual``: the period of most runs.
+        ``dt``: each run's period, or one for all.
 
         Return (moved, lin, ang, back): the run indices the probe commands and the
         commands, and the indices that have just left it; None where nothing moved or left.
@@ -588,8 +588,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 meas = meas - range_offset
             # steady: every run was live at the previous sample, (k - 1) dt ago
             steady = k > 0 and prev_all_live and dt <= timeout
-            usual = stamp - ((k - 1) * dt - latency)  # the period of a run live at k - 1
-            dtk = usual if steady else stamp - last_stamp
+            dtk = stamp - ((k - 1) * dt - latency) if steady else stamp - last_stamp
             resync = None
             if gate_width < math.inf:  # the outlier gate (RangeController.update)
                 jump = accepted & (dtk <= timeout) & (
@@ -620,8 +619,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if not all_live:
                     held = at_barrier & prb.member  # the probe goes on, stopped
                     at_law_barrier = at_barrier & ~held
-                stepped = prb.step(live if held is None else live | held, held, meas, dtk,
-                                   usual)
+                stepped = prb.step(live if held is None else live | held, held, meas, dtk)
                 if held is not None:
                     prb.forget(at_law_barrier)
                 if stepped is not None:

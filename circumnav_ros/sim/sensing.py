@@ -96,8 +96,6 @@ def lost(previous: Any, draw: Any, dropout: float, burst: float, stay: float,
     Independent losses (``burst`` 1): ``draw < dropout``, as ever; in bursts: ``draw <
     stay`` after a loss, ``draw < enter`` after a range (``burst_chances``).
     """
-    if burst == 1.0:
-        return draw < dropout
     return lost_after(previous, *loss_chances(draw, dropout, burst, stay, enter), xp)
 
 

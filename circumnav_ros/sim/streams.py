@@ -158,13 +158,6 @@ class Draws:
         self.drawn = True
         self._values = []
 
-    def next(self) -> np.ndarray:
-        """Return the next step's draw (an array of ``shape``)."""
-        if self.index == BLOCK:
-            self._refill()
-        self.index += 1
-        return self.buffer[self.index - 1]
-
     @property
     def last(self) -> np.ndarray:
         """Return the last step's draw (a step sent again draws nothing new)."""
