@@ -493,6 +493,11 @@ def _at(a: Any, which: Any) -> Any:
     return a[which] if np.ndim(a) else a
 
 
+def _copy(a: Any, m: int) -> Any:
+    """Return a copy of ``a`` as an array of m values (one number: repeated)."""
+    return np.full(m, a) if np.ndim(a) == 0 else a.copy()
+
+
 def _own(a: Any, m: int) -> Any:
     """Return ``a`` as an array of m values (one number: repeated), to be written in place."""
     return np.full(m, a) if np.ndim(a) == 0 else a
@@ -655,9 +660,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 period[again] = timeout
             lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
             if moved is not None and len(moved):  # the probe's; z on the law's clock, r_f kept
-                lin, ang, z_new = lin.copy(), ang.copy(), z_new.copy()
+                lin, ang, z_new = _copy(lin, m), _copy(ang, m), _copy(z_new, m)
                 lin[moved], ang[moved], z_new[moved] = p_lin, p_ang, z_plain[moved]
-                clock = np.full(m, clock) if np.ndim(clock) == 0 else clock.copy()
+                clock = _copy(clock, m)
                 clock[moved] = 1.0
                 if boost:
                     r_f_new, lam = r_f_new.copy(), lam.copy()

@@ -519,3 +519,25 @@ def test_batch_agrees_with_the_scalar_loop_through_the_margin_probe(scenario):
         assert batch.barrier_held[i]
     # the probe brought the starts back to the circle (the law alone turns them in place)
     assert np.mean(np.abs(batch.final_range - params.desired_radius) < 0.05) >= 5 / 6
+
+
+@pytest.mark.parametrize('mode', ['paper', 'clip', 'scale'])
+def test_the_preflights_modes_run_through_the_margin_probe(mode):
+    """
+    The paper's law (a constant speed: one number for every run) with the envelope's probe.
+
+    ``circumnav preflight`` runs these modes beside the design; a probe's command written
+    into the law's constant speed once failed (a float has no copy).
+    """
+    base = ControllerParams(**EXPERIMENT_GAINS, range_noise_std=0.01, max_delay=0.13)
+    params, limit = preflight.mode_params(base, mode)
+    lo = params.desired_radius - params.delta_a
+    starts = grid_starts(lo - 0.012, lo - 0.006, 2, 3)
+    sensing = Scenario(noise_std=0.01, duration=10.0, limit_wheels=limit)
+    batch = simulate_batch(params, starts, sensing, chunk=6)
+    for i in range(len(starts.x)):
+        sc = replace(sensing, initial_x=float(starts.x[i]), initial_y=0.0,
+                     initial_yaw=float(starts.yaw[i]), seed=int(starts.seed[i]))
+        s = summarize(simulate(params, sc), params)
+        assert batch.inner_margin[i] == pytest.approx(s['min_range'] - 0.5, abs=1e-9)
+        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-9)
