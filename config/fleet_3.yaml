@@ -33,6 +33,8 @@ controller:
     max_speed_factor: 1.5
     spacing_timeout: 1.0
     clearance: 0.3
+    overtake_gap: 0.26      # rad: a robot waits rather than overtake the one ahead
+    inter_range_noise_std: 0.0  # m, the inter-robot range noise the spacing is sized for (0: raw)
     range_offset: 0.0       # m, subtracted from every range (a UWB bias's calibration)
     range_noise_std: 0.0    # m, the range noise the design is sized for (0: exact)
     max_delay: 0.0          # s, the delay from a range to its command taking effect

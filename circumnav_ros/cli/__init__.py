@@ -81,6 +81,13 @@ def sensor_report(scenario: Any) -> dict[str, Any]:
             **{name: getattr(scenario, name) for name in MODEL_FIELDS}}
 
 
+def inter_sensor_report(fleet: Any) -> dict[str, Any]:
+    """Return a fleet's inter-robot sensor model in force (the JSON's ``inter_sensor``)."""
+    from circumnav_ros.sim.fleet import INTER_FIELDS
+    return {'inter_sensor_profile': fleet.inter_sensor_profile,
+            **{name: getattr(fleet, name) for name in INTER_FIELDS.values()}}
+
+
 def _subcommands() -> list:
     mods = []
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):

@@ -19,8 +19,8 @@ import numpy as np
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import (add_force, add_sensor_arguments, sensor_flags, sensor_report,
-                               UsageError)
+from circumnav_ros.cli import (add_force, add_sensor_arguments, inter_sensor_report,
+                               sensor_flags, sensor_report, UsageError)
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.sim import fleet_preflight, preflight, target
 from circumnav_ros.sim.fleet import Fleet, SPACED_DEG, SPACED_WINDOW
@@ -295,6 +295,7 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
               'first_seed': fleet.fleet_seed, 'rate': sensed.range_rate_hz,
               'noise': sensed.noise_std, 'dropout': sensed.dropout,
               'inter_noise': fleet.inter_noise_std, 'inter_dropout': fleet.inter_dropout,
+              'inter_sensor': inter_sensor_report(fleet),
               'duration': sensed.duration,
               'radio_failure_robot': fleet.radio_failure_robot,
               'radio_failure_start': fleet.radio_failure_start,
@@ -317,6 +318,14 @@ def print_fleet(report: dict) -> None:
           f'{r["first_seed"]}..{r["first_seed"] + r["runs"] - 1}), {r["rate"]:g} Hz, noise '
           f'{r["noise"] * 1000:g} mm (inter-robot {r["inter_noise"] * 1000:g} mm, '
           f'{r["inter_dropout"]:.0%} lost), {r["duration"]:g} s')
+    inter = r['inter_sensor']
+    if inter['inter_rate_hz'] < r['rate'] or inter['inter_outlier_probability'] > 0.0 \
+            or inter['inter_range_bias'] != 0.0 or inter['inter_noise_correlation'] > 0.0:
+        print(f'inter-robot ranges {inter["inter_sensor_profile"] or "(no profile)"}: '
+              f'{min(inter["inter_rate_hz"], r["rate"]):g} Hz, '
+              f'{inter["inter_outlier_probability"]:.0%} outliers, bias '
+              f'{inter["inter_range_bias"]:g} m, correlation '
+              f'{inter["inter_noise_correlation"]:g}')
     if r['target_motion'] != 'static':
         print(f'target {r["target_motion"]} at {r["target_speed"]:g} m/s')
     if r['radio_failure_robot'] >= 0:

@@ -11,8 +11,8 @@ import numpy as np
 
 from circumnav_ros import config
 from circumnav_ros.bags.outputs import Output, Outputs
-from circumnav_ros.cli import (add_force, add_sensor_arguments, sensor_flags, sensor_report,
-                               UsageError)
+from circumnav_ros.cli import (add_force, add_sensor_arguments, inter_sensor_report,
+                               sensor_flags, sensor_report, UsageError)
 from circumnav_ros.core import law
 from circumnav_ros.core.certificate import certificate, initial_v
 from circumnav_ros.sim.closed_loop import Scenario, simulate, summarize, Trajectory
@@ -118,7 +118,7 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
             raise UsageError(f'{args.config}: fleet_sim: {exc}') from None
         summary = fleet_sim.summarize_fleet(result, params)
         summary.update(rate=scenario.range_rate_hz, duration=scenario.duration,
-                       sensor=sensor_report(scenario))
+                       sensor=sensor_report(scenario), inter_sensor=inter_sensor_report(fleet))
         if '--csv' in staged:
             with open(staged['--csv'], 'w', newline='') as fh:
                 w = csv.writer(fh)

@@ -28,7 +28,6 @@ from circumnav_ros.core.params import (build, ControllerParams, shown, Spec, spe
                                        value_error)
 from circumnav_ros.sim.fleet import Fleet
 from circumnav_ros.sim.scenario import Scenario
-from circumnav_ros.sim.sensing import PROFILES
 
 # Parameters every node has under ROS; accepted in any section and ignored offline.
 ROS_COMMON = ('use_sim_time', 'start_type_description_service')
@@ -259,17 +258,7 @@ def scenario(sections: Mapping[str, Mapping[str, Any]], path: str | Path = '',
     last layer to name one, with every field given after it.
     """
     section = {**shared('sim_robot', sections), **_strip_common(sections.get('sim_robot', {}))}
-    known = {f.name for f in fields(Scenario)}
-    args: dict[str, Any] = {}
-    for layer in (section, *layers, overrides):
-        mine = {k: v for k, v in layer.items() if k in known and v is not None}
-        name = mine.pop('sensor_profile', None)
-        if name is not None:
-            if name not in PROFILES:
-                raise ConfigError(f'{path}: sim_robot: sensor_profile: must be one of '
-                                  f'{", ".join(PROFILES)} (got {shown(name)})')
-            args.update(PROFILES[name], sensor_profile=name)
-        args.update(mine)
+    args = profiled(Scenario, (section, *layers, overrides), f'{path}: sim_robot')
     try:
         return build(Scenario, args, extra=SIM_ROBOT_NODE_ONLY)
     except ValueError as exc:
@@ -330,10 +319,38 @@ def _fleet(sections: Mapping[str, Mapping[str, Any]], path: str | Path,
     if elsewhere:  # one place for each value: the offline run reads them there
         raise ConfigError(f'{path}: fleet_sim: {", ".join(elsewhere)}: set in the sim_robot or '
                           'controller section (the fleet_sim node is given them by -p)')
+    args = profiled(Fleet, (values, overrides), f'{path}: fleet_sim')
     try:
-        return build(Fleet, {**values, **overrides})
+        return build(Fleet, args)
     except ValueError as exc:
         raise ConfigError(f'{path}: fleet_sim: {exc}') from None
+
+
+def profiled(group: type, layers: Sequence[Mapping[str, Any]], where: str) -> dict[str, Any]:
+    """
+    Return the values of ``layers`` in turn, for a group with a sensor profile field.
+
+    A layer that names a profile (the group's ``PROFILE_FIELD``: ``Scenario``'s
+    ``sensor_profile``, ``Fleet``'s ``inter_sensor_profile``) starts the fields it sets
+    afresh from that profile (``sim.sensing.PROFILES``) before its own fields apply: the
+    profile of the last layer to name one, with every field given after it. Names not of
+    the group and None values (a flag not given) are left out.
+    """
+    field = group.PROFILE_FIELD  # type: ignore[attr-defined]
+    known = specs(group)
+    choices = known[field].choices
+    args: dict[str, Any] = {}
+    for layer in layers:
+        mine = {k: v for k, v in layer.items() if k in known and v is not None}
+        name = mine.pop(field, None)
+        if name is not None:
+            if name not in choices:
+                raise ConfigError(f'{where}: {field}: must be one of '
+                                  f'{", ".join(repr(c) if not c else c for c in choices)} '
+                                  f'(got {shown(name)})')
+            args.update(group.profile(name), **{field: name})  # type: ignore[attr-defined]
+        args.update(mine)
+    return args
 
 
 def load(path: str | Path, overrides: Mapping[str, Any] | None = None

@@ -278,14 +278,23 @@ class ControllerParams(Parameters):
     spacing_gain: float = parameter(1.5, 'fleet: k_s of the speed factor 1 + k_s (gap_ahead - '
                                     'gap_behind) (gaps in rad; 0: no spacing)', '1/rad',
                                     0.0, 100.0)
-    min_speed_factor: float = parameter(0.5, 'fleet: the least speed factor (> 0: every robot '
-                                        'keeps moving)', '', 0.05, 1.0)
+    min_speed_factor: float = parameter(0.5, 'fleet: the least speed factor of the spacing '
+                                        'law (> 0; only overtake_gap holds a robot back '
+                                        'further)', '', 0.05, 1.0)
     max_speed_factor: float = parameter(1.5, 'fleet: the largest speed factor (the wheels '
                                         'still bound it)', '', 1.0, 10.0)
     spacing_timeout: float = parameter(1.0, 'fleet: without fresh neighbour data for this '
                                        'long, circle at v alone', 's', 0.01, 60.0)
     clearance: float = parameter(0.3, 'fleet: slow to min_speed_factor while the robot ahead '
                                  'is closer than this (0: off)', 'm', 0.0, 10.0)
+    overtake_gap: float = parameter(0.26, 'fleet: below this gap ahead the factor falls '
+                                    'from min_speed_factor to 0 at a gap of 0: a robot waits '
+                                    'rather than overtake (0: off)', 'rad', 0.0, 3.14)
+    inter_range_noise_std: float = parameter(0.0, 'fleet: the inter-robot range noise the '
+                                             'spacing is sized for: each range to a '
+                                             'neighbour a median of three, low-passed; a '
+                                             'lower gain near balance (0: the raw ranges)',
+                                             'm', 0.0, 1.0)
     range_offset: float = parameter(0.0, 'subtracted from every range: the calibration of a '
                                     'range bias (UWB antenna delay)', 'm', -10.0, 10.0)
     range_noise_std: float = parameter(0.0, 'the range noise the design is sized for: a wider '

@@ -16,10 +16,15 @@ A triangle gives the angle only up to pi: a gap beyond half a turn reads as 2 pi
 (on an evenly spaced ring of three or more robots every gap is below pi).
 
 The spacing law changes only the forward speed: v_i = v (1 + k_s (gap_ahead - gap_behind)),
-clipped to [min_speed_factor v, max_speed_factor v]. The turn law is the single robot's,
+clipped to [min_speed_factor v, max_speed_factor v], at most min_speed_factor v close
+behind the robot ahead (``clearance``) and falling to 0 as the gap ahead closes
+(``overtake_gap``: a robot waits rather than overtake). The turn law is the single robot's,
 time-rescaled with v_i, so each robot's barrier argument carries over (docs/design.md,
-section 1: V2 does not increase under any time rescaling). Every function takes floats or
-numpy arrays (``xp``).
+section 1: V2 does not increase under any time rescaling). For a noisy radio
+(``inter_range_noise_std``) the inter-robot ranges are filtered (``robust``, ``filtered``)
+and the gain is shaped by the gaps' noise (``gap_noise``, ``effective_gain``,
+``noise_shaped``; docs/design.md, section 6). The gap and the factor take floats or numpy
+arrays (``xp``).
 """
 from __future__ import annotations
 
@@ -27,6 +32,13 @@ import math
 from typing import Any
 
 from circumnav_ros.core.xp import SCALAR
+
+INTER_FILTER = 0.5  # s: time constant of an inter-robot range's low-pass (``filtered``)
+# rad: with gaps measured to within sigma_gap rad, the spacing gain is at most this /
+# sigma_gap^2 (``effective_gain``; docs/fleet.md: 0.35 /rad for six robots at 10 cm)
+NOISE_GAIN = 0.0035
+OVERTAKE_SIGMAS = 0.5  # a noisy range ahead may be this many sigmas long (``_held_back``)
+NOISE_BAND = 2.0  # the low gain's band (``noise_shaped``), in gap noises
 
 
 def namespace(i: int) -> str:
@@ -51,6 +63,64 @@ def gap(r_i: Any, r_j: Any, d_ij: Any, xp: Any = SCALAR) -> Any:
     return xp.arccos(xp.clip(cos_gap, -1.0, 1.0))
 
 
+def robust(recent: list[float]) -> float:
+    """
+    Return the median of the last three inter-robot ranges (of two: the shorter).
+
+    An NLOS outlier is longer than the truth and comes alone (5 % of ranges: two in three
+    consecutive 0.7 % of the time), so it is never the median; a true change is followed
+    one range late, at any speed, whatever the noise.
+    """
+    if len(recent) < 3:
+        return min(recent)
+    a, b, c = recent
+    return max(min(a, b), min(max(a, b), c))
+
+
+def filtered(kept: float, d: float, dt: float) -> float:
+    """Return ``kept`` low-passed toward ``d`` over ``dt`` s (time constant ``INTER_FILTER``)."""
+    return kept - math.expm1(-max(dt, 0.0) / INTER_FILTER) * (d - kept)
+
+
+def gap_noise(sigma: float, r: float, gap_ahead: float, gap_behind: float) -> float:
+    """
+    Return the noise of a robot's gaps (rad) for inter-robot ranges of noise ``sigma`` (m).
+
+    On the circle of its range ``r`` a gap gamma has the chord d = 2 r sin(gamma / 2), so
+    d gamma / d d = 1 / (r cos(gamma / 2)): about 1 / r for close robots, growing toward
+    pi, where the range hardly changes with the gap. gamma is the mean of the two gaps
+    (what the ring's gap is once spaced), cos(gamma / 2) taken at least 0.1.
+    """
+    return sigma / (r * max(math.cos(0.25 * (gap_ahead + gap_behind)), 0.1))
+
+
+def effective_gain(params: Any, noise: float = 0.0) -> float:
+    """
+    Return the spacing gain in force: ``spacing_gain``, at most ``NOISE_GAIN`` / noise^2.
+
+    ``noise``: the gaps' noise (rad, ``gap_noise``; 0 for exact ranges: the gain as set).
+    The gaps' noise passes into the speed factor through the gain and piles up in the
+    true gaps in proportion to it (their variance: gain x the measured gaps' noise
+    power), so a noisier radio needs a smaller gain (docs/fleet.md, real radios).
+    """
+    if noise == 0.0:
+        return params.spacing_gain
+    return min(params.spacing_gain, NOISE_GAIN / (noise * noise))
+
+
+def noise_shaped(error: float, gain: float, low_gain: float, band: float) -> float:
+    """
+    Return ``error`` (gap ahead - gap behind, rad) scaled for a noisy radio's spacing law.
+
+    ``low_gain`` / ``gain`` within ``band`` of 0, where the error is mostly the gaps' noise
+    and a low gain keeps it from piling up, and the whole ``gain`` on what lies beyond, so
+    that a transient's large errors (a robot about to overtake) are met as with exact
+    ranges; continuous in ``error``. Times ``gain`` it is the factor's offset.
+    """
+    beyond = max(abs(error) - band, 0.0)
+    return (low_gain * error + (gain - low_gain) * math.copysign(beyond, error)) / gain
+
+
 def spacing_factor(gap_ahead: Any, gap_behind: Any, gain: float, low: float, high: float,
                    xp: Any = SCALAR) -> Any:
     """
@@ -71,8 +141,9 @@ class Spacing:
     (``neighbour_range``: ahead, behind; m) and the ranges to them (``inter_range``; m).
     ``factor`` returns the speed factor at a time: 1 while any of the four is older than
     ``spacing_timeout`` (the robot circles alone), else ``spacing_factor`` of the two
-    gaps, and at most ``min_speed_factor`` while the robot ahead is closer than the
-    parameter ``clearance`` (m): it does not run into it (docs/design.md, section 6).
+    gaps, at most ``min_speed_factor`` while the robot ahead is closer than the parameter
+    ``clearance`` (m): it does not run into it, and less below ``overtake_gap``: it does
+    not pass it (docs/design.md, section 6).
     """
 
     SIDES = ('ahead', 'behind')
@@ -82,13 +153,28 @@ class Spacing:
         nothing = (math.nan, math.nan)  # (stamp, value)
         self.target_ranges = {side: nothing for side in self.SIDES}
         self.distances = {side: nothing for side in self.SIDES}
+        self.recent: dict[str, list[float]] = {side: [] for side in self.SIDES}  # raw ranges
 
     def neighbour_range(self, side: str, stamp: float, r: float) -> None:
         """Take the target range of the neighbour ``ahead`` or ``behind`` (m)."""
         self.target_ranges[side] = (stamp, r)
 
     def inter_range(self, side: str, stamp: float, d: float) -> None:
-        """Take the range to the neighbour ``ahead`` or ``behind`` (m)."""
+        """
+        Take the range to the neighbour ``ahead`` or ``behind`` (m).
+
+        With ``inter_range_noise_std`` > 0 the range kept is the median of the last three
+        (``robust``: no outlier passes) low-passed (time constant ``INTER_FILTER``:
+        ``filtered``), from the first range after ``spacing_timeout`` without one.
+        """
+        p = self.params
+        if p.inter_range_noise_std > 0.0:
+            last, kept = self.distances[side]
+            if stamp - last <= p.spacing_timeout:  # False for NaN: none yet
+                recent = self.recent[side] = (self.recent[side] + [d])[-3:]
+                d = filtered(kept, robust(recent), stamp - last)
+            else:
+                self.recent[side] = [d]
         self.distances[side] = (stamp, d)
 
     def gaps(self, r: float, now: float) -> tuple[float, float]:
@@ -104,15 +190,53 @@ class Spacing:
         return out[0], out[1]
 
     def factor(self, r: float, now: float) -> float:
-        """Return the speed factor for own range ``r`` at ``now``."""
+        """
+        Return the speed factor for own range ``r`` at ``now``.
+
+        1 while a neighbour's data is stale; else the spacing law's factor (``noise_shaped``
+        with ``inter_range_noise_std`` > 0), at most ``min_speed_factor`` while the robot
+        ahead is closer than ``clearance``, and falling from ``min_speed_factor`` to 0 as
+        the gap ahead closes below ``overtake_gap`` (``_held_back``).
+        """
         p = self.params
         if p.spacing_gain == 0.0:
             return 1.0
         ahead, behind = self.gaps(r, now)
         if ahead != ahead or behind != behind:
             return 1.0
-        f = spacing_factor(ahead, behind, p.spacing_gain, p.min_speed_factor,
-                           p.max_speed_factor)
+        sigma = p.inter_range_noise_std
+        if sigma > 0.0:
+            noise = gap_noise(sigma, r, ahead, behind)
+            f = spacing_factor(noise_shaped(ahead - behind, p.spacing_gain,
+                                            effective_gain(p, noise), NOISE_BAND * noise),
+                               0.0, p.spacing_gain, p.min_speed_factor, p.max_speed_factor)
+        else:
+            f = spacing_factor(ahead, behind, p.spacing_gain, p.min_speed_factor,
+                               p.max_speed_factor)
         if self.distances['ahead'][1] < p.clearance:
             f = min(f, p.min_speed_factor)
+        if p.overtake_gap > 0.0:
+            f = min(f, self._held_back(r, ahead))
         return f
+
+    def _held_back(self, r: float, ahead: float) -> float:
+        """
+        Return the most the factor may be with the gap ``ahead`` (rad): no overtaking.
+
+        ``min_speed_factor`` x gap / ``overtake_gap`` below ``overtake_gap``, so a robot
+        waits (a time rescaling by 0: it stands still, its barrier argument intact) rather
+        than pass the robot ahead, which would fold the ring (close it twice round the
+        target, a balanced state the spacing law cannot undo); robots set down at
+        different ranges, the inner turning faster round the target, otherwise overtake in
+        the first seconds (docs/fleet.md). With a noisy radio the gap is the one a range
+        ``OVERTAKE_SIGMAS`` sigma shorter gives: between robots at different ranges near
+        one bearing the range hardly tells the gap, and then the robot waits.
+        """
+        p = self.params
+        near = ahead
+        if p.inter_range_noise_std > 0.0:
+            shorter = self.distances['ahead'][1] - OVERTAKE_SIGMAS * p.inter_range_noise_std
+            near = gap(r, self.target_ranges['ahead'][1], max(shorter, 0.0))
+        if near >= p.overtake_gap:
+            return math.inf
+        return p.min_speed_factor * near / p.overtake_gap

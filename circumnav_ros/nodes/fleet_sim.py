@@ -7,11 +7,11 @@ in the topic namespace ``robot{i}/`` (relative: under the node's own namespace).
 is sim_robot's (``sim.robot.Robot``: wheel limit, command timeout, latency; its range noise
 and dropout from the seed ``seed + i``) and publishes what sim_robot publishes: ``range``,
 ``range_rate``, ``odom``, ``target_pose``, ``robot_pose`` (no TF), and subscribes
-``cmd_vel``. Besides, every step it publishes the inter-robot ranges ``range_ahead`` (to
-robot i + 1 mod N) and ``range_behind`` (to i - 1 mod N): sensor_msgs/Range, the true
-distance plus Gaussian noise ``inter_noise_std``, each lost with probability
-``inter_dropout`` (``sim.fleet.Radio``: the offline loop's ranges for the same
-``fleet_seed``). A controller i in namespace ``robot{i}``
+``cmd_vel``. Besides, it publishes the inter-robot ranges ``range_ahead`` (to robot i + 1
+mod N) and ``range_behind`` (to i - 1 mod N): sensor_msgs/Range, each link a range sensor
+of the fleet's inter-robot model (``inter_sensor_profile`` and the ``inter_`` fields: bias,
+noise, outliers, losses, ``inter_rate_hz``; ``sim.fleet.Radio``: the offline loop's ranges
+for the same ``fleet_seed``). A controller i in namespace ``robot{i}``
 hears its neighbours' target ranges by remapping ``neighbor_ahead/range`` to
 ``/robot{i+1}/range`` and ``neighbor_behind/range`` to ``/robot{i-1}/range``. A failed
 radio (``radio_failure_robot`` over [``radio_failure_start``, ``radio_failure_end``) s of

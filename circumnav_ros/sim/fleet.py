@@ -28,14 +28,21 @@ import numpy as np
 
 from circumnav_ros.core.params import ControllerParams, parameter, Parameters
 from circumnav_ros.core.ring import neighbours
-from circumnav_ros.sim import plant, target
+from circumnav_ros.sim import plant, sensing, target
 from circumnav_ros.sim.closed_loop import simulate_world, summarize, Trajectory
 from circumnav_ros.sim.scenario import Scenario
+from circumnav_ros.sim.sensing import PROFILE_NAMES, PROFILES
 from circumnav_ros.sim.streams import Draws, inter_streams, start_stream
 from circumnav_ros.sim.world import World
 
 SPACED_WINDOW = 10.0  # s: spacing_error_deg is the largest gap error over the last this long
 SPACED_DEG = 5.0  # deg: a fleet is spaced when every gap is within this of 360/N
+# the sensor model's fields (``Scenario``, ``sim.sensing``) and the fleet's inter-robot ones
+INTER_FIELDS = {'range_rate_hz': 'inter_rate_hz', 'noise_std': 'inter_noise_std',
+                'noise_correlation': 'inter_noise_correlation', 'range_bias': 'inter_range_bias',
+                'outlier_probability': 'inter_outlier_probability',
+                'outlier_scale': 'inter_outlier_scale', 'dropout': 'inter_dropout',
+                'dropout_burst': 'inter_dropout_burst'}
 
 
 @dataclass(frozen=True)
@@ -52,10 +59,28 @@ class Fleet(Parameters):
     start_heading_spread: float = parameter(
         math.pi / 4, 'start headings within this of the counter-clockwise tangent (pi: any '
         'heading)', 'rad', 0.0, math.pi)
+    inter_sensor_profile: str = parameter(
+        '', 'the sensor model the inter-robot ranges start from (sim.sensing; an inter_ field '
+        'given beside it overrides it; empty: the inter_ fields alone)', '',
+        choices=('', *PROFILE_NAMES))
+    inter_rate_hz: float = parameter(100.0, 'inter-robot ranges per second on each link (at '
+                                     'most one per loop step)', 'Hz', 0.1, 1e4)
     inter_noise_std: float = parameter(0.001, 'Gaussian noise of the inter-robot ranges', 'm',
                                        0.0, 10.0)
+    inter_noise_correlation: float = parameter(0.0, 'lag-1 autocorrelation of that noise from '
+                                               'one range to the next (AR(1))', '', 0.0, 0.99)
+    inter_range_bias: float = parameter(0.0, 'constant error added to every inter-robot '
+                                        'range', 'm', -10.0, 10.0)
+    inter_outlier_probability: float = parameter(0.0, 'probability that an inter-robot range '
+                                                 'is an NLOS outlier (always longer)', '',
+                                                 0.0, 0.5)
+    inter_outlier_scale: float = parameter(0.3, 'mean extra range of such an outlier '
+                                           '(exponential)', 'm', 0.0, 10.0)
     inter_dropout: float = parameter(0.1, 'probability that an inter-robot range is lost',
                                      '', 0.0, 0.99)
+    inter_dropout_burst: float = parameter(1.0, 'mean length of a burst of lost inter-robot '
+                                           'ranges (1: independent losses)', 'samples', 1.0,
+                                           1e4)
     radio_failure_robot: int = parameter(-1, 'robot whose radio fails: no inter-robot ranges '
                                          'to or from it, no neighbour data (-1: none)', '',
                                          -1, 11)
@@ -72,7 +97,32 @@ class Fleet(Parameters):
         if self.radio_failure_end < self.radio_failure_start:
             errs.append(f'radio_failure_end: must be >= radio_failure_start '
                         f'({self.radio_failure_start:g}) (got {self.radio_failure_end!r})')
+        burst, loss = self.inter_dropout_burst, self.inter_dropout
+        if burst != 1.0 and burst * (1.0 - loss) < loss:  # as the target range's (Scenario)
+            errs.append(f'inter_dropout_burst: must be >= inter_dropout / (1 - inter_dropout) '
+                        f'({loss / (1.0 - loss):g}) for losses of that probability (got '
+                        f'{burst!r})')
         return errs
+
+    PROFILE_FIELD = 'inter_sensor_profile'  # the ROS parameters declare it first
+
+    @staticmethod
+    def profile(name: str) -> dict[str, object]:
+        """Return the inter_ fields sensor profile ``name`` sets ({} for none or unknown)."""
+        return {INTER_FIELDS[k]: v for k, v in PROFILES.get(name, {}).items()
+                if k in INTER_FIELDS}
+
+    def model(self) -> Scenario:
+        """
+        Return the inter-robot ranges' sensor model: a ``Scenario`` with the inter_ fields.
+
+        The one sensor model (``sim.sensing``) of every range: noise, its correlation, bias,
+        outliers and losses in bursts, at ``inter_rate_hz``. The inter-robot ranges are of
+        the poses now (no measurement latency) and carry no command, so the link's fields
+        are the exact defaults.
+        """
+        return Scenario().with_changes(**{own: getattr(self, mine)
+                                          for own, mine in INTER_FIELDS.items()})
 
 
 class Start(NamedTuple):
@@ -138,21 +188,36 @@ def links_down(fleet: Fleet, t: Any) -> np.ndarray:
 
 class Radio:
     """
-    A fleet's inter-robot ranging between ring neighbours: noise, loss, the radio failure.
+    A fleet's inter-robot ranging between ring neighbours, under the one sensor model.
 
-    Each step robot i measures its range to robot i + 1 (ahead) and i - 1 (behind): the true
-    distance plus Gaussian noise ``inter_noise_std``, lost with probability
-    ``inter_dropout`` (the streams of ``fleet_seed``: ``sim.streams.inter_streams``), and
-    lost while the radio at either end has failed (``links_down``). The offline loop and the
-    fleet_sim node measure here, so a seed gives the same ranges in both.
+    Each step robot i ranges robot i + 1 (ahead) and i - 1 (behind). Each of these links is
+    a range sensor of the fleet's inter-robot model (``Fleet.model``: ``sim.sensing``'s
+    noise, its correlation, bias, NLOS outliers and losses in bursts, from the streams of
+    ``fleet_seed``: ``sim.streams.inter_streams``), measured every ``every`` loop steps
+    (``inter_rate_hz`` over the loop's rate, ``period``: the nearest whole number of
+    steps, at least 1) and lost while the radio at either end has failed (``links_down``).
+    The offline loop and the fleet_sim node measure here, so a seed gives the same ranges
+    in both.
     """
 
-    def __init__(self, fleet: Fleet) -> None:
+    def __init__(self, fleet: Fleet, period: float | None = None) -> None:
         self.fleet = fleet
-        noise, loss = inter_streams(fleet.fleet_seed)
+        m = self.model = fleet.model()
+        noise, loss, outlier, size = inter_streams(fleet.fleet_seed)
         shape = (fleet.robots, 2)
-        self._noise = Draws(noise, 'standard_normal', shape, fleet.inter_noise_std)
+        self._noise = Draws(noise, 'standard_normal', shape, m.noise_std)
         self._loss = Draws(loss, 'random', shape)
+        self._outliers = m.outlier_probability > 0.0
+        if self._outliers:
+            self._outlier = Draws(outlier, 'random', shape)
+            self._size = Draws(size, 'standard_exponential', shape)
+        self._gain = sensing.innovation_gain(m.noise_correlation)
+        self._stay, self._enter = sensing.burst_chances(m.dropout, m.dropout_burst)
+        self._state = [[0.0, 0.0] for _ in range(fleet.robots)]  # each link's AR(1) noise
+        self._lost = [[False, False] for _ in range(fleet.robots)]
+        self.every = 1 if period is None else max(1, round(1.0 / (period * m.range_rate_hz)))
+        self._steps = 0
+        self._last: list[list[float]] | None = None
         self._ahead, self._behind = zip(*(neighbours(i, fleet.robots)
                                           for i in range(fleet.robots)))
 
@@ -161,27 +226,42 @@ class Radio:
         """
         Return the step's measured ranges to (ahead, behind), m: one pair per robot.
 
-        NaN where lost. ``redraw=False`` reuses the step's draws (a step sent again).
+        NaN where lost, or where a link measures nothing this step (``every``).
+        ``redraw=False`` gives the step's ranges again (a step sent again).
         """
-        if redraw or not self._noise.drawn:
-            noise, loss = self._noise.next_value(), self._loss.next_value()
-        else:
-            noise, loss = self._noise.last_value(), self._loss.last_value()
-        f = self.fleet
+        if not redraw and self._last is not None:
+            return self._last
+        f, m = self.fleet, self.model
+        step, self._steps = self._steps, self._steps + 1
+        if step % self.every:
+            self._last = [[math.nan, math.nan] for _ in poses]
+            return self._last
+        noise, loss = self._noise.next_value(), self._loss.next_value()
+        if self._outliers:
+            outlier, size = self._outlier.next_value(), self._size.next_value()
         failing = f.radio_failure_robot >= 0 and \
             f.radio_failure_start <= t < f.radio_failure_end
         down = links_down(f, t).tolist() if failing else None
+        rho, gain, bias = m.noise_correlation, self._gain, m.range_bias
         out = []
         for i, (pose, ahead, behind) in enumerate(zip(poses, self._ahead, self._behind)):
             row = []
+            state, was_lost = self._state[i], self._lost[i]
             for side, j in enumerate((ahead, behind)):
-                if loss[i][side] < f.inter_dropout or (down is not None and down[i][side]):
+                state[side] = sensing.noise_step(state[side], noise[i][side], rho, gain)
+                was_lost[side] = sensing.lost(was_lost[side], loss[i][side], m.dropout,
+                                              m.dropout_burst, self._stay, self._enter)
+                if was_lost[side] or (down is not None and down[i][side]):
                     row.append(math.nan)
-                else:
-                    other = poses[j]
-                    row.append(math.hypot(pose[0] - other[0], pose[1] - other[1])
-                               + noise[i][side])
+                    continue
+                extra = sensing.outlier(outlier[i][side], size[i][side],
+                                        m.outlier_probability, m.outlier_scale) \
+                    if self._outliers else 0.0
+                other = poses[j]
+                row.append(math.hypot(pose[0] - other[0], pose[1] - other[1]) + bias
+                           + state[side] + extra)
             out.append(row)
+        self._last = out
         return out
 
 
@@ -262,7 +342,7 @@ def world(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     poses = [plant.pose(tx + start.x[i], ty + start.y[i], start.yaw[i])
              for i in range(fleet.robots)]
     return World(scenario, poses, [scenario.seed + i for i in range(fleet.robots)],
-                 Radio(fleet))
+                 Radio(fleet, 1.0 / scenario.range_rate_hz))
 
 
 def summarize_fleet(run: FleetRun, params: ControllerParams) -> dict[str, Any]:

@@ -6,7 +6,7 @@ stream added later never changes the draws of the others: the range noise (``NOI
 dropouts (``DROPOUT``), the target's random walk (``TARGET``), the NLOS outliers
 (``OUTLIER``, ``OUTLIER_SIZE``) and the command delays (``DELAY``) of ``sim.sensing``. In
 a fleet, robot i's seed is ``seed + i``. A fleet's ``fleet_seed`` gives its start poses
-(``start_stream``) and its inter-robot ranges' noise and loss (``inter_streams``).
+(``start_stream``) and its inter-robot ranges' noise, loss and outliers (``inter_streams``).
 
 ``Draws`` takes a stream's draws a block of steps at a time: the same values as one call
 per step (numpy fills arrays in order), at a fraction of the calls; ``BatchDraws`` does the
@@ -118,10 +118,15 @@ def start_stream(fleet_seed: int) -> np.random.Generator:
     return np.random.default_rng(fleet_seed)
 
 
-def inter_streams(fleet_seed: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """Return the (noise, loss) generators of a fleet's inter-robot ranges."""
-    noise, loss = np.random.SeedSequence([fleet_seed, INTER]).spawn(2)
-    return np.random.default_rng(noise), np.random.default_rng(loss)
+def inter_streams(fleet_seed: int) -> tuple[np.random.Generator, ...]:
+    """
+    Return the (noise, loss, outlier, outlier size) generators of a fleet's inter-robot ranges.
+
+    The spawned children of one ``SeedSequence`` in order, so the first two are the same
+    however many there are (the outliers' came later).
+    """
+    return tuple(np.random.default_rng(child)
+                 for child in np.random.SeedSequence([fleet_seed, INTER]).spawn(4))
 
 
 class Draws:

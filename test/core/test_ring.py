@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core import ring
 from circumnav_ros.core.ring import gap, Spacing, spacing_factor
 
 
@@ -67,3 +68,116 @@ def test_a_neighbour_target_range_of_zero_is_no_gap_and_no_crash():
     ahead, behind = spacing.gaps(0.75, 1.0)
     assert math.isnan(ahead) and behind == pytest.approx(gap(0.75, 0.75, 0.3))
     assert spacing.factor(0.75, 1.0) == 1.0
+
+
+def chord(gap_rad: float, r: float = 0.75) -> float:
+    """Return the distance between two robots on the circle of radius r, gap_rad apart."""
+    return 2.0 * r * math.sin(0.5 * gap_rad)
+
+
+def spaced(params: ControllerParams, ahead: float, behind: float, now: float = 1.0,
+           r: float = 0.75) -> Spacing:
+    """Return a Spacing that heard both neighbours on the circle at these gaps at ``now``."""
+    spacing = Spacing(params)
+    for side, g in (('ahead', ahead), ('behind', behind)):
+        spacing.neighbour_range(side, now, r)
+        spacing.inter_range(side, now, chord(g, r))
+    return spacing
+
+
+def test_a_robot_waits_rather_than_overtake_the_one_ahead():
+    """Below overtake_gap the factor falls from min_speed_factor to 0 at a gap of 0."""
+    p = ControllerParams(clearance=0.0)  # the gap rule alone
+    g = p.overtake_gap
+    assert spaced(p, 2.0 * g, 2.0 * g).factor(0.75, 1.0) == 1.0  # balanced, clear ahead
+    for fraction in (0.75, 0.5, 0.1):
+        factor = spaced(p, fraction * g, 2.0 * g).factor(0.75, 1.0)
+        assert factor == pytest.approx(p.min_speed_factor * fraction, rel=1e-6)
+    assert spaced(p, 0.0, 2.0 * g).factor(0.75, 1.0) == 0.0  # on its bearing: it stands
+    off = p.with_changes(overtake_gap=0.0)
+    assert spaced(off, 0.1 * g, 2.0 * g).factor(0.75, 1.0) == p.min_speed_factor
+
+
+def test_two_robots_at_one_bearing_and_different_ranges_are_held_apart():
+    """The inner one (faster round the target) waits behind the outer one ahead of it."""
+    p = ControllerParams(clearance=0.0)
+    spacing = Spacing(p)
+    spacing.neighbour_range('ahead', 1.0, 1.3)
+    spacing.inter_range('ahead', 1.0, math.hypot(1.3 - 0.6 * math.cos(0.05),
+                                                 0.6 * math.sin(0.05)))  # 0.05 rad ahead
+    spacing.neighbour_range('behind', 1.0, 0.75)
+    spacing.inter_range('behind', 1.0, 0.5)
+    assert spacing.factor(0.6, 1.0) == pytest.approx(p.min_speed_factor * 0.05 / 0.26,
+                                                     rel=1e-6)
+
+
+def test_with_a_noisy_radio_the_gap_ahead_is_taken_at_its_shortest():
+    """
+    Near one bearing at different ranges a range hardly tells the gap: 0.5 sigma shorter.
+
+    The robot ahead is 0.35 rad ahead (beyond overtake_gap) at another range; with 10 cm
+    noise the gap could be 0.18 rad, so the robot slows; with exact ranges it does not.
+    """
+    exact = ControllerParams(clearance=0.0, spacing_gain=0.0001)
+    noisy = exact.with_changes(inter_range_noise_std=0.1)
+    factors = []
+    for p in (exact, noisy):
+        spacing = Spacing(p)
+        spacing.neighbour_range('ahead', 1.0, 1.2)
+        spacing.inter_range('ahead', 1.0, math.sqrt(0.6 ** 2 + 1.2 ** 2
+                                                    - 2 * 0.6 * 1.2 * math.cos(0.35)))
+        spacing.neighbour_range('behind', 1.0, 0.6)
+        spacing.inter_range('behind', 1.0, chord(0.35, 0.6))
+        factors.append(spacing.factor(0.6, 1.0))
+    assert factors[0] == pytest.approx(1.0, abs=1e-3)
+    assert factors[1] < 0.75 * exact.min_speed_factor
+
+
+def test_a_noisy_inter_range_is_the_median_of_three_low_passed():
+    """An outlier (longer, alone) never passes; a fast true change is followed one range late."""
+    p = ControllerParams(inter_range_noise_std=0.1)
+    spacing = Spacing(p)
+    spacing.inter_range('ahead', 0.0, 0.7)  # the first: taken as it is
+    assert spacing.distances['ahead'] == (0.0, 0.7)
+    weight = -math.expm1(-0.1 / ring.INTER_FILTER)
+    spacing.inter_range('ahead', 0.1, 1.7)  # an NLOS outlier 1 m long: of two, the shorter
+    assert spacing.distances['ahead'] == (0.1, 0.7)
+    spacing.inter_range('ahead', 0.2, 0.72)  # median of 0.7, 1.7, 0.72
+    assert spacing.distances['ahead'][1] == pytest.approx(0.7 + weight * 0.02)
+    spacing.inter_range('ahead', 5.0, 0.9)  # after spacing_timeout: afresh
+    assert spacing.distances['ahead'] == (5.0, 0.9)
+    assert [ring.robust(v) for v in ([0.5], [0.6, 0.4], [0.3, 0.9, 0.5], [0.9, 0.3, 0.5],
+                                     [0.5, 0.3, 0.9])] == [0.5, 0.4, 0.5, 0.5, 0.5]
+    quiet = Spacing(ControllerParams(inter_range_noise_std=0.001))
+    for k in range(30):  # robots moving apart at 1 m/s: followed, whatever sigma
+        quiet.inter_range('ahead', 0.1 * k, 0.3 + 0.1 * k)
+    lag = 0.1 + 0.1 * (1.0 - weight) / weight  # the median's range, then the low-pass's
+    assert quiet.distances['ahead'][1] == pytest.approx(3.2 - lag, abs=0.01)
+    exact = Spacing(ControllerParams())
+    exact.inter_range('ahead', 0.0, 0.7)
+    exact.inter_range('ahead', 0.1, 1.7)
+    assert exact.distances['ahead'] == (0.1, 1.7)  # 0: the raw ranges, as before
+
+
+def test_a_noisy_radio_lowers_the_gain_near_balance_and_keeps_it_beyond():
+    """The gaps' noise sets the low gain; a large error (a transient) meets the whole gain."""
+    p = ControllerParams(inter_range_noise_std=0.1, clearance=0.0, overtake_gap=0.0)
+    noise = ring.gap_noise(0.1, 0.75, 1.0472, 1.0472)
+    assert noise == pytest.approx(0.1 / (0.75 * math.cos(0.5236)))  # 60 deg gaps
+    low = ring.effective_gain(p, noise)
+    assert low == pytest.approx(ring.NOISE_GAIN / noise ** 2) and low < p.spacing_gain
+    assert ring.effective_gain(p, 0.0) == p.spacing_gain
+    assert ring.effective_gain(p, 1e-4) == p.spacing_gain  # a quiet radio: the gain as set
+    band = ring.NOISE_BAND * noise
+    small = 0.5 * band
+    assert p.spacing_gain * ring.noise_shaped(small, p.spacing_gain, low, band) == \
+        pytest.approx(low * small)
+    big = band + 0.4
+    assert p.spacing_gain * ring.noise_shaped(big, p.spacing_gain, low, band) == \
+        pytest.approx(low * band + p.spacing_gain * 0.4)
+    assert ring.noise_shaped(-big, p.spacing_gain, low, band) == \
+        -ring.noise_shaped(big, p.spacing_gain, low, band)
+    # in the spacing: a small imbalance moves the robot by the low gain only
+    ahead, behind = 1.0472 + 0.5 * small, 1.0472 - 0.5 * small
+    factor = spaced(p, ahead, behind).factor(0.75, 1.0)
+    assert factor - 1.0 == pytest.approx(low * small, rel=1e-3)

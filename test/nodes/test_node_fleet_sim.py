@@ -153,6 +153,35 @@ def test_a_failed_radio_drops_the_ranges_to_and_from_its_robot_over_the_window(r
         assert not in_window.any() or expected[i, side] == steps, (i, side)
 
 
+def test_the_inter_robot_ranges_follow_the_fleets_sensor_model(ros):
+    """
+    ``inter_sensor_profile`` uwb: 10 Hz ranges, its bias and outliers; a field beside wins.
+
+    The params file's inter_noise_std (1 mm) overrides the profile's; dropout 0 here, so
+    every link carries exactly one range per 10 steps, each the distance plus the bias (or
+    an outlier, always longer).
+    """
+    ctrls = controllers(ros)
+    probe = Probe(ros, ROBOTS)
+    sim = lockstep_sim(ros, lockstep_timeout=5.0, stop_after=2.0,
+                       inter_sensor_profile='uwb', inter_dropout=0.0)
+    f = sim.fleet
+    assert (f.inter_rate_hz, f.inter_range_bias, f.inter_outlier_probability,
+            f.inter_noise_std) == (10.0, 0.253, 0.05, 0.001)
+    steps = sim.stop_steps + 1
+    assert ros.spin_until(lambda: all(c.supervisor.accepted == steps for c in ctrls),
+                          timeout=240.0), [c.supervisor.accepted for c in ctrls]
+    measured = -(-steps // 10)
+    assert ros.spin_until(lambda: all(len(h) >= measured for h in probe.inter.values()))
+    for (i, side), heard in probe.inter.items():
+        assert len(heard) == measured, (i, side)
+        j = neighbours(i, ROBOTS)[SIDES.index(side)]
+        error = np.array([d - math.dist(probe.odom[i][k], probe.odom[j][k])
+                          for k, d in heard.items()])
+        assert np.median(error) == pytest.approx(0.253, abs=0.005)
+        assert np.all(error > 0.253 - 0.005)  # an outlier is longer, never shorter
+
+
 def test_starts_in_ring_order_and_a_non_finite_command_moves_no_robot(ros):
     sim = ros.add(FleetSim, fleet_parameters(fleet_seed=4, cmd_timeout=5.0))
     s = sections(CONFIG / 'fleet_3.yaml')['controller']

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.sim import plant
+from circumnav_ros.sim import plant, sensing
 from circumnav_ros.sim.closed_loop import simulate
 from circumnav_ros.sim.fleet import Fleet, links_down, Radio
 from circumnav_ros.sim.robot import Robot
@@ -16,6 +16,7 @@ from circumnav_ros.sim.scenario import Scenario
 from circumnav_ros.sim.streams import (BatchDraws, DROPOUT, inter_streams, NOISE, stream,
                                        streams, target_stream)
 from circumnav_ros.sim.world import World
+from conftest import CONFIG
 
 SCENARIO = Scenario(noise_std=0.01, dropout=0.3, seed=11, duration=1.0)
 
@@ -109,7 +110,7 @@ def test_the_radio_ranges_are_the_distances_with_the_fleets_noise_and_loss():
                   radio_failure_robot=1, radio_failure_start=0.02, radio_failure_end=0.04)
     poses = [plant.pose(math.cos(a), math.sin(a), 0.0) for a in (0.0, 2.0, 4.0)]
     radio = Radio(fleet)
-    noise_rng, loss_rng = inter_streams(5)
+    noise_rng, loss_rng = inter_streams(5)[:2]
     for k in range(300):
         t = k * 0.01
         got = radio.ranges(poses, t)
@@ -123,6 +124,74 @@ def test_the_radio_ranges_are_the_distances_with_the_fleets_noise_and_loss():
                 else:
                     assert got[i][side] == pytest.approx(true + noise[i, side], abs=1e-15)
     assert np.isnan(radio.ranges(poses, 0.03)[1]).all()  # robot 1's radio down
+
+
+def test_the_radio_ranges_each_link_under_the_one_sensor_model():
+    """
+    Bias, AR(1) noise, NLOS outliers and losses in bursts, per link, at inter_rate_hz.
+
+    The values are sim.sensing's functions of the fleet's inter-robot streams, drawn once
+    per measured step (every 10th loop step at 10 Hz): what the target range gets.
+    """
+    fleet = Fleet(robots=3, fleet_seed=9, inter_noise_std=0.05, inter_noise_correlation=0.6,
+                  inter_range_bias=0.2, inter_outlier_probability=0.1,
+                  inter_outlier_scale=0.4, inter_dropout=0.2, inter_dropout_burst=3.0,
+                  inter_rate_hz=10.0)
+    poses = [plant.pose(math.cos(a), math.sin(a), 0.0) for a in (0.0, 2.0, 4.0)]
+    radio = Radio(fleet, 0.01)
+    assert radio.every == 10
+    noise_rng, loss_rng, outlier_rng, size_rng = inter_streams(9)
+    gain = sensing.innovation_gain(0.6)
+    stay, enter = sensing.burst_chances(0.2, 3.0)
+    state = np.zeros((3, 2))
+    lost = np.zeros((3, 2), dtype=bool)
+    seen = {'lost': 0, 'outlier': 0}
+    for k in range(3000):
+        got = radio.ranges(poses, k * 0.01)
+        if k % 10:
+            assert np.isnan(got).all()  # between two ranges of a link: nothing
+            continue
+        noise = noise_rng.standard_normal((3, 2)) * 0.05
+        loss, outlier = loss_rng.random((3, 2)), outlier_rng.random((3, 2))
+        size = size_rng.standard_exponential((3, 2))
+        state = 0.6 * state + gain * noise
+        lost = np.where(lost, loss < stay, loss < enter)
+        for i in range(3):
+            for side, j in enumerate(((i + 1) % 3, (i - 1) % 3)):
+                true = math.hypot(poses[i][0] - poses[j][0], poses[i][1] - poses[j][1])
+                extra = 0.4 * size[i, side] if outlier[i, side] < 0.1 else 0.0
+                if lost[i, side]:
+                    assert math.isnan(got[i][side])
+                    seen['lost'] += 1
+                else:
+                    assert got[i][side] == pytest.approx(true + 0.2 + state[i, side] + extra,
+                                                         abs=1e-12)
+                    seen['outlier'] += extra > 0.0
+    assert radio.ranges(poses, 30.0, redraw=False) == radio._last  # a step sent again
+    assert seen['lost'] > 50 and seen['outlier'] > 50
+
+
+def test_a_fleets_inter_sensor_profile_sets_the_inter_fields_and_fields_override_it(
+        tmp_path):
+    from circumnav_ros import config
+    from circumnav_ros.sim import sensing as model
+    uwb = Fleet.profile('uwb')
+    assert uwb['inter_rate_hz'] == model.PROFILES['uwb']['range_rate_hz'] == 10.0
+    assert uwb['inter_noise_std'] == model.PROFILES['uwb']['noise_std']
+    assert Fleet.profile('') == {} and Fleet().model().noise_std == 0.001
+    path = CONFIG / 'fleet_3.yaml'
+    assert config.load_fleet(path).inter_noise_std == 0.001
+    set_uwb = config.load_run(path, [{'inter_sensor_profile': 'uwb'}, {}]).fleet
+    assert (set_uwb.inter_noise_std, set_uwb.inter_outlier_probability,
+            set_uwb.inter_rate_hz) == (0.062, 0.05, 10.0)
+    beside = config.load_run(path, [{'inter_sensor_profile': 'uwb',
+                                     'inter_noise_std': 0.1}]).fleet
+    assert (beside.inter_noise_std, beside.inter_range_bias) == (0.1, 0.253)
+    with pytest.raises(config.ConfigError, match="inter_sensor_profile: must be one of '', "
+                                                 "ideal, mocap_wifi, uwb"):
+        config.load_run(path, {'inter_sensor_profile': 'lidar'})
+    with pytest.raises(ValueError, match='inter_dropout_burst: must be >= inter_dropout'):
+        Fleet(inter_dropout=0.6, inter_dropout_burst=1.2)
 
 
 def test_the_target_walks_on_its_own_stream():
