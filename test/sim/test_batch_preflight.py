@@ -498,6 +498,25 @@ def test_batch_agrees_with_the_scalar_loop_in_every_part_of_the_step(changes, sc
         assert stopped > 0  # the stop rules were exercised
 
 
+def probe_runs_agree(params: ControllerParams, sensing: Scenario):
+    """
+    Run starts just beyond the inner law barrier in the batch and the scalar loop.
+
+    Assert each run's inner margin and final range agree (the probe's loop, turn and leg,
+    run by run) and return the batch's outcomes.
+    """
+    lo = params.desired_radius - params.delta_a
+    starts = grid_starts(lo - 0.012, lo - 0.006, 2, 3)
+    batch = simulate_batch(params, starts, sensing, chunk=6)
+    for i in range(len(starts.x)):
+        sc = replace(sensing, initial_x=float(starts.x[i]), initial_y=0.0,
+                     initial_yaw=float(starts.yaw[i]), seed=int(starts.seed[i]))
+        s = summarize(simulate(params, sc), params)
+        assert batch.inner_margin[i] == pytest.approx(s['min_range'] - 0.5, abs=1e-9)
+        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-9)
+    return batch
+
+
 @pytest.mark.parametrize('scenario', [
     dict(noise_std=0.01),
     dict(noise_std=0.01, dropout=0.05, actuation_delay=0.05, delay_spike_probability=0.05,
@@ -506,17 +525,8 @@ def test_batch_agrees_with_the_scalar_loop_in_every_part_of_the_step(changes, sc
 def test_batch_agrees_with_the_scalar_loop_through_the_margin_probe(scenario):
     """Starts beyond the inner law barrier: the probe's loop, turn and leg, run by run."""
     params = ControllerParams(**EXPERIMENT_GAINS, range_noise_std=0.01, max_delay=0.13)
-    lo = params.desired_radius - params.delta_a
-    starts = grid_starts(lo - 0.012, lo - 0.006, 2, 3)
-    sensing = Scenario(**{'duration': 40.0, **scenario})
-    batch = simulate_batch(params, starts, sensing, chunk=6)
-    for i in range(len(starts.x)):
-        sc = replace(sensing, initial_x=float(starts.x[i]), initial_y=0.0,
-                     initial_yaw=float(starts.yaw[i]), seed=int(starts.seed[i]))
-        s = summarize(simulate(params, sc), params)
-        assert batch.inner_margin[i] == pytest.approx(s['min_range'] - 0.5, abs=1e-9)
-        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-9)
-        assert batch.barrier_held[i]
+    batch = probe_runs_agree(params, Scenario(**{'duration': 40.0, **scenario}))
+    assert batch.barrier_held.all()
     # the probe brought the starts back to the circle (the law alone turns them in place)
     assert np.mean(np.abs(batch.final_range - params.desired_radius) < 0.05) >= 5 / 6
 
@@ -531,13 +541,4 @@ def test_the_preflights_modes_run_through_the_margin_probe(mode):
     """
     base = ControllerParams(**EXPERIMENT_GAINS, range_noise_std=0.01, max_delay=0.13)
     params, limit = preflight.mode_params(base, mode)
-    lo = params.desired_radius - params.delta_a
-    starts = grid_starts(lo - 0.012, lo - 0.006, 2, 3)
-    sensing = Scenario(noise_std=0.01, duration=10.0, limit_wheels=limit)
-    batch = simulate_batch(params, starts, sensing, chunk=6)
-    for i in range(len(starts.x)):
-        sc = replace(sensing, initial_x=float(starts.x[i]), initial_y=0.0,
-                     initial_yaw=float(starts.yaw[i]), seed=int(starts.seed[i]))
-        s = summarize(simulate(params, sc), params)
-        assert batch.inner_margin[i] == pytest.approx(s['min_range'] - 0.5, abs=1e-9)
-        assert batch.final_range[i] == pytest.approx(s['final_range'], abs=1e-9)
+    probe_runs_agree(params, Scenario(noise_std=0.01, duration=10.0, limit_wheels=limit))
