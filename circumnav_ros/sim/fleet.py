@@ -237,29 +237,26 @@ class Radio:
             self._last = [[math.nan, math.nan] for _ in poses]
             return self._last
         noise, loss = self._noise.next_value(), self._loss.next_value()
-        if self._outliers:
-            outlier, size = self._outlier.next_value(), self._size.next_value()
+        nothing = [[None, None]] * len(poses)
+        outlier, size = (self._outlier.next_value(), self._size.next_value()) \
+            if self._outliers else (nothing, nothing)
         failing = f.radio_failure_robot >= 0 and \
             f.radio_failure_start <= t < f.radio_failure_end
         down = links_down(f, t).tolist() if failing else None
-        rho, gain, bias = m.noise_correlation, self._gain, m.range_bias
         out = []
         for i, (pose, ahead, behind) in enumerate(zip(poses, self._ahead, self._behind)):
             row = []
             state, was_lost = self._state[i], self._lost[i]
             for side, j in enumerate((ahead, behind)):
-                state[side] = sensing.noise_step(state[side], noise[i][side], rho, gain)
-                was_lost[side] = sensing.lost(was_lost[side], loss[i][side], m.dropout,
-                                              m.dropout_burst, self._stay, self._enter)
+                state[side], was_lost[side], extra = sensing.errors(
+                    state[side], was_lost[side], noise[i][side], loss[i][side],
+                    outlier[i][side], size[i][side], m, self._gain, self._stay, self._enter)
                 if was_lost[side] or (down is not None and down[i][side]):
                     row.append(math.nan)
                     continue
-                extra = sensing.outlier(outlier[i][side], size[i][side],
-                                        m.outlier_probability, m.outlier_scale) \
-                    if self._outliers else 0.0
                 other = poses[j]
-                row.append(math.hypot(pose[0] - other[0], pose[1] - other[1]) + bias
-                           + state[side] + extra)
+                row.append(sensing.measured(math.hypot(pose[0] - other[0], pose[1] - other[1]),
+                                            m, state[side], extra))
             out.append(row)
         self._last = out
         return out

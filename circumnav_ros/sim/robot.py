@@ -140,14 +140,11 @@ class Robot:
         s = self.scenario
         if redraw or not self._noise.drawn:
             draw, u = self._noise.next_value(), self._drop.next_value()
-            self._noise_state = sensing.noise_step(self._noise_state, draw,
-                                                   s.noise_correlation, self._gain)
-            self._lost = sensing.lost(self._lost, u, s.dropout, s.dropout_burst, self._stay,
-                                      self._enter)
-            self._extra = sensing.outlier(self._outlier.next_value(),
-                                          self._outlier_size.next_value(),
-                                          s.outlier_probability, s.outlier_scale) \
-                if self._outliers else 0.0
+            o, size = (self._outlier.next_value(), self._outlier_size.next_value()) \
+                if self._outliers else (None, None)
+            self._noise_state, self._lost, self._extra = sensing.errors(
+                self._noise_state, self._lost, draw, u, o, size, s, self._gain, self._stay,
+                self._enter)
             if self._spikes:
                 spiked = self._delay_draw.next_value() < s.delay_spike_probability
                 self._step_arrival = self._spiked if spiked else self._arrival
@@ -164,7 +161,7 @@ class Robot:
         taken, rate = self._taken
         if self._lost:
             return _new(Reading, (r, None, rate, stamp))
-        measured = taken + s.range_bias + self._noise_state + self._extra
+        measured = sensing.measured(taken, s, self._noise_state, self._extra)
         return _new(Reading, (r, measured, rate, stamp))
 
 

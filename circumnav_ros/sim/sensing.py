@@ -122,6 +122,30 @@ def outlier(draw: Any, size: Any, probability: float, scale: float, xp: Any = SC
     return (draw < probability) * (scale * size)  # size >= 0: the same as a where, cheaper
 
 
+def errors(noise: float, was_lost: bool, draw: float, u: float, outlier_draw: float | None,
+           size: float | None, model: Any, gain: float, stay: float, enter: float
+           ) -> tuple[float, bool, float]:
+    """
+    Return one range's errors from its draws: (AR(1) noise, lost, an outlier's extra range).
+
+    ``noise``, ``was_lost``: the last range's; ``draw``: sigma z, ``u``: the loss's
+    uniform, ``outlier_draw``, ``size``: the outlier's (None: a model without outliers);
+    ``model``: the sensor model's fields (a ``Scenario``); ``gain``, ``stay``, ``enter``:
+    ``innovation_gain`` and ``burst_chances`` of it. A scalar sensor's step: the robot's
+    target range and each link of a fleet's radio.
+    """
+    noise = noise_step(noise, draw, model.noise_correlation, gain)
+    now_lost = lost(was_lost, u, model.dropout, model.dropout_burst, stay, enter)
+    extra = 0.0 if outlier_draw is None else \
+        outlier(outlier_draw, size, model.outlier_probability, model.outlier_scale)
+    return noise, now_lost, extra
+
+
+def measured(true: float, model: Any, noise: float, extra: float) -> float:
+    """Return the range a sensor gives for the ``true`` one: bias, noise, outlier added."""
+    return true + model.range_bias + noise + extra
+
+
 def delay(draw: Any, base: float, probability: float, spike: float, xp: Any = SCALAR) -> Any:
     """Return the delay of a command (s): ``base``, plus ``spike`` when draw < probability."""
     return base + xp.where(draw < probability, spike, 0.0)
