@@ -300,6 +300,9 @@ def run_fleet(args: argparse.Namespace, base: ControllerParams, scenario: Scenar
               'radio_failure_robot': fleet.radio_failure_robot,
               'radio_failure_start': fleet.radio_failure_start,
               'radio_failure_end': fleet.radio_failure_end,
+              'all_pairs': fleet.all_pairs,
+              'leave_robot': fleet.leave_robot, 'leave_time': fleet.leave_time,
+              'join_robot': fleet.join_robot, 'join_time': fleet.join_time,
               'target_motion': sensed.target_motion, 'target_speed': _speed(sensed),
               'sensor': sensor_report(sensed), 'spaced_deg': SPACED_DEG,
               'collision_distance': fleet_preflight.COLLISION_DISTANCE,
@@ -331,6 +334,10 @@ def print_fleet(report: dict) -> None:
     if r['radio_failure_robot'] >= 0:
         print(f'robot {r["radio_failure_robot"]}\'s radio down over '
               f'[{r["radio_failure_start"]:g}, {r["radio_failure_end"]:g}) s')
+    if r['leave_robot'] >= 0:
+        print(f'robot {r["leave_robot"]} leaves at {r["leave_time"]:g} s (stops, silent)')
+    if r['join_robot'] >= 0:
+        print(f'robot {r["join_robot"]} joins at {r["join_time"]:g} s')
     w = r['worst']
     for label, key in (('safe (every robot inside (r_i, r_o))', 'safe_fraction'),
                        (f'spaced (every gap within {r["spaced_deg"]:g} deg of 360/N, last '

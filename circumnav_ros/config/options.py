@@ -23,6 +23,11 @@ class ControllerOptions(Parameters):
     frame_id: str = parameter('base_link', 'frame_id of TwistStamped and JointState headers')
     autostart: bool = parameter(True, 'configure and activate at start (lifecycle); false: '
                                 'wait unconfigured for a lifecycle manager')
+    peers: tuple[str, ...] = parameter((), 'fleet, all-pairs ranging: the fleet\'s robots in '
+                                       'ring order (counter-clockwise; this robot, by its '
+                                       'namespace, may be among them), heard on '
+                                       'peers/<name>/range and peers/<name>/target_range '
+                                       'instead of the neighbour topics (empty: neighbours)')
 
 
 @dataclass(frozen=True)

@@ -78,7 +78,8 @@ def specs(cls: type) -> dict[str, Spec]:
     """Return name -> ``Spec`` of a parameter dataclass, in declaration order."""
     out = {}
     for f in fields(cls):
-        kind = {'float': float, 'int': int, 'str': str, 'bool': bool}[str(f.type)]
+        kind = {'float': float, 'int': int, 'str': str, 'bool': bool,
+                'tuple[str, ...]': tuple}[str(f.type)]
         m = f.metadata
         out[f.name] = Spec(f.name, f.default, kind, m['description'], m['unit'], m['low'],
                            m['high'], m['choices'], m['min_abs'], m['off'], m['ros'])
@@ -116,6 +117,14 @@ def value_error(spec: Spec, value: Any) -> str | None:
     elif spec.type is str:
         if not isinstance(value, str):
             rule = 'must be a string'
+    elif spec.type is tuple:  # a string array: names, each non-empty, none twice
+        if not (isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)):
+            rule = 'must be a list of strings'
+        elif not all(value):
+            rule = 'must not hold an empty name'
+        elif len(set(value)) != len(value):
+            rule = 'must not name one twice'
+        return None if rule is None else f'{spec.name}: {rule} (got {shown(value)})'
     elif spec.type is int and not (isinstance(value, int) and not isinstance(value, bool)):
         rule = 'must be an integer'
     elif spec.type is float and not (_is_number(value) and math.isfinite(value)):
@@ -148,6 +157,8 @@ class Parameters:
                 problems.append(problem)
             elif spec.type is float and isinstance(value, int):
                 object.__setattr__(self, spec.name, float(value))
+            elif spec.type is tuple and isinstance(value, list):
+                object.__setattr__(self, spec.name, tuple(value))
         if not problems:
             problems = self.rules()
         if problems:
@@ -295,6 +306,13 @@ class ControllerParams(Parameters):
                                              'neighbour a median of three, low-passed; a '
                                              'lower gain near balance (0: the raw ranges)',
                                              'm', 0.0, 1.0)
+    make_way_offset: float = parameter(0.0, 'fleet with peers: while a robot of the ring is '
+                                       'silent (it left: stopped where it was), circle this '
+                                       'much further out (< 0: further in) to pass it (0: '
+                                       'off)', 'm', -2.0, 2.0)
+    make_way_speed: float = parameter(0.07, 'fleet with peers: |linear_speed| while making '
+                                      'way (a slower law turns off the circle in a shorter '
+                                      'arc)', 'm/s', 0.001, 10.0)
     range_offset: float = parameter(0.0, 'subtracted from every range: the calibration of a '
                                     'range bias (UWB antenna delay)', 'm', -10.0, 10.0)
     range_noise_std: float = parameter(0.0, 'the range noise the design is sized for: a wider '
@@ -331,7 +349,28 @@ class ControllerParams(Parameters):
         if self.z_init == 'steady' and self.initial_z != 0.0:
             errs.append(f'initial_z: is used only with z_init: value (z_init is steady; '
                         f'got {self.initial_z!r})')
+        if not errs and self.make_way_offset != 0.0:
+            try:
+                self.making_way()
+            except ValueError as exc:
+                errs.append(f'make_way_offset: the circle it makes way on, desired_radius + '
+                            f'make_way_offset = {d + self.make_way_offset:g} m at '
+                            f'make_way_speed, must be a valid design ({exc}) (got '
+                            f'{self.make_way_offset!r})')
         return errs
+
+    def making_way(self, slow: bool = True) -> 'ControllerParams':
+        """
+        Return the set a fleet's robot makes way with (``make_way_offset``; ``core.ring``).
+
+        The circle ``make_way_offset`` further out, at ``make_way_speed`` (the sign of
+        ``linear_speed``) while ``slow``, else at ``linear_speed``; the rest as set. A
+        retune, like changing the parameters live.
+        """
+        speed = math.copysign(self.make_way_speed, self.linear_speed) if slow \
+            else self.linear_speed
+        return replace(self, desired_radius=self.desired_radius + self.make_way_offset,
+                       linear_speed=speed, make_way_offset=0.0)
 
     @cached_property
     def law_margin(self) -> float:

@@ -29,7 +29,7 @@ arrays (``xp``).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Sequence
 
 from circumnav_ros.core.xp import SCALAR
 
@@ -39,6 +39,9 @@ INTER_FILTER = 0.5  # s: time constant of an inter-robot range's low-pass (``fil
 NOISE_GAIN = 0.0035
 OVERTAKE_SIGMAS = 0.5  # a noisy range ahead may be this many sigmas long (``_held_back``)
 NOISE_BAND = 2.0  # the low gain's band (``noise_shaped``), in gap noises
+# s: making way (``make_way_offset``), a peer ahead this long silent holds the robot still
+HOLD_AGE = 0.2
+MADE_WAY = 0.5  # making way: at full speed again once this share of the offset off the circle
 
 
 def namespace(i: int) -> str:
@@ -133,6 +136,48 @@ def spacing_factor(gap_ahead: Any, gap_behind: Any, gain: float, low: float, hig
     return xp.clip(1.0 + gain * (gap_ahead - gap_behind), low, high)
 
 
+def spaced(spacing: 'Spacing', core: Any, r: float, now: float) -> float:
+    """
+    Return the speed factor for own range ``r`` at ``now``, ``core`` on the law's set.
+
+    ``core`` (a ``RangeController``) is retuned to ``Spacing.law_params`` where that
+    changed (making way, or back): the one fleet step of the node and the offline loop.
+    """
+    way = spacing.law_params(r, now)
+    if core.params is not way:
+        core.retune(way)
+    return spacing.factor(r, now)
+
+
+def ring_order(peers: Sequence[str], own: str = '') -> tuple[str, ...]:
+    """
+    Return the other robots in ring order from the one ahead (``peers``' order, rotated).
+
+    ``peers``: the fleet's robots by name in ring order (counter-clockwise). When ``own``
+    is among them the list is rotated to start after it and ``own`` left out (one list for
+    every robot of a fleet); else it is taken as the others, from the one ahead.
+    """
+    names = tuple(peers)
+    if own in names:
+        k = names.index(own)
+        names = names[k + 1:] + names[:k]
+    return names
+
+
+def ahead_half(active: Sequence[str], own: str) -> list[str]:
+    """
+    Return the peers of ``active`` (ring order, from the one ahead) that this robot yields to.
+
+    Of n robots on the ring (``active`` and this one), the one k places ahead is ahead when
+    k < n / 2; at k = n / 2 (opposite, n even) the pair is settled by name, this robot
+    yielding when its own name is the greater. Of every pair exactly one yields to the
+    other.
+    """
+    n = len(active) + 1
+    return [name for k, name in enumerate(active, start=1)
+            if 2 * k < n or (2 * k == n and own > name)]
+
+
 class Spacing:
     """
     One robot's spacing factor from its neighbours' data, with a timeout (scalar).
@@ -144,24 +189,44 @@ class Spacing:
     gaps, at most ``min_speed_factor`` while the robot ahead is closer than the parameter
     ``clearance`` (m): it does not run into it, and less below ``overtake_gap``: it does
     not pass it (docs/design.md, section 6).
+
+    With ``peers`` (all-pairs ranging: ``ring_order`` of the fleet's names, ``own`` this
+    robot's) the inputs are per peer, keyed by its name. A peer is active while both its
+    data are fresh; the robot ahead is the first active peer in ring order and the robot
+    behind the last, so a peer that goes silent drops out of the ring and its neighbours
+    close the gap (360 / (N - 1) deg). ``clearance`` and ``overtake_gap`` hold for every
+    active peer of the ``ahead_half``: each pair is kept apart by the one that yields.
+
+    Making way (peers and ``make_way_offset``, docs/fleet.md): a peer of the ahead half
+    whose data is older than ``HOLD_AGE`` holds the robot still (factor 0: it may have
+    stopped on the circle ahead); once a peer that was heard is silent for
+    ``spacing_timeout`` while others are heard, the law runs on ``law_params``, the
+    circle ``make_way_offset`` further out at ``make_way_speed`` (``making_way``), and
+    back on the circle as set once it is heard again.
     """
 
     SIDES = ('ahead', 'behind')
 
-    def __init__(self, params: Any) -> None:
+    def __init__(self, params: Any, peers: Sequence[str] = (), own: str = '') -> None:
         self.params = params
+        self.peers = ring_order(peers, own)
+        self.own = own
         nothing = (math.nan, math.nan)  # (stamp, value)
-        self.target_ranges = {side: nothing for side in self.SIDES}
-        self.distances = {side: nothing for side in self.SIDES}
-        self.recent: dict[str, list[float]] = {side: [] for side in self.SIDES}  # raw ranges
+        keys = self.peers or self.SIDES
+        self.target_ranges = {key: nothing for key in keys}
+        self.distances = {key: nothing for key in keys}
+        self.recent: dict[str, list[float]] = {key: [] for key in keys}  # raw ranges
+        self.seen: set[str] = set()  # the peers heard at some time (``making_way``)
+        self._way: tuple[Any, ...] = (None,)  # params, its making-way sets: slow, on
+        self._made = False  # making way: off the circle far enough to run at full speed
 
     def neighbour_range(self, side: str, stamp: float, r: float) -> None:
-        """Take the target range of the neighbour ``ahead`` or ``behind`` (m)."""
+        """Take the target range of the neighbour ``ahead`` or ``behind``, or of a peer (m)."""
         self.target_ranges[side] = (stamp, r)
 
     def inter_range(self, side: str, stamp: float, d: float) -> None:
         """
-        Take the range to the neighbour ``ahead`` or ``behind`` (m).
+        Take the range to the neighbour ``ahead`` or ``behind``, or to a peer (m).
 
         With ``inter_range_noise_std`` > 0 the range kept is the median of the last three
         (``robust``: no outlier passes) low-passed (time constant ``INTER_FILTER``:
@@ -177,26 +242,77 @@ class Spacing:
                 self.recent[side] = [d]
         self.distances[side] = (stamp, d)
 
+    def _usable(self, key: str, r: float, now: float) -> bool:
+        """Tell whether ``key``'s two data are fresh at ``now`` and make a triangle."""
+        timeout = self.params.spacing_timeout
+        (t_r, r_j), (t_d, _) = self.target_ranges[key], self.distances[key]
+        fresh = now - t_r <= timeout and now - t_d <= timeout  # False for NaN
+        # a target range of 0 is no triangle (the law of cosines divides by it)
+        return fresh and r > 0.0 and r_j > 0.0
+
+    def active(self, r: float, now: float) -> list[str]:
+        """Return the peers usable at ``now`` in ring order (none without ``peers``)."""
+        return [name for name in self.peers if self._usable(name, r, now)]
+
+    def _age(self, key: str, now: float) -> float:
+        """Return the age of ``key``'s older datum at ``now`` (s)."""
+        return now - min(self.target_ranges[key][0], self.distances[key][0])
+
+    def making_way(self, r: float, now: float) -> bool:
+        """
+        Tell whether the robot makes way at ``now``: a peer once heard is silent, some not.
+
+        Only with ``peers`` and ``make_way_offset``; every call marks the active peers
+        as heard.
+        """
+        if not self.peers or self.params.make_way_offset == 0.0:
+            return False
+        active = self.active(r, now)
+        self.seen.update(active)
+        return bool(active) and len(active) < len(self.seen)
+
+    def law_params(self, r: float, now: float) -> Any:
+        """
+        Return the parameters the law runs on now: ``params``, or its making-way set.
+
+        Making way, the law runs at ``make_way_speed`` until the range is half
+        ``make_way_offset`` off the circle (``MADE_WAY``: clear of a robot stopped on it),
+        then at ``linear_speed`` on to the new circle.
+        """
+        p = self.params
+        if not self.making_way(r, now):
+            self._made = False
+            return p
+        if not self._made and abs(r - p.desired_radius) >= MADE_WAY * abs(p.make_way_offset):
+            self._made = True
+        if self._way[0] is not p:
+            self._way = (p, p.making_way(), p.making_way(slow=False))
+        return self._way[2 if self._made else 1]
+
+    def _gap(self, key: str, r: float) -> float:
+        return gap(r, self.target_ranges[key][1], self.distances[key][1])
+
     def gaps(self, r: float, now: float) -> tuple[float, float]:
         """Return (gap ahead, gap behind) in rad for own range ``r``; NaN where stale or 0."""
-        timeout = self.params.spacing_timeout
-        out = []
-        for side in self.SIDES:
-            (t_r, r_j), (t_d, d_ij) = self.target_ranges[side], self.distances[side]
-            fresh = now - t_r <= timeout and now - t_d <= timeout  # False for NaN
-            # a target range of 0 is no triangle (the law of cosines divides by it)
-            usable = fresh and r > 0.0 and r_j > 0.0
-            out.append(gap(r, r_j, d_ij) if usable else math.nan)
+        if self.peers:
+            active = self.active(r, now)
+            if not active:
+                return math.nan, math.nan
+            return self._gap(active[0], r), self._gap(active[-1], r)
+        out = [self._gap(side, r) if self._usable(side, r, now) else math.nan
+               for side in self.SIDES]
         return out[0], out[1]
 
     def factor(self, r: float, now: float) -> float:
         """
         Return the speed factor for own range ``r`` at ``now``.
 
-        1 while a neighbour's data is stale; else the spacing law's factor (``noise_shaped``
-        with ``inter_range_noise_std`` > 0), at most ``min_speed_factor`` while the robot
-        ahead is closer than ``clearance``, and falling from ``min_speed_factor`` to 0 as
-        the gap ahead closes below ``overtake_gap`` (``_held_back``).
+        1 while a neighbour's data is stale (with ``peers``: while no peer is active); else
+        the spacing law's factor (``noise_shaped`` with ``inter_range_noise_std`` > 0), at
+        most ``min_speed_factor`` while the robot ahead (with ``peers``: any active peer
+        of the ``ahead_half``) is closer than ``clearance``, and falling from
+        ``min_speed_factor`` to 0 as the gap to it closes below ``overtake_gap``
+        (``_held_back``).
         """
         p = self.params
         if p.spacing_gain == 0.0:
@@ -213,15 +329,20 @@ class Spacing:
         else:
             f = spacing_factor(ahead, behind, p.spacing_gain, p.min_speed_factor,
                                p.max_speed_factor)
-        if self.distances['ahead'][1] < p.clearance:
-            f = min(f, p.min_speed_factor)
-        if p.overtake_gap > 0.0:
-            f = min(f, self._held_back(r, ahead))
+        yielded = ahead_half(self.active(r, now), self.own) if self.peers else ['ahead']
+        hold = self.peers and p.make_way_offset != 0.0
+        for key in yielded:
+            if hold and self._age(key, now) > HOLD_AGE:
+                return 0.0
+            if self.distances[key][1] < p.clearance:
+                f = min(f, p.min_speed_factor)
+            if p.overtake_gap > 0.0:
+                f = min(f, self._held_back(r, key, self._gap(key, r)))
         return f
 
-    def _held_back(self, r: float, ahead: float) -> float:
+    def _held_back(self, r: float, key: str, ahead: float) -> float:
         """
-        Return the most the factor may be with the gap ``ahead`` (rad): no overtaking.
+        Return the most the factor may be with the gap ``ahead`` (rad) to ``key``: no overtaking.
 
         ``min_speed_factor`` x gap / ``overtake_gap`` below ``overtake_gap``, so a robot
         waits (a time rescaling by 0: it stands still, its barrier argument intact) rather
@@ -235,8 +356,8 @@ class Spacing:
         p = self.params
         near = ahead
         if p.inter_range_noise_std > 0.0:
-            shorter = self.distances['ahead'][1] - OVERTAKE_SIGMAS * p.inter_range_noise_std
-            near = gap(r, self.target_ranges['ahead'][1], max(shorter, 0.0))
+            shorter = self.distances[key][1] - OVERTAKE_SIGMAS * p.inter_range_noise_std
+            near = gap(r, self.target_ranges[key][1], max(shorter, 0.0))
         if near >= p.overtake_gap:
             return math.inf
         return p.min_speed_factor * near / p.overtake_gap

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections import Counter
 import math
-from typing import Any, Protocol
+from typing import Any, Protocol, Sequence
 
 from circumnav_ros.core.certificate import Certificate, worst_case
 from circumnav_ros.core import probe
@@ -21,7 +21,7 @@ from circumnav_ros.core.motion_gate import ACTIVE, Change, MotionGate, Verdict
 from circumnav_ros.core.range_controller import Command, RangeController, REASONS, Rejection
 from circumnav_ros.core.range_quality import RangeQuality
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.core.ring import Spacing
+from circumnav_ros.core.ring import spaced, Spacing
 from circumnav_ros.core.status import ControllerState
 from circumnav_ros.core.target_speed import TargetSpeedEstimator
 
@@ -59,11 +59,17 @@ class Supervisor:
         SIM_TIME_BACKSTOP (a simulation may run slower than real time).
     lifecycle : str
         The lifecycle state to start in (a managed node: ``inactive`` until activated).
+    peers : sequence of str
+        A fleet with all-pairs ranging: its robots in ring order (``core.ring.Spacing``);
+        empty: the ring neighbours ``ahead`` and ``behind``.
+    own : str
+        This robot's name among ``peers``.
 
     """
 
     def __init__(self, params: ControllerParams, monitor: Monitor | None = None,
-                 sim_time: bool = False, lifecycle: str = ACTIVE) -> None:
+                 sim_time: bool = False, lifecycle: str = ACTIVE,
+                 peers: Sequence[str] = (), own: str = '') -> None:
         self.params = params
         self.core = RangeController(params)
         self.monitor = monitor
@@ -80,7 +86,7 @@ class Supervisor:
         self._input = (0.0, 0.0)  # (node clock, wall clock) of the last accepted range
         self.range_rate = (math.nan, -math.inf)  # the last range rate (m/s), its arrival (s)
         self.estimator = TargetSpeedEstimator()
-        self.spacing = Spacing(params)  # a fleet's neighbours (no data: the robot alone)
+        self.spacing = Spacing(params, peers, own)  # a fleet's (no data: the robot alone)
         self.neighbour_sources: dict[tuple[str, str], str] = {}  # the frame_id each follows
         self.future_neighbour_stamps = 0
         self.neighbour_refusal = ''  # why the last refused neighbour datum was refused
@@ -147,8 +153,9 @@ class Supervisor:
         Take a fleet neighbour's datum; return whether it was used (else: ``neighbour_refusal``).
 
         ``kind``: ``range`` (the neighbour's own target range) or ``distance`` (the range
-        to it); ``side``: ``ahead`` or ``behind``; ``stamp`` 0 means ``now``; ``source``:
-        the Range's frame_id. Ignored, and counted as ``rejected_neighbour``: a non-finite
+        to it); ``side``: ``ahead`` or ``behind``, or a peer's name (``peers``); ``stamp``
+        0 means ``now``; ``source``: the Range's frame_id. Ignored, and counted as
+        ``rejected_neighbour``: a side that is none of these (``unknown``), a non-finite
         or negative value, or a target range of 0 (``value``); a frame_id other than the
         first this topic gave (``foreign_source``: another sensor on the topic, as the
         controller's own range follows one). A stamp ahead of the node clock is taken at
@@ -156,7 +163,9 @@ class Supervisor:
         ``spacing_timeout`` always brings the robot back to the single robot's law.
         """
         refusal = ''
-        if not (0.0 < value < math.inf or (value == 0.0 and kind == 'distance')):
+        if side not in self.spacing.distances:
+            refusal = 'unknown'
+        elif not (0.0 < value < math.inf or (value == 0.0 and kind == 'distance')):
             refusal = 'value'
         elif self.neighbour_sources.setdefault((kind, side), source) != source:
             refusal = 'foreign_source'
@@ -199,7 +208,8 @@ class Supervisor:
         value, at = self.range_rate
         rate = value if now - at <= self.params.range_timeout else None
         at = stamp if stamp != 0.0 else now
-        self.speed_factor = self.spacing.factor(r, at) if 0.0 < r < math.inf else 1.0
+        self.speed_factor = spaced(self.spacing, self.core, r, at) \
+            if 0.0 < r < math.inf else 1.0
         result = self.core.update(at, r, rate, min_range, max_range, source,
                                   self.speed_factor)
         self._now = now
@@ -345,6 +355,7 @@ class Supervisor:
             'escaping': self._escaping(),
             'margin_probe': self._probing(),
             'speed_factor': self.speed_factor,
+            'making_way': self.core.params is not self.params,
             'gap_ahead': gaps[0],
             'gap_behind': gaps[1],
             'target_speed_estimate': self.target_speed,

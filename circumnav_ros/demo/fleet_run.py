@@ -33,7 +33,9 @@ if TYPE_CHECKING:
 
 RECORDED = ('range', 'cmd_vel', 'odom', 'range_ahead', 'range_behind')  # per robot
 TARGET = 'robot0/target_pose'  # every robot's target_pose is the one target's
-LISTENERS = 5  # of each robot's range: three controllers (own, both neighbours), recorder, gate
+# of each robot's range: three controllers (own, both neighbours; with all pairs only its own:
+# the others hear its relay), the recorder, the gate
+LISTENERS = 5
 
 
 def plan(args: argparse.Namespace, run: Run) -> tuple[dict[str, Any], Plan]:
@@ -45,23 +47,32 @@ def plan(args: argparse.Namespace, run: Run) -> tuple[dict[str, Any], Plan]:
     from visualization_msgs.msg import MarkerArray
 
     assert run.fleet is not None
-    robots = run.fleet.robots
+    robots, all_pairs = run.fleet.robots, run.fleet.all_pairs
+    if run.fleet.leave_robot >= 0 or run.fleet.join_robot >= 0:
+        raise DemoError('leave_robot and join_robot: a robot that is silent for part of the '
+                        'run is not recorded by the demo; run them offline (circumnav sim, '
+                        'circumnav preflight)')
     kinds = dict(zip(RECORDED, (Range, TwistStamped, Odometry, Range, Range)))
-    types = {f'{namespace(i)}/{kind}': kinds[kind] for i in range(robots) for kind in RECORDED}
+    recorded = RECORDED[:3] if all_pairs else RECORDED  # peers: no range_ahead, range_behind
+    types = {f'{namespace(i)}/{kind}': kinds[kind] for i in range(robots) for kind in recorded}
     types.update({TARGET: PoseStamped, '/diagnostics': DiagnosticArray,
                   '/markers': MarkerArray})
     controller = node_parameters(run.params, use_sim_time=True, cmd_vel_stamped=True)
+    if all_pairs:  # one list for every robot: each finds itself by its namespace
+        controller['peers'] = [namespace(i) for i in range(robots)]
     nodes = []
     for i in range(robots):
         ahead, behind = neighbours(i, robots)
         cmd = node_command('controller', args.config, **controller)
-        cmd += ['-r', f'__ns:=/{namespace(i)}',
-                '-r', f'neighbor_ahead/range:=/{namespace(ahead)}/range',
-                '-r', f'neighbor_behind/range:=/{namespace(behind)}/range']
+        cmd += ['-r', f'__ns:=/{namespace(i)}']
+        if not all_pairs:
+            cmd += ['-r', f'neighbor_ahead/range:=/{namespace(ahead)}/range',
+                    '-r', f'neighbor_behind/range:=/{namespace(behind)}/range']
         nodes.append((f'{namespace(i)}/controller', cmd))
     sim = node_parameters(run.scenario, **node_parameters(run.fleet),
                           **annulus_parameters(run.params), publish_clock=True,
-                          lockstep=True, lockstep_subscribers=LISTENERS, cmd_vel_stamped=True,
+                          lockstep=True, cmd_vel_stamped=True,
+                          lockstep_subscribers=LISTENERS - (2 if all_pairs else 0),
                           lockstep_timeout=LOCKSTEP_TIMEOUT, stop_after=run.scenario.duration)
     nodes.append(('fleet_sim', node_command('fleet_sim', args.config, **sim)))
     heard = ['/clock', *(f'/{t}' for t in types if t not in ('/diagnostics', '/markers'))]

@@ -110,6 +110,10 @@ class Controller(LifecycleNode):
                 raise ValueError(error)
             self.trigger_activate()
 
+    def own_name(self) -> str:
+        """Return this robot's name among ``peers``: its namespace's last part."""
+        return self.get_namespace().rstrip('/').rsplit('/', 1)[-1]
+
     @property
     def params(self) -> ControllerParams:
         """Return the parameters in force."""
@@ -141,8 +145,10 @@ class Controller(LifecycleNode):
         self.stamped = options.cmd_vel_stamped
         self.wheel_radius = options.wheel_radius
         self.frame_id = options.frame_id
+        self.peers = options.peers
         self.supervisor = Supervisor(params, self.monitor, lifecycle='inactive',
-                                     sim_time=self.get_clock().ros_time_is_active)
+                                     sim_time=self.get_clock().ros_time_is_active,
+                                     peers=self.peers, own=self.own_name())
         self.supervisor.start(*self._now())
         self._level, self._key = -1, ()
         self._create_entities()
@@ -162,10 +168,17 @@ class Controller(LifecycleNode):
                     subscribe(Bool, 'enable', self.on_enable, LATCHED_QOS),
                     subscribe(Bool, 'emergency_stop', self.on_emergency_stop, LATCHED_QOS)]
         self.range_sub = entities[1]
-        # a fleet's ring neighbours (relative names: a namespace per robot composes); with
-        # none of them publishing, the controller is the single robot's
-        for kind, topic in (('range', 'neighbor_{}/range'), ('distance', 'range_{}')):
-            for side in ('ahead', 'behind'):
+        # a fleet's ring neighbours, or with ``peers`` every other robot (relative names: a
+        # namespace per robot composes); with none of them publishing, the controller is
+        # the single robot's
+        if self.peers:
+            topics = (('range', 'peers/{}/target_range'), ('distance', 'peers/{}/range'))
+            sides = self.supervisor.spacing.peers
+        else:
+            topics = (('range', 'neighbor_{}/range'), ('distance', 'range_{}'))
+            sides = ('ahead', 'behind')
+        for kind, topic in topics:
+            for side in sides:
                 entities.append(subscribe(Range, topic.format(side),
                                           self._neighbour_callback(kind, side), SENSOR_QOS))
         self._inputs = entities

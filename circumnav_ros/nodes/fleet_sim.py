@@ -35,10 +35,11 @@ from typing import Sequence
 from sensor_msgs.msg import Range
 
 from circumnav_ros.core.ring import namespace
-from circumnav_ros.nodes.sim_robot import range_message, SimRobot
+from circumnav_ros.nodes.sim_robot import range_message, seconds_to_time, SimRobot
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.ros.executor import run
 from circumnav_ros.sim import fleet
+from circumnav_ros.sim.robot import Reading
 from circumnav_ros.sim.world import World
 
 SIDES = ('ahead', 'behind')
@@ -51,8 +52,18 @@ class FleetSim(SimRobot):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.inter_pubs = [[self.create_publisher(Range, f'{namespace(i)}/range_{side}', 10)
-                            for side in SIDES] for i in range(self.fleet.robots)]
+        links = self.world.radio.links
+        if self.fleet.all_pairs:  # robot{i}/peers/robot{j}/range and .../target_range
+            self.inter_pubs = [[self.create_publisher(
+                Range, f'{namespace(i)}/peers/{namespace(j)}/range', 10) for j in links[i]]
+                for i in range(self.fleet.robots)]
+            self.relay_pubs = [[self.create_publisher(
+                Range, f'{namespace(i)}/peers/{namespace(j)}/target_range', 10)
+                for j in links[i]] for i in range(self.fleet.robots)]
+        else:
+            self.inter_pubs = [[self.create_publisher(Range, f'{namespace(i)}/range_{side}', 10)
+                                for side in SIDES] for i in range(self.fleet.robots)]
+            self.relay_pubs = []
 
     def make_world(self) -> World:
         """Return the fleet's world (``sim.fleet.world``): the offline loop's, for a seed."""
@@ -64,17 +75,41 @@ class FleetSim(SimRobot):
         return [namespace(i) + '/' for i in range(self.fleet.robots)]
 
     def connected(self) -> bool:
-        """Tell whether each robot's range has its listeners and its cmd_vel a publisher."""
-        return all(t.connected(self.lockstep_subscribers, 0) for t in self.topics)
+        """
+        Tell whether each robot's range has its listeners and its cmd_vel a publisher.
 
-    def publish_more(self, stamp, redraw: bool) -> None:
-        """Publish the inter-robot ranges of the step (before the robots' own ranges)."""
+        With ``all_pairs``, also whether every peer topic has its controller.
+        """
+        peers = all(pub.get_subscription_count() >= 1 for pubs in self.relay_pubs
+                    for pub in pubs)
+        return peers and all(t.connected(self.lockstep_subscribers, 0) for t in self.topics)
+
+    def publish_more(self, stamp, redraw: bool, readings: list[Reading]) -> None:
+        """
+        Publish the inter-robot ranges of the step (before the robots' own ranges).
+
+        With ``all_pairs`` also each robot's target range to every other robot in the ring
+        (``peers/<name>/target_range``, stamped as its own ``range``), as a fleet's data
+        link relays it.
+        """
         variance = self.fleet.inter_noise_std ** 2
-        for i, row in enumerate(self.world.distances(redraw)):
-            for side, d in enumerate(row):
+        world = self.world
+        for i, row in enumerate(world.distances(redraw)):
+            for k, d in enumerate(row):
                 if d == d:  # NaN: lost, or a radio down
-                    self.inter_pubs[i][side].publish(range_message(stamp, d, variance,
-                                                                   self.frame_id))
+                    self.inter_pubs[i][k].publish(range_message(stamp, d, variance,
+                                                                self.frame_id))
+        if not self.relay_pubs:
+            return
+        taken_s = self._t0 + world.t - self.scenario.measurement_latency
+        taken = seconds_to_time(taken_s).to_msg() if taken_s >= 0.0 else stamp
+        variance = self.scenario.noise_std ** 2
+        links = world.radio.links
+        for i, pubs in enumerate(self.relay_pubs):
+            for pub, j in zip(pubs, links[i]):
+                if readings[j].measured is not None and world.ringed[j]:
+                    pub.publish(range_message(taken, readings[j].measured, variance,
+                                              self.frame_id))
 
 
 def main(args: Sequence[str] | None = None) -> int:

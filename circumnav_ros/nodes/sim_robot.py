@@ -33,7 +33,7 @@ from circumnav_ros.ros.executor import run
 from circumnav_ros.ros.markers import AnnulusMarkers
 from circumnav_ros.sim import plant
 from circumnav_ros.sim.lockstep import Lockstep, RESEND, START, STEP
-from circumnav_ros.sim.robot import Robot
+from circumnav_ros.sim.robot import Reading, Robot
 from circumnav_ros.sim.scenario import Scenario
 from circumnav_ros.sim.world import World
 
@@ -301,16 +301,18 @@ class SimRobot(Node):
         stamp = seconds_to_time(self.t).to_msg()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
-        self.publish_more(stamp, redraw)
         world = self.world
+        readings = world.sense(redraw)
+        self.publish_more(stamp, redraw, readings)
         # the annulus about the target, in the poses' frame (again when the target moved)
         self.markers.update(stamp, self.odom_frame, world.target[0], world.target[1])
         sent = []
         # the ranges of a step were taken measurement_latency before it, and stamped then
         taken_s = self._t0 + world.t - self.scenario.measurement_latency
         taken = seconds_to_time(taken_s).to_msg() if taken_s >= 0.0 else stamp
-        for i, (robot, reading, topics) in enumerate(zip(world.robots, world.sense(redraw),
-                                                         self.topics)):
+        for i, (robot, reading, topics) in enumerate(zip(world.robots, readings, self.topics)):
+            if not world.ringed[i]:  # a fleet's robot that left, or not yet set down: silent
+                continue
             topics.publish_odom(stamp, robot, self.odom_frame, self.base_frame)
             topics.publish_poses(stamp, world.target, robot.pose, self.odom_frame)
             topics.rate_pub.publish(Float64(data=reading.rate))
@@ -322,7 +324,7 @@ class SimRobot(Node):
             return self.lockstep.sent(sent, (taken.sec, taken.nanosec), self._wall())
         return bool(sent)
 
-    def publish_more(self, stamp, redraw: bool) -> None:
+    def publish_more(self, stamp, redraw: bool, readings: list[Reading]) -> None:
         """Publish what a subclass adds to each step, before the robots' topics (nothing)."""
 
 

@@ -13,7 +13,8 @@ from __future__ import annotations
 from typing import Any, Iterable, TypeVar
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+                                ParameterType, SetParametersResult)
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -75,7 +76,14 @@ def declare_values(node: Node, group: type, read_only: bool = False) -> dict[str
                                                descriptor(spec, read_only)).value
         profiled = group.profile(values[field])  # type: ignore[attr-defined]
     for spec in declared:
-        if spec.name not in values:
+        if spec.name in values:
+            continue
+        if spec.type is tuple:  # a string array: declared by type (an empty one has none)
+            desc = descriptor(spec, read_only)
+            desc.type = ParameterType.PARAMETER_STRING_ARRAY
+            node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY, desc)
+            values[spec.name] = string_array(node, spec.name)
+        else:
             values[spec.name] = node.declare_parameter(
                 spec.name, profiled.get(spec.name, spec.default),
                 descriptor(spec, read_only)).value
@@ -87,9 +95,18 @@ def declare_values(node: Node, group: type, read_only: bool = False) -> dict[str
     return values
 
 
+def string_array(node: Node, name: str) -> tuple[str, ...]:
+    """Return a declared string array parameter's value (one never given: empty)."""
+    try:
+        return tuple(node.get_parameter(name).value)
+    except ParameterUninitializedException:
+        return ()
+
+
 def current(node: Node, group: type[T]) -> T:
     """Return the declared parameters of ``group`` as ``node`` holds them now, validated."""
-    return build(group, {s.name: node.get_parameter(s.name).value
+    return build(group, {s.name: string_array(node, s.name) if s.type is tuple
+                         else node.get_parameter(s.name).value
                          for s in specs(group).values() if s.ros})
 
 

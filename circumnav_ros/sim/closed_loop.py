@@ -17,7 +17,7 @@ from circumnav_ros.core.barrier import inside
 from circumnav_ros.core.kinematics import peak_wheel_speed
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.range_controller import Command, RangeController
-from circumnav_ros.core.ring import neighbours, Spacing
+from circumnav_ros.core.ring import namespace, spaced, Spacing
 from circumnav_ros.core.target_speed import speed_over_last_turn
 from circumnav_ros.sim import plant
 from circumnav_ros.sim.robot import Reading
@@ -69,36 +69,41 @@ def simulate_world(params: ControllerParams, world: World, steps: int,
     Run the closed loop on ``world`` for ``steps`` samples; return one Trajectory per robot.
 
     One step: every robot's reading (``World.sense``); with ``spacing``, each robot's
-    ``core.ring.Spacing`` takes its neighbours' published target ranges and its radio's
-    ranges to them (``World.distances``) and gives the speed factor; each controller
-    (``RangeController``) answers its range, and the robot takes the command. A controller
-    whose ranges stop sends a zero twist once none was accepted for ``range_timeout``
-    (its watchdog, as the node's); between, it sends nothing and the robot keeps the last
-    command. Then the world advances one period.
+    ``core.ring.Spacing`` takes its neighbours' (or with all pairs its peers') published
+    target ranges and its radio's ranges to them (``World.distances``) and gives the speed
+    factor and the law's set (``core.ring.spaced``: making way); each controller
+    (``RangeController``) answers its range, and the robot takes the command. A robot out
+    of the ring (``World.ringed``: it left, or is not yet set down) runs no controller. A
+    controller whose ranges stop sends a zero twist once none was accepted for
+    ``range_timeout`` (its watchdog, as the node's); between, it sends nothing and the
+    robot keeps the last command. Then the world advances one period.
     """
     n_rob = len(world.robots)
     controllers = [RangeController(params) for _ in range(n_rob)]
-    rings = [Spacing(params) for _ in range(n_rob)] if spacing else []
+    rings = [spacing_of(params, world, i) for i in range(n_rob)] if spacing else []
     last_ok = [0.0] * n_rob
     timeout = params.range_timeout
     out = np.empty((n_rob, steps, len(Trajectory._fields)))
     for k in range(steps):
         t = world.t
         readings = world.sense()
+        ringed = world.ringed
         if rings:
-            hear(rings, readings, world.distances(), t)
+            hear(rings, readings, world.distances(), t, world.radio.links, ringed)
         tx, ty = world.target[:2]
         for i, (robot, reading, ctrl) in enumerate(zip(world.robots, readings, controllers)):
             cmd = None
-            if reading.measured is not None:
-                speed = rings[i].factor(reading.measured, t) if rings else 1.0
+            if not ringed[i]:  # left or not yet set down: no controller runs
+                pass
+            elif reading.measured is not None:
+                speed = spaced(rings[i], ctrl, reading.measured, t) if rings else 1.0
                 result = ctrl.update(reading.stamp, reading.measured, reading.rate,
                                      speed=speed)
                 if isinstance(result, Command):
                     cmd, last_ok[i] = result, t
             if cmd is not None:
                 world.command(i, cmd.linear, cmd.angular)
-            elif t - last_ok[i] > timeout:
+            elif ringed[i] and t - last_ok[i] > timeout:
                 world.command(i, 0.0, 0.0)  # the controller's watchdog
             out[i, k] = sample_row(t, robot.pose, reading, robot.commanded(t), ctrl, cmd, tx,
                                    ty)
@@ -106,23 +111,36 @@ def simulate_world(params: ControllerParams, world: World, steps: int,
     return [Trajectory(*out[i].T) for i in range(n_rob)]
 
 
+def spacing_of(params: ControllerParams, world: World, i: int) -> Spacing:
+    """
+    Return robot ``i``'s spacing: over its ring neighbours, or with all pairs its peers.
+
+    With all pairs (``World.radio``: a link to every other robot) the peers are
+    named as the fleet's topics are (``core.ring.namespace``), in ring order.
+    """
+    radio = world.radio
+    if radio is not None and radio.all_pairs:
+        return Spacing(params, [namespace(j) for j in radio.links[i]], namespace(i))
+    return Spacing(params)
+
+
 def hear(rings: list[Spacing], readings: list[Reading], distances: list[list[float]],
-         t: float) -> None:
+         t: float, links: list[list[int]], ringed: list[bool]) -> None:
     """
     Give each robot's spacing what it hears at ``t`` (s).
 
-    Its neighbours' published target ranges (a dropped one is not heard) and its radio's
-    ranges to them (NaN: lost), in m.
+    Over each of its ``links`` (in ring order: ``Spacing.SIDES`` for ring neighbours,
+    else its peers), the other robot's published target range (a dropped one is not
+    heard, nor one of a robot out of the ring) and its radio's range to it (NaN: lost), m.
     """
-    n_rob = len(rings)
     for i, ring in enumerate(rings):
-        for side, j in zip(Spacing.SIDES, neighbours(i, n_rob)):
+        keys = ring.peers or Spacing.SIDES
+        for key, j, d in zip(keys, links[i], distances[i]):
             heard = readings[j].measured
-            if heard is not None:
-                ring.neighbour_range(side, t, heard)
-        for side, d in zip(Spacing.SIDES, distances[i]):
+            if heard is not None and ringed[j]:
+                ring.neighbour_range(key, t, heard)
             if d == d:
-                ring.inter_range(side, t, d)
+                ring.inter_range(key, t, d)
 
 
 def sample_row(t: float, pose: tuple[float, float, float, float], reading: Reading,

@@ -87,6 +87,15 @@ class Fleet(Parameters):
     radio_failure_start: float = parameter(0.0, 'its radio fails at this time', 's', 0.0, 1e7)
     radio_failure_end: float = parameter(0.0, 'its radio works again at this time', 's',
                                          0.0, 1e7)
+    all_pairs: bool = parameter(False, 'range every pair of robots and relay every robot\'s '
+                                'target range to every other (the controllers\' peers); '
+                                'false: ring neighbours only')
+    leave_robot: int = parameter(-1, 'robot that stops where it is at leave_time, its topics '
+                                 'silent from then on (-1: none)', '', -1, 11)
+    leave_time: float = parameter(60.0, 'when leave_robot stops', 's', 0.0, 1e7)
+    join_robot: int = parameter(-1, 'robot set down only at join_time, in its ring slot '
+                                '(-1: none)', '', -1, 11)
+    join_time: float = parameter(60.0, 'when join_robot is set down', 's', 0.0, 1e7)
 
     def rules(self) -> list[str]:
         """Return the cross-field rules this fleet breaks."""
@@ -97,6 +106,15 @@ class Fleet(Parameters):
         if self.radio_failure_end < self.radio_failure_start:
             errs.append(f'radio_failure_end: must be >= radio_failure_start '
                         f'({self.radio_failure_start:g}) (got {self.radio_failure_end!r})')
+        for name in ('leave_robot', 'join_robot'):
+            if getattr(self, name) >= self.robots:
+                errs.append(f'{name}: must be -1 or a robot id < robots ({self.robots}) '
+                            f'(got {getattr(self, name)!r})')
+        if self.join_robot >= 0 and self.join_robot == self.leave_robot:
+            errs.append(f'join_robot: must differ from leave_robot (got {self.join_robot!r})')
+        if (self.leave_robot >= 0 or self.join_robot >= 0) and not self.all_pairs:
+            errs.append('all_pairs: must be true with leave_robot or join_robot (the ring '
+                        'closes over a gap only with every pair\'s data) (got False)')
         burst, loss = self.inter_dropout_burst, self.inter_dropout
         if burst != 1.0 and burst * (1.0 - loss) < loss:  # as the target range's (Scenario)
             errs.append(f'inter_dropout_burst: must be >= inter_dropout / (1 - inter_dropout) '
@@ -168,22 +186,68 @@ def starts(params: ControllerParams, fleet: Fleet, seed: int | None = None) -> S
     return Start(x, y, yaw)
 
 
-def links_down(fleet: Fleet, t: Any) -> np.ndarray:
+def links(fleet: Fleet) -> list[list[int]]:
     """
-    Return where a robot's link to a ring neighbour is down at times ``t``.
+    Return the robots each robot ranges, in ring order: ``[i][k]`` is robot i's k-th link.
 
-    ``t``: a time (s) or an array of them; the result has their shape + (robots, 2):
-    ``[..., i, 0]`` robot i and the robot ahead (i + 1), ``[..., i, 1]`` the robot behind
-    (i - 1). A link is down while either end's radio has failed. The offline loop and the
-    fleet_sim node both ask here.
+    Ring neighbours: (the one ahead, the one behind); with ``all_pairs`` every other robot
+    from the one ahead, i + 1, i + 2, ..., i - 1 (mod N), the order of its ``peers``.
+    """
+    n = fleet.robots
+    if fleet.all_pairs:
+        return [[(i + k) % n for k in range(1, n)] for i in range(n)]
+    return [list(neighbours(i, n)) for i in range(n)]
+
+
+def on_field(fleet: Fleet, t: Any) -> np.ndarray:
+    """
+    Return where each robot is on the field at times ``t``: their shape + (robots,).
+
+    Every robot but ``join_robot``, which is set down at ``join_time``; the one that
+    leaves (``leave_robot``) stays on it, stopped where it was.
     """
     t = np.asarray(t, dtype=float)
-    radio = np.zeros(t.shape + (fleet.robots,), dtype=bool)
+    out = np.ones(t.shape + (fleet.robots,), dtype=bool)
+    if fleet.join_robot >= 0:
+        out[..., fleet.join_robot] = t >= fleet.join_time
+    return out
+
+
+def in_ring(fleet: Fleet, t: Any) -> np.ndarray:
+    """
+    Return where each robot is in the ring at times ``t``: their shape + (robots,).
+
+    On the field and not yet left: a robot that left at ``leave_time`` is stopped and
+    silent, out of the ring, which closes over its gap.
+    """
+    t = np.asarray(t, dtype=float)
+    out = on_field(fleet, t)
+    if fleet.leave_robot >= 0:
+        out[..., fleet.leave_robot] &= t < fleet.leave_time
+    return out
+
+
+def links_down(fleet: Fleet, t: Any) -> np.ndarray:
+    """
+    Return where a robot's links (``links``) are down at times ``t``.
+
+    ``t``: a time (s) or an array of them; the result has their shape + (robots, links):
+    for ring neighbours ``[..., i, 0]`` robot i and the robot ahead (i + 1), ``[..., i, 1]``
+    the robot behind (i - 1). A link is down while either end's radio has failed, or
+    either end is out of the ring (``in_ring``). The offline loop and the fleet_sim node
+    both ask here.
+    """
+    t = np.asarray(t, dtype=float)
+    radio = ~in_ring(fleet, t)
     if fleet.radio_failure_robot >= 0:
-        radio[..., fleet.radio_failure_robot] = ((t >= fleet.radio_failure_start)
-                                                 & (t < fleet.radio_failure_end))
-    return radio[..., None] | np.stack([np.roll(radio, -1, axis=-1),
-                                        np.roll(radio, 1, axis=-1)], axis=-1)
+        radio[..., fleet.radio_failure_robot] |= ((t >= fleet.radio_failure_start)
+                                                  & (t < fleet.radio_failure_end))
+    return radio[..., None] | radio[..., np.asarray(links(fleet))]
+
+
+def changes(fleet: Fleet) -> bool:
+    """Tell whether a fleet's links ever go down by a failure, a leave or a join."""
+    return fleet.radio_failure_robot >= 0 or fleet.leave_robot >= 0 or fleet.join_robot >= 0
 
 
 class Radio:
@@ -204,7 +268,9 @@ class Radio:
         self.fleet = fleet
         m = self.model = fleet.model()
         noise, loss, outlier, size = inter_streams(fleet.fleet_seed)
-        shape = (fleet.robots, 2)
+        self.links = links(fleet)
+        self.all_pairs = fleet.all_pairs
+        shape = (fleet.robots, len(self.links[0]))
         self._noise = Draws(noise, 'standard_normal', shape, m.noise_std)
         self._loss = Draws(loss, 'random', shape)
         self._outliers = m.outlier_probability > 0.0
@@ -213,18 +279,16 @@ class Radio:
             self._size = Draws(size, 'standard_exponential', shape)
         self._gain = sensing.innovation_gain(m.noise_correlation)
         self._stay, self._enter = sensing.burst_chances(m.dropout, m.dropout_burst)
-        self._state = [[0.0, 0.0] for _ in range(fleet.robots)]  # each link's AR(1) noise
-        self._lost = [[False, False] for _ in range(fleet.robots)]
+        self._state = [[0.0] * shape[1] for _ in range(fleet.robots)]  # each link's AR(1)
+        self._lost = [[False] * shape[1] for _ in range(fleet.robots)]
         self.every = 1 if period is None else max(1, round(1.0 / (period * m.range_rate_hz)))
         self._steps = 0
         self._last: list[list[float]] | None = None
-        self._ahead, self._behind = zip(*(neighbours(i, fleet.robots)
-                                          for i in range(fleet.robots)))
 
     def ranges(self, poses: Sequence[tuple[float, float, float, float]], t: float,
                redraw: bool = True) -> list[list[float]]:
         """
-        Return the step's measured ranges to (ahead, behind), m: one pair per robot.
+        Return the step's measured ranges over each robot's ``links`` (m).
 
         NaN where lost, or where a link measures nothing this step (``every``).
         ``redraw=False`` gives the step's ranges again (a step sent again).
@@ -233,59 +297,115 @@ class Radio:
             return self._last
         f, m = self.fleet, self.model
         step, self._steps = self._steps, self._steps + 1
+        width = len(self.links[0])
         if step % self.every:
-            self._last = [[math.nan, math.nan] for _ in poses]
+            self._last = [[math.nan] * width for _ in poses]
             return self._last
         noise, loss = self._noise.next_value(), self._loss.next_value()
-        nothing = [[None, None]] * len(poses)
+        nothing = [[None] * width] * len(poses)
         outlier, size = (self._outlier.next_value(), self._size.next_value()) \
             if self._outliers else (nothing, nothing)
-        failing = f.radio_failure_robot >= 0 and \
-            f.radio_failure_start <= t < f.radio_failure_end
-        down = links_down(f, t).tolist() if failing else None
+        down = links_down(f, t).tolist() if changes(f) else None
         out = []
-        for i, (pose, ahead, behind) in enumerate(zip(poses, self._ahead, self._behind)):
+        for i, (pose, others) in enumerate(zip(poses, self.links)):
             row = []
             state, was_lost = self._state[i], self._lost[i]
-            for side, j in enumerate((ahead, behind)):
-                state[side], was_lost[side], extra = sensing.errors(
-                    state[side], was_lost[side], noise[i][side], loss[i][side],
-                    outlier[i][side], size[i][side], m, self._gain, self._stay, self._enter)
-                if was_lost[side] or (down is not None and down[i][side]):
+            for k, j in enumerate(others):
+                state[k], was_lost[k], extra = sensing.errors(
+                    state[k], was_lost[k], noise[i][k], loss[i][k], outlier[i][k], size[i][k],
+                    m, self._gain, self._stay, self._enter)
+                if was_lost[k] or (down is not None and down[i][k]):
                     row.append(math.nan)
                     continue
                 other = poses[j]
                 row.append(sensing.measured(math.hypot(pose[0] - other[0], pose[1] - other[1]),
-                                            m, state[side], extra))
+                                            m, state[k], extra))
             out.append(row)
         self._last = out
         return out
 
 
+class Roster:
+    """
+    A fleet's robots on the field and in the ring (``on_field``, ``in_ring``), for ``World``.
+
+    ``join_robot`` is set down at ``join_time`` in its ring slot: at the bearing halfway
+    round the target from the ring's robot before it (by id) to the one after it, at
+    its drawn start range and with its drawn heading off the tangent (``starts``), as one
+    sets a robot down into the gap it belongs in.
+    """
+
+    def __init__(self, fleet: Fleet, start: Start) -> None:
+        self.fleet, self.start = fleet, start
+
+    def in_ring(self, t: float) -> list[bool]:
+        """Return, per robot, whether it is in the ring at ``t`` (s)."""
+        return in_ring(self.fleet, t).tolist()
+
+    def on_field(self, t: float) -> list[bool]:
+        """Return, per robot, whether it is on the field at ``t`` (s)."""
+        return on_field(self.fleet, t).tolist()
+
+    def set_down(self, i: int, poses: Sequence[tuple[float, float, float, float]],
+                 target: tuple[float, float, float, float]) -> tuple[float, float, float,
+                                                                     float]:
+        """Return robot ``i``'s pose set down in its slot among ``poses`` around ``target``."""
+        n, (tx, ty) = self.fleet.robots, target[:2]
+        left = self.fleet.leave_robot if self.fleet.leave_time <= self.fleet.join_time else -1
+        ringed = [j for j in range(n) if j not in (i, left)]
+        before = max((j for j in ringed if j < i), default=max(ringed))
+        after = min((j for j in ringed if j > i), default=min(ringed))
+        a = math.atan2(poses[before][1] - ty, poses[before][0] - tx)
+        b = math.atan2(poses[after][1] - ty, poses[after][0] - tx)
+        bearing = a + 0.5 * ((b - a) % (2.0 * math.pi))
+        s = self.start
+        r = math.hypot(s.x[i], s.y[i])
+        off = float(s.yaw[i]) - math.atan2(s.y[i], s.x[i])
+        return plant.pose(tx + r * math.cos(bearing), ty + r * math.sin(bearing), bearing + off)
+
+
 class Ring(NamedTuple):
     """A fleet's ring, sample by sample, from the robots' and the target's positions."""
 
-    gaps: np.ndarray          # (robots, samples) angle from robot i to robot i + 1 (rad)
-    gap_error: np.ndarray     # (samples,) largest |gap - 2 pi / N| (rad)
-    min_distance: np.ndarray  # (samples,) closest pair (m)
+    gaps: np.ndarray          # (robots, samples) angle from robot i to the next in the ring (rad)
+    gap_error: np.ndarray     # (samples,) largest |gap - 2 pi / M| over the M in the ring (rad)
+    min_distance: np.ndarray  # (samples,) closest pair on the field (m)
     closest: np.ndarray       # (samples, 2) the ids of the closest pair
+    ringed: np.ndarray        # (robots, samples) in the ring (``in_ring``)
 
 
-def ring(x: np.ndarray, y: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> Ring:
+def ring(x: np.ndarray, y: np.ndarray, tx: np.ndarray, ty: np.ndarray,
+         ringed: np.ndarray | None = None, fielded: np.ndarray | None = None) -> Ring:
     """
     Return the ring of positions ``x``, ``y`` (robots, samples) around ``tx``, ``ty`` (m).
 
-    The true gaps (counter-clockwise, in [0, 2 pi)) and the closest pair: what the runs
-    are judged by (``summarize_fleet``, the fleet demo), not what a robot measures.
+    The true gaps (counter-clockwise, in [0, 2 pi), from each robot in the ring to the
+    next one in it by id; NaN for a robot out of it) and the closest pair of the robots on
+    the field: what the runs are judged by (``summarize_fleet``, the fleet demo), not what
+    a robot measures. ``ringed``, ``fielded``: (robots, samples) masks (None: all).
     """
-    robots = len(x)
+    robots, samples = x.shape
     angle = np.arctan2(y - ty, x - tx)
-    gaps = (np.roll(angle, -1, axis=0) - angle) % (2.0 * math.pi)
+    everyone = np.ones_like(x, dtype=bool)
+    ringed = everyone if ringed is None else ringed
+    fielded = everyone if fielded is None else fielded
+    gaps = np.full_like(x, np.nan)
+    gap_error = np.empty(samples)
+    patterns, which = np.unique(ringed.T, axis=0, return_inverse=True)
+    for p, mask in enumerate(patterns):
+        cols = np.flatnonzero(which.ravel() == p)
+        ids = np.flatnonzero(mask)
+        sub = angle[np.ix_(ids, cols)]
+        g = (np.roll(sub, -1, axis=0) - sub) % (2.0 * math.pi)
+        gaps[np.ix_(ids, cols)] = g
+        gap_error[cols] = np.max(np.abs(g - 2.0 * math.pi / max(len(ids), 1)), axis=0) \
+            if len(ids) else np.nan
     i, j = np.triu_indices(robots, 1)
     pair = np.hypot(x[i] - x[j], y[i] - y[j])  # (pairs, samples)
-    which = np.argmin(pair, axis=0)
-    return Ring(gaps, np.max(np.abs(gaps - 2.0 * math.pi / robots), axis=0),
-                pair[which, np.arange(pair.shape[1])], np.column_stack([i[which], j[which]]))
+    pair = np.where(fielded[i] & fielded[j], pair, np.inf)
+    closest_pair = np.argmin(pair, axis=0)
+    return Ring(gaps, gap_error, pair[closest_pair, np.arange(samples)],
+                np.column_stack([i[closest_pair], j[closest_pair]]), ringed)
 
 
 class FleetRun(NamedTuple):
@@ -295,11 +415,19 @@ class FleetRun(NamedTuple):
     ring: Ring  # the true ring, sample by sample
 
     @classmethod
-    def of(cls, robots: list[Trajectory]) -> 'FleetRun':
-        """Return the run of these trajectories (offline or recorded), its ring computed."""
+    def of(cls, robots: list[Trajectory], fleet: Fleet | None = None) -> 'FleetRun':
+        """
+        Return the run of these trajectories (offline or recorded), its ring computed.
+
+        ``fleet``: who is in the ring and on the field when (``in_ring``, ``on_field``:
+        a leave or a join); None: every robot throughout.
+        """
+        t = robots[0].t
+        ringed = in_ring(fleet, t).T if fleet is not None else None
+        fielded = on_field(fleet, t).T if fleet is not None else None
         return cls(robots, ring(np.array([p.x for p in robots]),
                                 np.array([p.y for p in robots]),
-                                robots[0].target_x, robots[0].target_y))
+                                robots[0].target_x, robots[0].target_y, ringed, fielded))
 
     @property
     def gap_error(self) -> np.ndarray:
@@ -324,7 +452,7 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     """
     steps = scenario.steps
     return FleetRun.of(simulate_world(params, world(params, scenario, fleet, start), steps,
-                                      spacing=True))
+                                      spacing=True), fleet)
 
 
 def world(params: ControllerParams, scenario: Scenario, fleet: Fleet,
@@ -338,8 +466,9 @@ def world(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     tx, ty = target.motion(scenario).pose[:2]
     poses = [plant.pose(tx + start.x[i], ty + start.y[i], start.yaw[i])
              for i in range(fleet.robots)]
+    roster = Roster(fleet, start) if fleet.leave_robot >= 0 or fleet.join_robot >= 0 else None
     return World(scenario, poses, [scenario.seed + i for i in range(fleet.robots)],
-                 Radio(fleet, 1.0 / scenario.range_rate_hz))
+                 Radio(fleet, 1.0 / scenario.range_rate_hz), roster)
 
 
 def summarize_fleet(run: FleetRun, params: ControllerParams) -> dict[str, Any]:
@@ -347,13 +476,36 @@ def summarize_fleet(run: FleetRun, params: ControllerParams) -> dict[str, Any]:
     t = run.robots[0].t
     tail = t >= t[-1] - SPACED_WINDOW
     robots = [summarize(traj, params) for traj in run.robots]
+    ringed = run.ring.ringed
     return {
         'robots': robots,
         'spacing_error_deg': float(np.degrees(run.gap_error[tail].max())),
         'min_robot_distance': float(run.min_distance.min()),
         'barrier_held': all(r['barrier_held'] for r in robots),
         'samples': int(len(t)),
+        'active_robots': [int(i) for i in np.flatnonzero(ringed[:, -1])],
+        'respaced_time': respaced_time(t, run.gap_error, ringed),
     }
+
+
+def respaced_time(t: np.ndarray, gap_error: np.ndarray, ringed: np.ndarray) -> float | None:
+    """
+    Return when the ring was re-spaced after its last change of robots (s; None if not).
+
+    The first time after the last leave or join from which every gap stays within
+    ``SPACED_DEG`` of 360 / M (the M robots in the ring) to the end; None without a
+    change, or when the ring is not re-spaced by the end.
+    """
+    changed = np.flatnonzero(np.any(ringed[:, 1:] != ringed[:, :-1], axis=0))
+    if changed.size == 0:
+        return None
+    after = changed[-1] + 1
+    off = np.flatnonzero(np.degrees(gap_error[after:]) > SPACED_DEG)
+    if off.size == 0:
+        return float(t[after])
+    if off[-1] == len(t) - after - 1:
+        return None
+    return float(t[after + off[-1] + 1])
 
 
 def csv_rows(run: FleetRun):

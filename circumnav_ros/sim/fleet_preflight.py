@@ -28,6 +28,7 @@ class FleetOutcome(NamedTuple):
     spacing_error_deg: float  # largest |gap - 360/N| over the last SPACED_WINDOW s (deg)
     min_robot_distance: float  # closest pair over the whole run (m)
     barrier_margin: float     # smallest distance of any robot to either barrier (m; < 0: out)
+    respaced_time: float | None = None  # after a leave or join: when re-spaced (s; None: not)
 
 
 def run_one(params: ControllerParams, scenario: Scenario, fleet: Fleet,
@@ -38,7 +39,7 @@ def run_one(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     margin = min(min(r['min_range'] - params.safe_radius,
                      params.sensing_radius - r['max_range']) for r in summary['robots'])
     return FleetOutcome(fleet_seed, summary['barrier_held'], summary['spacing_error_deg'],
-                        summary['min_robot_distance'], margin)
+                        summary['min_robot_distance'], margin, summary['respaced_time'])
 
 
 def run(params: ControllerParams, scenario: Scenario, fleet: Fleet, runs: int,

@@ -102,6 +102,18 @@ class Robot:
         """Tell whether no command took effect for longer than ``cmd_timeout`` at ``t``."""
         return t - self.last_arrival > self.scenario.cmd_timeout
 
+    def stop(self) -> None:
+        """Stop where it is, now: no command in force, none in flight."""
+        self.v_held = self.w_held = self.v_cmd = self.w_cmd = 0.0
+        self._in_flight = []
+
+    def place(self, pose: Pose) -> None:
+        """Set the robot down at ``pose``, stopped; ranges taken before are forgotten."""
+        self.stop()
+        self.pose = pose
+        self._measured.clear()
+        self._taken = None
+
     def commanded(self, t: float) -> tuple[float, float]:
         """Return the latest command taken (wheel-limited), zero once the robot is stale."""
         return (0.0, 0.0) if self.stale(t) else (self.v_cmd, self.w_cmd)

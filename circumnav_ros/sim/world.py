@@ -11,6 +11,7 @@ same step for many single-robot runs, held equal run by run.
 """
 from __future__ import annotations
 
+import math
 from typing import Protocol, Sequence
 
 
@@ -21,11 +22,27 @@ from circumnav_ros.sim.streams import Draws, target_stream
 
 
 class Radio(Protocol):
-    """Inter-robot ranging between ring neighbours (``sim.fleet.Radio``)."""
+    """Inter-robot ranging (``sim.fleet.Radio``): each robot's ``links``, in ring order."""
+
+    links: list[list[int]]
+    all_pairs: bool  # links to every other robot (the controllers' peers), else neighbours
 
     def ranges(self, poses: Sequence[Pose], t: float, redraw: bool = True
                ) -> list[list[float]]:
-        """Return each robot's measured ranges to (ahead, behind), m; NaN where lost."""
+        """Return each robot's measured ranges over its links, m; NaN where lost."""
+
+
+class Roster(Protocol):
+    """Who is on the field and in the ring, and where a robot is set down (``sim.fleet``)."""
+
+    def in_ring(self, t: float) -> list[bool]:
+        """Return, per robot, whether it is in the ring at ``t`` (s): moving, heard."""
+
+    def on_field(self, t: float) -> list[bool]:
+        """Return, per robot, whether it is on the field at ``t`` (s)."""
+
+    def set_down(self, i: int, poses: Sequence[Pose], target: Pose) -> Pose:
+        """Return where robot ``i`` is set down among ``poses`` around ``target``."""
 
 
 class World:
@@ -42,18 +59,27 @@ class World:
         Each robot's seed (its noise and dropout streams).
     radio : Radio, optional
         A fleet's inter-robot ranging (``distances``).
+    roster : Roster, optional
+        A fleet whose robots leave or join: a robot out of the ring (``in_ring``) takes no
+        command, and one that was in it stops where it is; a robot off the field stands
+        where it was drawn until it is set down (``set_down``). None: every robot always
+        in the ring.
 
     """
 
     def __init__(self, scenario: Scenario, poses: Sequence[Pose], seeds: Sequence[int],
-                 radio: Radio | None = None) -> None:
+                 radio: Radio | None = None, roster: Roster | None = None) -> None:
         self.scenario = scenario
         self.dt = 1.0 / scenario.range_rate_hz
         self.motion = target.motion(scenario)
         self.target: Pose = self.motion.pose
         self.robots = [Robot(scenario, pose, seed) for pose, seed in zip(poses, seeds)]
         self.radio = radio
+        self.roster = roster
         self.k = 0
+        n = len(self.robots)
+        self.ringed, self.fielded = [True] * n, [True] * n
+        self._call()
         self._turns = Draws(target_stream(scenario.seed), 'standard_normal') \
             if self.motion.kind == 'random' else None
 
@@ -78,8 +104,28 @@ class World:
         return self.radio.ranges([robot.pose for robot in self.robots], self.t, redraw)
 
     def command(self, i: int, v: float, w: float) -> bool:
-        """Take a command for robot ``i`` now (m/s, rad/s); False if non-finite: ignored."""
+        """
+        Take a command for robot ``i`` now (m/s, rad/s); False if non-finite: ignored.
+
+        A robot out of the ring takes none (a finite one is dropped).
+        """
+        if not self.ringed[i]:
+            return math.isfinite(v) and math.isfinite(w)
         return self.robots[i].command(v, w, self.t)
+
+    def _call(self) -> None:
+        """Take the roster's word for now: stop the robots that left, set down the new ones."""
+        if self.roster is None:
+            return
+        t = self.t
+        ringed, fielded = self.roster.in_ring(t), self.roster.on_field(t)
+        for i, robot in enumerate(self.robots):
+            if fielded[i] and not self.fielded[i]:
+                robot.place(self.roster.set_down(i, [r.pose for r in self.robots],
+                                                 self.target))
+            if self.ringed[i] and not ringed[i]:
+                robot.stop()
+        self.ringed, self.fielded = list(ringed), list(fielded)
 
     def advance(self) -> None:
         """Advance every robot over one period with its commands, then the target."""
@@ -92,3 +138,4 @@ class World:
             robot.advance(t, dt, goal, motion.speed, move)
         self.target = target.step(motion, goal, dt, turn)
         self.k += 1
+        self._call()

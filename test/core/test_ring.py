@@ -181,3 +181,147 @@ def test_a_noisy_radio_lowers_the_gain_near_balance_and_keeps_it_beyond():
     ahead, behind = 1.0472 + 0.5 * small, 1.0472 - 0.5 * small
     factor = spaced(p, ahead, behind).factor(0.75, 1.0)
     assert factor - 1.0 == pytest.approx(low * small, rel=1e-3)
+
+
+# --- all-pairs ranging: peers ---------------------------------------------------------------
+
+NAMES = [f'robot{i}' for i in range(6)]
+
+
+def _ring_data(spacing: Spacing, bearings: dict[str, tuple[float, float]], own: float,
+               r: float, stamp: float) -> None:
+    """Give ``spacing`` each peer's (bearing, target range) as heard from ``own`` at ``r``."""
+    for name, (bearing, r_j) in bearings.items():
+        d = math.sqrt(r * r + r_j * r_j - 2.0 * r * r_j * math.cos(bearing - own))
+        spacing.neighbour_range(name, stamp, r_j)
+        spacing.inter_range(name, stamp, d)
+
+
+def test_the_ring_order_starts_after_the_robot_itself_or_with_the_list():
+    assert ring.ring_order(NAMES, 'robot2') == ('robot3', 'robot4', 'robot5', 'robot0',
+                                                'robot1')
+    assert ring.ring_order(NAMES, 'robot5') == tuple(NAMES[:5])
+    assert ring.ring_order(['b', 'c', 'a'], 'x') == ('b', 'c', 'a')  # not in it: the others
+
+
+@pytest.mark.parametrize('robots', [2, 3, 4, 5, 6, 10])
+def test_of_every_pair_exactly_one_yields_to_the_other(robots):
+    names = NAMES[:robots] if robots <= 6 else [f'robot{i}' for i in range(robots)]
+    yields = {own: set(ring.ahead_half(ring.ring_order(names, own), own)) for own in names}
+    for a in names:
+        for b in names:
+            if a < b:
+                assert (b in yields[a]) != (a in yields[b]), (a, b)
+    # the robot just ahead is always yielded to (robots >= 3), the one just behind never
+    if robots >= 3:
+        for own in names:
+            order = ring.ring_order(names, own)
+            assert order[0] in yields[own] and order[-1] not in yields[own]
+
+
+def test_peers_give_the_gaps_to_the_nearest_active_robots_in_ring_order():
+    p = ControllerParams()
+    spacing = Spacing(p, NAMES, 'robot0')
+    step = 2.0 * math.pi / 6
+    bearings = {name: (i * step, 0.75) for i, name in enumerate(NAMES) if i}
+    _ring_data(spacing, bearings, 0.0, 0.75, 1.0)
+    assert spacing.active(0.75, 1.0) == NAMES[1:]
+    assert spacing.gaps(0.75, 1.0) == pytest.approx((step, step))
+    assert spacing.factor(0.75, 1.0) == pytest.approx(1.0)
+    # robot1 goes silent: robot2 is the robot ahead, the gap ahead twice the one behind
+    del bearings['robot1']
+    _ring_data(spacing, bearings, 0.0, 0.75, 1.0 + p.spacing_timeout + 0.1)
+    now = 1.0 + p.spacing_timeout + 0.1
+    assert spacing.active(0.75, now) == NAMES[2:]
+    assert spacing.gaps(0.75, now) == pytest.approx((2.0 * step, step))
+    assert spacing.factor(0.75, now) == pytest.approx(
+        spacing_factor(2.0 * step, step, p.spacing_gain, p.min_speed_factor,
+                       p.max_speed_factor))
+    # every peer silent: the robot circles alone
+    assert spacing.factor(0.75, now + p.spacing_timeout + 0.1) == 1.0
+
+
+def test_peers_as_neighbours_give_the_neighbour_modes_factor():
+    """Three robots: the peers are the two neighbours, the factor the same bit for bit."""
+    p = ControllerParams()
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        r, b1, b2 = 0.75 + 0.1 * rng.standard_normal(), *np.sort(rng.uniform(0.1, 6.2, 2))
+        r1, r2 = 0.75 + 0.1 * rng.standard_normal(2)
+        peers = Spacing(p, NAMES[:3], 'robot0')
+        _ring_data(peers, {'robot1': (b1, r1), 'robot2': (b2, r2)}, 0.0, r, 2.0)
+        sides = Spacing(p)
+        _ring_data(sides, {'ahead': (b1, r1), 'behind': (b2, r2)}, 0.0, r, 2.0)
+        assert peers.factor(r, 2.0) == sides.factor(r, 2.0)
+
+
+def test_clearance_and_overtake_hold_for_every_robot_ahead_not_behind():
+    """A robot two places ahead, close by (a fold): the factor is held back; behind: not."""
+    p = ControllerParams()
+    step = 2.0 * math.pi / 6
+    bearings = {name: (i * step, 0.75) for i, name in enumerate(NAMES) if i}
+    free = Spacing(p, NAMES, 'robot0')
+    _ring_data(free, bearings, 0.0, 0.75, 1.0)
+    crowded = Spacing(p, NAMES, 'robot0')
+    ahead = dict(bearings, robot2=(0.1, 0.75))  # robot2 just ahead, at 0.075 m
+    _ring_data(crowded, ahead, 0.0, 0.75, 1.0)
+    assert crowded.factor(0.75, 1.0) <= p.min_speed_factor * 0.1 / p.overtake_gap + 1e-12
+    behind = Spacing(p, NAMES, 'robot0')
+    _ring_data(behind, dict(bearings, robot4=(-0.1, 0.75)), 0.0, 0.75, 1.0)  # yields to us
+    assert behind.factor(0.75, 1.0) == pytest.approx(free.factor(0.75, 1.0))
+
+
+def test_making_way_holds_for_a_silent_peer_ahead_then_runs_the_outer_circle_slowly():
+    """A peer ahead goes silent: held still after HOLD_AGE, then the circle 0.3 m out."""
+    p = ControllerParams(make_way_offset=0.3)
+    step = 2.0 * math.pi / 6
+    bearings = {name: (i * step, 0.75) for i, name in enumerate(NAMES) if i}
+    spacing = Spacing(p, NAMES, 'robot0')
+    _ring_data(spacing, bearings, 0.0, 0.75, 1.0)
+    assert spacing.law_params(0.75, 1.0) is p
+    assert spacing.factor(0.75, 1.0) == pytest.approx(1.0)
+    # robot1 (just ahead) stops talking at 1.0 s; the others go on
+    rest = {k: v for k, v in bearings.items() if k != 'robot1'}
+    t = 1.0
+    while t < 1.0 + p.spacing_timeout + 0.05:
+        t += 0.01
+        _ring_data(spacing, rest, 0.0, 0.75, t)
+        held = spacing.factor(0.75, t)
+        way = spacing.law_params(0.75, t)
+        if t - 1.0 <= ring.HOLD_AGE:
+            assert held > 0.0 and way is p
+        elif t - 1.0 <= p.spacing_timeout:
+            assert held == 0.0 and way is p  # held still: it may have stopped ahead
+    assert way.desired_radius == pytest.approx(1.05) and way.linear_speed == 0.07
+    assert spacing.law_params(0.75, t) is way  # the one set, not rebuilt
+    assert held > 0.0  # out of the ring: no longer held
+    # it is heard again: back on the circle as set
+    _ring_data(spacing, bearings, 0.0, 0.75, t + 0.01)
+    assert spacing.law_params(0.75, t + 0.01) is p
+
+
+def test_a_silent_peer_behind_holds_nobody_and_without_an_offset_nothing_changes():
+    step = 2.0 * math.pi / 6
+    bearings = {name: (i * step, 0.75) for i, name in enumerate(NAMES) if i}
+    rest = {k: v for k, v in bearings.items() if k != 'robot5'}  # the one behind
+    for offset, way_after in ((0.3, True), (0.0, False)):
+        p = ControllerParams(make_way_offset=offset)
+        spacing = Spacing(p, NAMES, 'robot0')
+        _ring_data(spacing, bearings, 0.0, 0.75, 1.0)
+        spacing.law_params(0.75, 1.0)
+        _ring_data(spacing, rest, 0.0, 0.75, 1.5)
+        assert spacing.factor(0.75, 1.5) > 0.0
+        _ring_data(spacing, rest, 0.0, 0.75, 2.5)
+        assert (spacing.law_params(0.75, 2.5) is not p) == way_after
+    # every peer silent (its own radio): alone, on the circle as set
+    spacing = Spacing(ControllerParams(make_way_offset=0.3), NAMES, 'robot0')
+    _ring_data(spacing, bearings, 0.0, 0.75, 1.0)
+    spacing.law_params(0.75, 1.0)
+    assert spacing.law_params(0.75, 5.0) is spacing.params
+
+
+def test_the_circle_made_way_on_must_be_a_valid_design():
+    p = ControllerParams(make_way_offset=-0.2)
+    assert p.making_way().desired_radius == pytest.approx(0.55)
+    with pytest.raises(ValueError, match='make_way_offset: the circle it makes way on'):
+        ControllerParams(make_way_offset=0.7)  # 1.45 m: beyond r_o

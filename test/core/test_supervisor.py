@@ -190,3 +190,30 @@ def test_a_hold_ends_the_margin_probe_and_the_release_begins_with_the_law():
     s.on_enable(True, 1.52, 101.52)
     after = s.on_range(1.53, r, 0.0, 0.0, '', 1.53, 101.53)
     assert isinstance(after, Command) and after.probe == 0  # the law, SETTLE before a probe
+
+
+def test_with_peers_a_silent_peer_puts_the_law_on_the_circle_further_out():
+    """All-pairs peers: the supervisor's core makes way (``core.ring.spaced``), and back."""
+    p = ControllerParams(make_way_offset=0.3)
+    names = ['robot0', 'robot1', 'robot2', 'robot3']
+    s = Supervisor(p, peers=names, own='robot0')
+    assert s.spacing.peers == ('robot1', 'robot2', 'robot3')
+    assert not s.on_neighbour('range', 'robot9', 1.0, 0.75, 1.0)  # not a peer: refused
+    assert s.neighbour_refusal == 'unknown'
+
+    def hear(t, who):
+        for k, name in enumerate(names[1:], start=1):
+            if name in who:
+                assert s.on_neighbour('range', name, t, 0.75, t)
+                assert s.on_neighbour('distance', name, t,
+                                      2 * 0.75 * math.sin(k * math.pi / 4), t)
+    t = 1.0
+    while t < 3.0:
+        hear(t, names[1:] if t < 1.5 else ('robot2', 'robot3'))  # robot1 stops at 1.5 s
+        s.on_range(t, 0.75, 0.0, 0.0, '', t, t)
+        t = round(t + 0.01, 2)
+    assert s.core.params.desired_radius == pytest.approx(1.05)
+    assert s.values()['making_way'] and s.params is p
+    hear(t, names[1:])
+    s.on_range(t, 0.75, 0.0, 0.0, '', t, t)
+    assert s.core.params is p and not s.values()['making_way']

@@ -217,3 +217,80 @@ def test_a_params_file_gives_the_fleet_sim_section_the_fleet_only(tmp_path):
     assert config.read_sections(path)['fleet_sim']['noise_std'] == 0.01  # the node's
     with pytest.raises(config.ConfigError, match='fleet_sim: noise_std: set in the sim_robot'):
         config.load_fleet(path)
+
+
+def test_all_pairs_peers_over_dds_run_as_the_offline_fleet(ros):
+    """
+    ``all_pairs`` over DDS: the peers' topics, and the fleet moves as offline.
+
+    fleet_sim publishes every robot's peers/<name>/range and target_range; controllers
+    with ``peers`` (one list, each finds itself by its namespace) and no remapping move as
+    the offline fleet with all pairs does.
+    """
+    s = sections(CONFIG / 'fleet_3.yaml')
+    names = [namespace(i) for i in range(ROBOTS)]
+    ctrls = [ros.add(Controller, dict(s['controller'], use_sim_time=True, cmd_vel_stamped=True,
+                                      peers=names), namespace=namespace(i))
+             for i in range(ROBOTS)]
+    assert ctrls[1].supervisor.spacing.peers == ('robot2', 'robot0')
+    probe = Probe(ros, ROBOTS)
+    peer_ranges: dict[tuple[int, int], dict] = {}
+    relays: dict[tuple[int, int], dict] = {}
+    for i in range(ROBOTS):
+        for j in range(ROBOTS):
+            if i != j:
+                base = f'{namespace(i)}/peers/{namespace(j)}'
+                probe._record(Range, f'{base}/range', peer_ranges.setdefault((i, j), {}),
+                              lambda m: m.range)
+                probe._record(Range, f'{base}/target_range', relays.setdefault((i, j), {}),
+                              lambda m: m.range)
+    sim = ros.add(FleetSim, fleet_parameters(publish_clock=True, lockstep=True,
+                                             cmd_vel_stamped=True, lockstep_subscribers=2,
+                                             lockstep_timeout=5.0, stop_after=3.0,
+                                             all_pairs=True))
+    steps = sim.stop_steps + 1
+    assert ros.spin_until(lambda: all(c.supervisor.accepted == steps for c in ctrls),
+                          timeout=240.0), [c.supervisor.accepted for c in ctrls]
+    assert ros.spin_until(lambda: all(len(h) == steps for h in relays.values()))
+    for (i, j), heard in relays.items():  # robot j's own range, relayed to robot i
+        assert heard == probe.ranges[j], (i, j)
+    for (i, j), heard in peer_ranges.items():
+        true = np.array([math.dist(probe.odom[i][k], probe.odom[j][k]) for k in heard])
+        np.testing.assert_allclose(list(heard.values()), true, atol=0.01)
+        assert 0.6 * steps < len(heard) < steps + 1, (i, j)
+    assert all(c.supervisor.spacing.active(0.75, sim.t) for c in ctrls)
+    offline = fleet.simulate_fleet(ctrls[0].params, sim.scenario.with_changes(duration=3.0),
+                                   sim.fleet)
+    for robot, traj in zip(sim.robots, offline.robots):
+        # DDS does not order deliveries across topics: a relay that a busy machine delivers
+        # after the range it belongs with acts a step late (a tenth of a millimetre here)
+        assert robot.pose[:2] == pytest.approx((traj.x[-1], traj.y[-1]), abs=0.005)
+
+
+def test_a_controller_refuses_peers_that_name_one_robot_twice(ros):
+    with pytest.raises(ValueError, match='peers: must not name one twice'):
+        ros.add(Controller, {'peers': ['robot1', 'robot1']}, namespace='robot0')
+
+
+def test_a_robot_that_leaves_goes_silent_and_one_that_joins_speaks_from_its_time(ros):
+    """``leave_robot`` 1 at 0.3 s, ``join_robot`` 2 at 0.5 s: their topics, by stamp."""
+    probe = Probe(ros, ROBOTS)
+    heard: dict[int, dict] = {}
+    for j in (1, 2):  # robot0's peer data of the two
+        probe._record(Range, f'robot0/peers/{namespace(j)}/target_range',
+                      heard.setdefault(j, {}), lambda m: m.range)
+    sim = ros.add(FleetSim, fleet_parameters(all_pairs=True, leave_robot=1, leave_time=0.3,
+                                             join_robot=2, join_time=0.5, stop_after=1.0))
+    assert ros.spin_until(lambda: sim.world.k >= sim.stop_steps, timeout=120.0)
+    assert ros.spin_until(lambda: len(probe.ranges[0]) > 0.9 * sim.stop_steps)
+    t0 = min(probe.ranges[0])
+
+    def times(stamps) -> np.ndarray:
+        return np.array([(s - t0[0]) + 1e-9 * (n - t0[1]) for s, n in stamps])
+    left, late = times(probe.ranges[1]), times(probe.ranges[2])
+    assert len(left) and left.max() < 0.3 - 1e-6  # silent from its leave
+    assert len(late) and late.min() >= 0.5 - 1e-6  # nothing before it joins
+    assert times(probe.odom[1]).max() < 0.3 - 1e-6
+    assert times(heard[1]).max() < 0.3 - 1e-6 and times(heard[2]).min() >= 0.5 - 1e-6
+    # the robot that left stands where it stopped: commands to it are dropped
+    assert sim.robots[1].v_held == 0.0 and not sim.world.ringed[1]

@@ -77,8 +77,10 @@ def test_the_fleet_launch_file_remaps_each_controller_to_its_ring_neighbours(mon
     assert defaults['robots'] == '3' and defaults['cmd_vel'] == 'cmd_vel'
     assert defaults['use_sim_time'] == 'false' and defaults['autostart'] == 'true'
     assert defaults['params_file'].args[0][-1] == 'fleet_3.yaml'
+    assert defaults['all_pairs'] == 'false'
     context = {'robots': '4', 'params_file': str(CONFIG / 'fleet_3.yaml'),
-               'cmd_vel': 'wheels/cmd_vel', 'use_sim_time': 'false', 'autostart': 'true'}
+               'cmd_vel': 'wheels/cmd_vel', 'use_sim_time': 'false', 'autostart': 'true',
+               'all_pairs': 'false'}
     controllers = launch.nodes(context)
     controller = config.read_sections(CONFIG / 'fleet_3.yaml')['controller']
     assert len(controllers) == 4
@@ -96,3 +98,11 @@ def test_the_fleet_launch_file_remaps_each_controller_to_its_ring_neighbours(mon
         'autostart': False}
     with pytest.raises(ValueError, match='robots'):
         launch.nodes(dict(context, robots='13'))
+    # all pairs: every controller the fleet's names, the others' ranges remapped to it
+    names = [f'robot{i}' for i in range(4)]
+    for i, node in enumerate(launch.nodes(dict(context, all_pairs='true'))):
+        kw = node.kwargs
+        assert kw['parameters'][3] == {'peers': names}
+        assert kw['remappings'] == [(f'peers/{n}/target_range', f'/{n}/range')
+                                    for n in names if n != f'robot{i}'] + [
+            ('cmd_vel', 'wheels/cmd_vel')]

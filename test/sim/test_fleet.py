@@ -112,10 +112,12 @@ def test_sim_cli_draws_a_fleet(capsys, tmp_path):
 
 
 def test_fleet_files_are_the_experiment_and_valid():
+    """The Khepera experiment's controller, making way past a robot that leaves."""
     khepera = config.read_sections(CONFIG / 'khepera_iv.yaml')['controller']
+    assert khepera['make_way_offset'] == 0.0
     for name, robots in (('fleet_3.yaml', 3), ('fleet_6.yaml', 6)):
         sections = config.read_sections(CONFIG / name)
-        assert sections['controller'] == khepera
+        assert sections['controller'] == dict(khepera, make_way_offset=0.3)
         assert config.load_fleet(CONFIG / name).robots == robots
     assert config.load_fleet(CONFIG / 'khepera_iv.yaml') is None
 

@@ -85,7 +85,8 @@ KEYS = {'config', 'robots', 'first_seed', 'rate', 'noise', 'dropout', 'inter_noi
         'inter_dropout', 'duration', 'radio_failure_robot', 'radio_failure_start',
         'radio_failure_end', 'target_motion', 'target_speed', 'spaced_deg',
         'collision_distance', 'runs', 'safe_fraction', 'spaced_fraction',
-        'collision_free_fraction', 'worst', 'outcomes', 'sensor', 'inter_sensor'}
+        'collision_free_fraction', 'worst', 'outcomes', 'sensor', 'inter_sensor',
+        'all_pairs', 'leave_robot', 'leave_time', 'join_robot', 'join_time'}
 
 
 def test_preflight_cli_runs_a_fleet_file_json_and_csv(capsys, tmp_path):
