@@ -319,7 +319,9 @@ class Spacing:
             return 1.0
         ahead, behind = self.gaps(r, now)
         if ahead != ahead or behind != behind:
-            return 1.0
+            # making way, a robot that hears none of the peers it heard stands still: to
+            # them it is silent, and they make way past it as past a robot that stopped
+            return 0.0 if self.seen and p.make_way_offset != 0.0 else 1.0
         sigma = p.inter_range_noise_std
         if sigma > 0.0:
             noise = gap_noise(sigma, r, ahead, behind)

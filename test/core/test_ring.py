@@ -325,3 +325,27 @@ def test_the_circle_made_way_on_must_be_a_valid_design():
     assert p.making_way().desired_radius == pytest.approx(0.55)
     with pytest.raises(ValueError, match='make_way_offset: the circle it makes way on'):
         ControllerParams(make_way_offset=0.7)  # 1.45 m: beyond r_o
+
+
+def test_making_way_a_robot_that_hears_none_of_its_peers_stands_still():
+    """Its radio failed: to the others it is silent, and they make way past it as stopped."""
+    step = 2.0 * math.pi / 6
+    bearings = {name: (i * step, 0.75) for i, name in enumerate(NAMES) if i}
+    for offset, alone in ((0.3, 0.0), (0.0, 1.0)):
+        spacing = Spacing(ControllerParams(make_way_offset=offset), NAMES, 'robot0')
+        assert ring.spaced(spacing, _Core(spacing.params), 0.75, 0.5) == 1.0  # none heard yet
+        _ring_data(spacing, bearings, 0.0, 0.75, 1.0)
+        core = _Core(spacing.params)
+        ring.spaced(spacing, core, 0.75, 1.0)
+        assert ring.spaced(spacing, core, 0.75, 5.0) == alone
+        assert core.params is spacing.params  # on its own circle: it makes no way itself
+
+
+class _Core:
+    """A stand-in for the RangeController ``spaced`` retunes."""
+
+    def __init__(self, params) -> None:
+        self.params = params
+
+    def retune(self, params) -> None:
+        self.params = params
