@@ -202,7 +202,8 @@ class Spacing:
     stopped on the circle ahead); once a peer that was heard is silent for
     ``spacing_timeout`` while others are heard, the law runs on ``law_params``, the
     circle ``make_way_offset`` further out at ``make_way_speed`` (``making_way``), and
-    back on the circle as set once it is heard again.
+    back on the circle as set once it is heard again. A robot that hears none of the
+    peers it heard (its radio failed) stands still: to them it is a robot that stopped.
     """
 
     SIDES = ('ahead', 'behind')
