@@ -102,3 +102,27 @@ def test_a_controller_that_dies_ends_the_fleet_demo_with_one_line(tmp_path):
         assert not out.exists() and not node_processes(str(tmp_path))
     finally:
         kill_all(demo, str(tmp_path))
+
+
+def test_the_fleet_plan_gives_all_pairs_peers_and_refuses_a_leave():
+    """``--set all_pairs=true``: peers for every controller, no remaps; a leave: refused."""
+    import argparse
+
+    import pytest
+
+    from circumnav_ros.demo.children import DemoError
+    from circumnav_ros.demo.fleet_run import plan
+    from conftest import CONFIG
+
+    path = CONFIG / 'fleet_3.yaml'
+    args = argparse.Namespace(config=path)
+    _, nodes = plan(args, config.load_run(path, {'all_pairs': True}))
+    controllers = [cmd for name, cmd in nodes.nodes if name.endswith('/controller')]
+    assert len(controllers) == ROBOTS
+    for cmd in controllers:
+        assert "peers:=['robot0', 'robot1', 'robot2']" in cmd
+        assert not any(arg.startswith('neighbor_') for arg in cmd)
+    sim = dict(nodes.nodes)['fleet_sim']
+    assert 'lockstep_subscribers:=3' in sim and 'all_pairs:=true' in sim
+    with pytest.raises(DemoError, match='leave_robot and join_robot'):
+        plan(args, config.load_run(path, {'all_pairs': True, 'leave_robot': 1}))

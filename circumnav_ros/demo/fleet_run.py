@@ -11,7 +11,10 @@ range, cmd_vel, odom, range_ahead and range_behind, the target's pose (``robot0/
 one target) and /diagnostics to the bag ``OUT/<config>``, and writes ``OUT/<config>.png``:
 every robot's path around the target, its range, and the gaps over time, from the recorded
 poses. Exit status 0: the barrier held for every robot and the run reached its duration;
-the spacing error and the closest pair are reported, not judged.
+the spacing error and the closest pair are reported, not judged. With ``all_pairs`` the
+controllers get ``peers`` (every robot's name) and no remapping, and the recording leaves
+out range_ahead and range_behind; a leave or a join is refused (a robot silent for part of
+the run: ``circumnav sim`` and ``circumnav preflight`` run them).
 """
 from __future__ import annotations
 
