@@ -296,13 +296,16 @@ class Spacing:
     def gaps(self, r: float, now: float) -> tuple[float, float]:
         """Return (gap ahead, gap behind) in rad for own range ``r``; NaN where stale or 0."""
         if self.peers:
-            active = self.active(r, now)
-            if not active:
-                return math.nan, math.nan
-            return self._gap(active[0], r), self._gap(active[-1], r)
+            return self._ring_gaps(r, self.active(r, now))
         out = [self._gap(side, r) if self._usable(side, r, now) else math.nan
                for side in self.SIDES]
         return out[0], out[1]
+
+    def _ring_gaps(self, r: float, active: list[str]) -> tuple[float, float]:
+        """Return (gap ahead, gap behind) to the first and last of ``active`` (NaN: none)."""
+        if not active:
+            return math.nan, math.nan
+        return self._gap(active[0], r), self._gap(active[-1], r)
 
     def factor(self, r: float, now: float) -> float:
         """
@@ -318,7 +321,8 @@ class Spacing:
         p = self.params
         if p.spacing_gain == 0.0:
             return 1.0
-        ahead, behind = self.gaps(r, now)
+        active = self.active(r, now) if self.peers else []
+        ahead, behind = self._ring_gaps(r, active) if self.peers else self.gaps(r, now)
         if ahead != ahead or behind != behind:
             # making way, a robot that hears none of the peers it heard stands still: to
             # them it is silent, and they make way past it as past a robot that stopped
@@ -332,7 +336,7 @@ class Spacing:
         else:
             f = spacing_factor(ahead, behind, p.spacing_gain, p.min_speed_factor,
                                p.max_speed_factor)
-        yielded = ahead_half(self.active(r, now), self.own) if self.peers else ['ahead']
+        yielded = ahead_half(active, self.own) if self.peers else ['ahead']
         hold = self.peers and p.make_way_offset != 0.0
         for key in yielded:
             if hold and self._age(key, now) > HOLD_AGE:

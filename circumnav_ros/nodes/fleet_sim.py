@@ -35,7 +35,7 @@ from typing import Sequence
 from sensor_msgs.msg import Range
 
 from circumnav_ros.core.ring import namespace
-from circumnav_ros.nodes.sim_robot import range_message, seconds_to_time, SimRobot
+from circumnav_ros.nodes.sim_robot import range_message, SimRobot
 from circumnav_ros.ros import parameters as ros_params
 from circumnav_ros.ros.executor import run
 from circumnav_ros.sim import fleet
@@ -84,7 +84,7 @@ class FleetSim(SimRobot):
                     for pub in pubs)
         return peers and all(t.connected(self.lockstep_subscribers, 0) for t in self.topics)
 
-    def publish_more(self, stamp, redraw: bool, readings: list[Reading]) -> None:
+    def publish_more(self, stamp, redraw: bool, readings: list[Reading], taken) -> None:
         """
         Publish the inter-robot ranges of the step (before the robots' own ranges).
 
@@ -101,8 +101,6 @@ class FleetSim(SimRobot):
                                                                 self.frame_id))
         if not self.relay_pubs:
             return
-        taken_s = self._t0 + world.t - self.scenario.measurement_latency
-        taken = seconds_to_time(taken_s).to_msg() if taken_s >= 0.0 else stamp
         variance = self.scenario.noise_std ** 2
         links = world.radio.links
         for i, pubs in enumerate(self.relay_pubs):

@@ -302,14 +302,14 @@ class SimRobot(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
         world = self.world
-        readings = world.sense(redraw)
-        self.publish_more(stamp, redraw, readings)
-        # the annulus about the target, in the poses' frame (again when the target moved)
-        self.markers.update(stamp, self.odom_frame, world.target[0], world.target[1])
-        sent = []
         # the ranges of a step were taken measurement_latency before it, and stamped then
         taken_s = self._t0 + world.t - self.scenario.measurement_latency
         taken = seconds_to_time(taken_s).to_msg() if taken_s >= 0.0 else stamp
+        readings = world.sense(redraw)
+        self.publish_more(stamp, redraw, readings, taken)
+        # the annulus about the target, in the poses' frame (again when the target moved)
+        self.markers.update(stamp, self.odom_frame, world.target[0], world.target[1])
+        sent = []
         for i, (robot, reading, topics) in enumerate(zip(world.robots, readings, self.topics)):
             if not world.ringed[i]:  # a fleet's robot that left, or not yet set down: silent
                 continue
@@ -324,8 +324,12 @@ class SimRobot(Node):
             return self.lockstep.sent(sent, (taken.sec, taken.nanosec), self._wall())
         return bool(sent)
 
-    def publish_more(self, stamp, redraw: bool, readings: list[Reading]) -> None:
-        """Publish what a subclass adds to each step, before the robots' topics (nothing)."""
+    def publish_more(self, stamp, redraw: bool, readings: list[Reading], taken) -> None:
+        """
+        Publish what a subclass adds to each step, before the robots' topics (nothing).
+
+        ``readings``: the step's (``World.sense``); ``taken``: the stamp of its ranges.
+        """
 
 
 def main(args: Sequence[str] | None = None) -> int:

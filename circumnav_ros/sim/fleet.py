@@ -347,14 +347,13 @@ class Roster:
         return on_field(self.fleet, t).tolist()
 
     def set_down(self, i: int, poses: Sequence[tuple[float, float, float, float]],
-                 target: tuple[float, float, float, float]) -> tuple[float, float, float,
-                                                                     float]:
-        """Return robot ``i``'s pose set down in its slot among ``poses`` around ``target``."""
-        n, (tx, ty) = self.fleet.robots, target[:2]
-        left = self.fleet.leave_robot if self.fleet.leave_time <= self.fleet.join_time else -1
-        ringed = [j for j in range(n) if j not in (i, left)]
-        before = max((j for j in ringed if j < i), default=max(ringed))
-        after = min((j for j in ringed if j > i), default=min(ringed))
+                 target: tuple[float, float, float, float],
+                 ringed: Sequence[bool]) -> tuple[float, float, float, float]:
+        """Return robot ``i``'s pose set down in its slot among the ``ringed`` ``poses``."""
+        tx, ty = target[:2]
+        others = [j for j, in_it in enumerate(ringed) if in_it and j != i]
+        before = max((j for j in others if j < i), default=max(others))
+        after = min((j for j in others if j > i), default=min(others))
         a = math.atan2(poses[before][1] - ty, poses[before][0] - tx)
         b = math.atan2(poses[after][1] - ty, poses[after][0] - tx)
         bearing = a + 0.5 * ((b - a) % (2.0 * math.pi))

@@ -41,8 +41,9 @@ class Roster(Protocol):
     def on_field(self, t: float) -> list[bool]:
         """Return, per robot, whether it is on the field at ``t`` (s)."""
 
-    def set_down(self, i: int, poses: Sequence[Pose], target: Pose) -> Pose:
-        """Return where robot ``i`` is set down among ``poses`` around ``target``."""
+    def set_down(self, i: int, poses: Sequence[Pose], target: Pose,
+                 ringed: Sequence[bool]) -> Pose:
+        """Return where robot ``i`` is set down among the ``ringed`` ``poses`` round ``target``."""
 
 
 class World:
@@ -122,7 +123,7 @@ class World:
         for i, robot in enumerate(self.robots):
             if fielded[i] and not self.fielded[i]:
                 robot.place(self.roster.set_down(i, [r.pose for r in self.robots],
-                                                 self.target))
+                                                 self.target, ringed))
             if self.ringed[i] and not ringed[i]:
                 robot.stop()
         self.ringed, self.fielded = list(ringed), list(fielded)

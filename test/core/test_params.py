@@ -203,3 +203,15 @@ def test_the_core_exports_the_controller_api():
     assert core.Command is Command and core.Rejection is Rejection
     result = core.RangeController(core.ControllerParams()).update(0.0, float('nan'))
     assert isinstance(result, core.Rejection) and result.reason == 'nan'
+
+
+@pytest.mark.parametrize('peers, rule', [(['robot1', ''], 'must not hold an empty name'),
+                                         (['robot1', 'robot1'], 'must not name one twice'),
+                                         ('robot1', 'must be a list of strings'),
+                                         ([1, 2], 'must be a list of strings')])
+def test_peers_is_a_list_of_distinct_names(peers, rule):
+    from circumnav_ros.config.options import ControllerOptions
+
+    with pytest.raises(ValueError, match=f'peers: {rule}'):
+        ControllerOptions(peers=peers)
+    assert ControllerOptions(peers=['robot0', 'robot1']).peers == ('robot0', 'robot1')
