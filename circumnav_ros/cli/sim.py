@@ -131,7 +131,7 @@ def run_fleet(args: argparse.Namespace, params: ControllerParams, scenario: Scen
                          np.array([p.y for p in result.robots]),
                          (first.target_x, first.target_y), result.ring.gaps, params,
                          title=f'{Path(args.config).name}: {fleet.robots} robots, '
-                               f'{scenario.range_rate_hz:g} Hz')
+                               f'{scenario.range_rate_hz:g} Hz', ringed=result.ring.ringed)
     if args.json:
         print(json.dumps(summary))
     else:

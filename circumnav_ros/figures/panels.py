@@ -136,9 +136,16 @@ def four_panels(path: str | Path, t: Sequence[float], r: Sequence[float],
     return save(fig, path, title)
 
 
+def even_gap_deg(ringed: np.ndarray) -> np.ndarray:
+    """Return 360 / M (deg) at each sample, M the robots in the ring then (NaN: none)."""
+    count = np.count_nonzero(np.asarray(ringed, dtype=bool), axis=0).astype(float)
+    return np.divide(360.0, count, out=np.full(count.shape, np.nan), where=count > 0)
+
+
 def fleet_panels(path: str | Path, t: np.ndarray, x: np.ndarray, y: np.ndarray,
                  target: tuple[np.ndarray, np.ndarray], gaps: np.ndarray,
-                 params: ControllerParams, title: str = '') -> Path:
+                 params: ControllerParams, title: str = '',
+                 ringed: np.ndarray | None = None) -> Path:
     """
     Write a fleet's three panels (paths, ranges, gaps) and return the path.
 
@@ -153,11 +160,15 @@ def fleet_panels(path: str | Path, t: np.ndarray, x: np.ndarray, y: np.ndarray,
     target : (xs, ys), (samples,) arrays
         The target's positions (m); the radii are drawn around its last one.
     gaps : (robots, samples) array
-        Robot i's gap to robot i + 1 (rad), counter-clockwise.
+        Robot i's gap to the next robot in the ring (rad), counter-clockwise; NaN while it
+        is out of the ring.
     params : ControllerParams
         Radii for the reference lines.
     title : str
         Figure title.
+    ringed : (robots, samples) bool array, optional
+        Which robots are in the ring (a robot that left or has not joined yet is not): the
+        even gap drawn is 360 / M of the M in it (None: every robot throughout).
 
     """
     import matplotlib
@@ -192,8 +203,11 @@ def fleet_panels(path: str | Path, t: np.ndarray, x: np.ndarray, y: np.ndarray,
     ax.legend(fontsize=7)
     ax = axes[2]
     for i in range(robots):
-        ax.plot(t, np.degrees(gaps[i]), '-', lw=0.8, label=f'robot{i} to robot{(i + 1) % robots}')
-    ax.axhline(360.0 / robots, color='k', ls=':', lw=1, label='360 / N')
+        ax.plot(t, np.degrees(gaps[i]), '-', lw=0.8, label=f'robot{i} to the next')
+    if ringed is None:
+        ax.axhline(360.0 / robots, color='k', ls=':', lw=1, label='360 / N')
+    else:
+        ax.plot(t, even_gap_deg(ringed), 'k:', lw=1, label='360 / N in the ring')
     ax.set_xlabel('t (s)')
     ax.set_ylabel('gap (deg)')
     ax.set_title('angular gaps at the target')

@@ -10,6 +10,7 @@ import pytest
 
 from circumnav_ros.cli import main
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.figures.panels import even_gap_deg
 from circumnav_ros.sim import fleet as fleet_sim
 from circumnav_ros.sim.fleet import (Fleet, links, links_down, Radio, respaced_time,
                                      simulate_fleet, starts, summarize_fleet)
@@ -145,3 +146,14 @@ def test_the_sim_json_reports_the_active_robots_and_when_they_respaced(capsys):
     main(['sim', '--config', str(CONFIG / 'fleet_3.yaml'), '--duration', '12', '--set',
           'all_pairs=true', '--set', 'leave_robot=1', '--set', 'leave_time=10', '--json'])
     assert json.loads(capsys.readouterr().out)['active_robots'] == [0, 2]
+
+
+def test_the_fleet_plot_draws_the_even_gap_of_the_robots_in_the_ring(tmp_path):
+    ringed = np.array([[True, True, True], [True, False, False], [True, True, False]])
+    assert even_gap_deg(ringed) == pytest.approx([120.0, 180.0, 360.0])
+    assert math.isnan(even_gap_deg(np.zeros((2, 1), dtype=bool))[0])
+    plot = tmp_path / 'leave.png'
+    main(['sim', '--config', str(CONFIG / 'fleet_3.yaml'), '--duration', '3', '--set',
+          'all_pairs=true', '--set', 'leave_robot=1', '--set', 'leave_time=2', '--plot',
+          str(plot)])
+    assert plot.stat().st_size > 0
