@@ -145,7 +145,7 @@ class Supervisor:
 
     def _certify(self) -> None:
         if self.core.started and math.isfinite(self.first_range):
-            self.certificate = worst_case(self.first_range, self.core.z, self.params)
+            self.certificate = worst_case(self.first_range, self.core.z, self.core.params)
 
     def on_neighbour(self, kind: str, side: str, stamp: float, value: float,
                      now: float, source: str = '') -> bool:
@@ -208,8 +208,11 @@ class Supervisor:
         value, at = self.range_rate
         rate = value if now - at <= self.params.range_timeout else None
         at = stamp if stamp != 0.0 else now
+        law_set = self.core.params
         self.speed_factor = spaced(self.spacing, self.core, r, at) \
             if 0.0 < r < math.inf else 1.0
+        if self.core.params is not law_set:  # making way, or back: certify the set in force
+            self._certify()
         result = self.core.update(at, r, rate, min_range, max_range, source,
                                   self.speed_factor)
         self._now = now

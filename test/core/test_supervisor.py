@@ -214,6 +214,10 @@ def test_with_peers_a_silent_peer_puts_the_law_on_the_circle_further_out():
         t = round(t + 0.01, 2)
     assert s.core.params.desired_radius == pytest.approx(1.05)
     assert s.values()['making_way'] and s.params is p
+    # the certificate is the set's in force: the circle 0.3 m further out
+    away = s.values()
+    assert away['certified_range_high'] > 1.05 and away['retunes'] == 0
     hear(t, names[1:])
     s.on_range(t, 0.75, 0.0, 0.0, '', t, t)
     assert s.core.params is p and not s.values()['making_way']
+    assert s.values()['certified_range_high'] < away['certified_range_high']
