@@ -37,6 +37,7 @@ controller:
     spacing_timeout: 1.0
     clearance: 0.3
     overtake_gap: 0.26      # rad: a robot waits rather than overtake the one ahead
+    spacing_wait_band: 0.0  # moving target: near the circle a robot may wait below the floor (0: off)
     inter_range_noise_std: 0.0  # m, the inter-robot range noise the spacing is sized for (0: raw)
     make_way_offset: 0.0     # m, with peers: past a robot that left, this much further out (0: off)
     make_way_speed: 0.07     # m/s, making way: a slower law leaves the circle in a shorter arc

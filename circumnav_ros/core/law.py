@@ -108,7 +108,7 @@ class Law:
                  'noise_boost',
                  'half', 'base', 'vmax',
                  'cap', 'spin', 'lo', 'hi', 'guard', 'clip_limit', 'kappa', 'scale', 'linear',
-                 'clock', 'vk3', 'floor', 'moving', 'floor_spin', 'boosted')
+                 'clock', 'vk3', 'floor', 'moving', 'floor_spin', 'boosted', 'wait_band')
 
     def __init__(self, p: ControllerParams) -> None:
         self.p = p
@@ -119,6 +119,9 @@ class Law:
         self.moving = p.max_target_speed > 0.0
         self.vk3 = v * p.radial_gain if self.moving else 0.0
         self.floor = p.speed_floor
+        # a fleet's spacing may hold a robot below the floor this near the circle (a share of
+        # the barrier width on its side; 0: never)
+        self.wait_band = p.spacing_wait_band if self.moving else 0.0
         self.kappa = p.kappa
         self.clamp_low, self.clamp_high = -p.delta_a * E_R_CLAMP, p.delta_b * E_R_CLAMP
         self.delta_a, self.delta_b = p.delta_a, p.delta_b
@@ -253,7 +256,7 @@ class Law:
             factor = xp.minimum(factor, gap * self.guard / (period + self.delay))
         factor = xp.minimum(factor, speed)
         if self.moving:
-            return self._floored(omega, factor, size, xp)
+            return self._floored(omega, factor, size, xp, r, speed)
         lin, ang = v * factor, omega * factor
         infinite = size == math.inf
         if xp.any(infinite):
@@ -262,24 +265,36 @@ class Law:
             factor = xp.where(infinite, 0.0, factor)
         return lin, ang, factor
 
-    def _floored(self, omega: Any, factor: Any, size: Any, xp: Any) -> tuple[Any, Any, Any]:
+    def _floored(self, omega: Any, factor: Any, size: Any, xp: Any, r: Any = 0.0,
+                 speed: Any = 1.0) -> tuple[Any, Any, Any]:
         """
         ``saturate`` for a moving target: the factor at least ``speed_floor``.
 
         Where the floor lifts the factor, omega is clipped to what the wheels allow at the
         floor speed (the path's curvature is bounded instead of the speed going to 0).
+        Within ``spacing_wait_band`` of the barrier width from the circle (on the robot's
+        side) a fleet's spacing factor ``speed`` below the floor is kept (down to 0: the
+        robot waits, standing still, rather than run into the robot ahead).
         """
         floor = self.floor
         factor = xp.maximum(factor, floor)
+        band = self.wait_band
+        if band > 0.0:
+            e = r - self.d
+            waiting = (speed < floor) & (e > -band * self.delta_a) & (e < band * self.delta_b)
+            if xp.any(waiting):
+                factor = xp.where(waiting, xp.minimum(factor, speed), factor)
         lin = self.v * factor
         ang = omega * factor
-        lifted = factor == floor
+        lifted = factor <= floor
         if xp.any(lifted):
             spin = self.floor_spin
             ang = xp.where(lifted, xp.clip(ang, -spin, spin), ang)
         infinite = size == math.inf
         if xp.any(infinite):
             ang = xp.where(infinite, xp.copysign(self.floor_spin, omega), ang)
+            if band > 0.0:
+                ang = xp.where(infinite & (factor < floor), ang * (factor / floor), ang)
         return lin, xp.clip(ang, -TURN_RATE_CEILING, TURN_RATE_CEILING), factor
 
     def command(self, r: Any, s: Any, period: Any, xp: Any = SCALAR, speed: Any = 1.0

@@ -301,6 +301,12 @@ class ControllerParams(Parameters):
     overtake_gap: float = parameter(0.26, 'fleet: below this gap ahead the factor falls '
                                     'from min_speed_factor to 0 at a gap of 0: a robot waits '
                                     'rather than overtake (0: off)', 'rad', 0.0, 3.14)
+    spacing_wait_band: float = parameter(0.0, 'fleet, moving target: within this share of '
+                                         'the law\'s barrier width on its side of the circle '
+                                         'a spacing factor below the speed floor is kept, '
+                                         'down to 0 (the robot waits; at most 0.5: released '
+                                         'well inside the barriers); 0: the floor holds '
+                                         'every robot', '', 0.0, 0.5)
     inter_range_noise_std: float = parameter(0.0, 'fleet: the inter-robot range noise the '
                                              'spacing is sized for: each range to a '
                                              'neighbour a median of three, low-passed; a '

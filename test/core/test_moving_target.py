@@ -144,3 +144,30 @@ def test_the_supervisor_reports_escape_and_the_estimate():
     assert sup.values()['escaping'] == 'inner'
     assert (ERROR, 'range at or beyond the inner barrier: escaping (moving away from the '
                    'target)') in reasons(sup.state(t[-1], t[-1]))
+
+
+def test_the_spacing_factor_waits_below_the_floor_only_within_the_wait_band():
+    """spacing_wait_band: near the circle a fleet's factor below the floor is kept, to 0."""
+    waits = ControllerParams(max_target_speed=0.1, spacing_wait_band=0.5)
+    floor = waits.speed_floor
+    d = waits.desired_radius
+    inner, outer = d - 0.5 * waits.delta_a, d + 0.5 * waits.delta_b
+    plain, lw = law.Law(MOVING), law.Law(waits)
+    omega = 0.8
+    for r in (d, inner + 1e-3, outer - 1e-3):
+        for speed in (0.0, 0.5 * floor):
+            lin, ang, factor = lw.saturate(omega, r, 0.01, speed=speed)
+            assert factor == speed and lin == waits.linear_speed * speed
+            assert ang == pytest.approx(omega * speed)
+            assert plain.saturate(omega, r, 0.01, speed=speed)[2] == floor  # the floor holds
+    for r in (inner - 1e-3, outer + 1e-3):  # outside the band: the floor as ever
+        assert lw.saturate(omega, r, 0.01, speed=0.0) == plain.saturate(omega, r, 0.01, speed=0.0)
+    for speed in (floor, 1.0, 1.4):  # a factor at or above the floor: no change
+        assert lw.saturate(omega, d, 0.01, speed=speed) == \
+            plain.saturate(omega, d, 0.01, speed=speed)
+    xs = np.array([d, inner - 1e-3])  # the vector form agrees
+    lin, ang, factor = lw.saturate(np.full(2, omega), xs, 0.01, np, speed=np.zeros(2))
+    assert factor.tolist() == [0.0, floor]
+    static = law.Law(ControllerParams(spacing_wait_band=0.5))  # inert for a static target
+    assert static.saturate(omega, d, 0.01, speed=0.0) == \
+        law.Law(ControllerParams()).saturate(omega, d, 0.01, speed=0.0)
