@@ -205,3 +205,25 @@ def test_in_a_fleet_of_six_only_the_failed_robot_and_its_neighbours_circle_alone
 def test_a_radio_failure_must_name_a_robot_and_a_window(values, message):
     with pytest.raises(ValueError, match=message.replace('(', r'\(').replace(')', r'\)')):
         Fleet(robots=3, **values)
+
+
+def test_around_a_moving_target_a_robot_held_back_waits_below_the_floor_in_the_band():
+    """
+    ``spacing_wait_band``: six robots round a target on a circle at 0.1 m/s (docs/fleet.md).
+
+    With the speed floor holding every robot (band 0) a robot held back behind the one
+    ahead still drives at 1.5 ubar and runs into it; with the band it waits (a factor below
+    the floor) and every pair stays 0.15 m apart, every robot inside (seed 11: 0.06 m
+    against 0.54 m).
+    """
+    run = config.load_run(CONFIG / 'fleet_6.yaml', dict(
+        max_target_speed=0.1, make_way_offset=0.0, spacing_gain=3.0, min_speed_factor=0.15,
+        target_motion='circle', target_speed=0.1, fleet_seed=11, duration=20.0))
+    floor = run.params.speed_floor
+    floored = simulate_fleet(run.params, run.scenario, run.fleet)
+    waits = run.params.with_changes(spacing_wait_band=0.35)
+    waited = simulate_fleet(waits, run.scenario, run.fleet)
+    assert floored.min_distance.min() < 0.15 <= waited.min_distance.min()
+    assert min(np.nanmin(tr.factor) for tr in floored.robots) >= floor * (1.0 - 1e-12)
+    assert min(np.nanmin(tr.factor) for tr in waited.robots) < floor
+    assert summarize_fleet(waited, waits)['barrier_held']
