@@ -165,6 +165,11 @@ def test_the_spacing_factor_waits_below_the_floor_only_within_the_wait_band():
     for speed in (floor, 1.0, 1.4):  # a factor at or above the floor: no change
         assert lw.saturate(omega, d, 0.01, speed=speed) == \
             plain.saturate(omega, d, 0.01, speed=speed)
+    # an undefined (infinite) nominal turn while waiting: the spin scaled down with the factor
+    lin, ang, factor = lw.saturate(math.inf, d, 0.01, speed=0.0)
+    assert (lin, ang, factor) == (0.0, 0.0, 0.0)
+    half = lw.saturate(math.inf, d, 0.01, speed=0.5 * floor)
+    assert half[1] == pytest.approx(0.5 * plain.saturate(math.inf, d, 0.01, speed=0.0)[1])
     xs = np.array([d, inner - 1e-3])  # the vector form agrees
     lin, ang, factor = lw.saturate(np.full(2, omega), xs, 0.01, np, speed=np.zeros(2))
     assert factor.tolist() == [0.0, floor]
