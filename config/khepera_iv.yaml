@@ -37,6 +37,7 @@ controller:
     inter_range_noise_std: 0.0  # m, the inter-robot range noise the spacing is sized for (0: raw)
     make_way_offset: 0.0     # m, with peers: past a robot that left, this much further out (0: off)
     make_way_speed: 0.07     # m/s, making way: a slower law leaves the circle in a shorter arc
+    start_probe_radius: 0.0  # m, a loop and a turn to the circling direction before the law (0: off)
     range_offset: 0.0       # m, subtracted from every range (a UWB bias's calibration)
     range_noise_std: 0.0    # m, the range noise the design is sized for (0: exact)
     max_delay: 0.0          # s, the delay from a range to its command taking effect

@@ -171,6 +171,10 @@ def run(args: argparse.Namespace) -> int:
         return run_fleet(args, base, scenario, fleet)
     _refuse(args, [*FLEET_DEFAULTS, 'out'], f'only for a fleet file (a fleet_sim section); '
             f'{args.config} has none')
+    if base.start_probe_radius:
+        raise UsageError(f'start_probe_radius: the grid of one robot runs the law from every '
+                         f'heading and does not simulate the start probe; --set '
+                         f'start_probe_radius=0 here (got {base.start_probe_radius:g})')
     args = argparse.Namespace(**{**vars(args), **{
         k: v for k, v in GRID_DEFAULTS.items() if getattr(args, k) is None}})
     if args.target_directions < 1:

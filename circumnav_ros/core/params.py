@@ -319,6 +319,12 @@ class ControllerParams(Parameters):
     make_way_speed: float = parameter(0.07, 'fleet with peers: |linear_speed| while making '
                                       'way (a slower law turns off the circle in a shorter '
                                       'arc)', 'm/s', 0.001, 10.0)
+    start_probe_radius: float = parameter(0.0, 'before the law\'s first start, drive one loop '
+                                          'of this radius (at most a share of the gap to the '
+                                          'nearer barrier), find the target\'s bearing from '
+                                          'its ranges and turn in place to the circling '
+                                          'direction: starts in any heading (0: off)', 'm',
+                                          0.0, 1.0)
     range_offset: float = parameter(0.0, 'subtracted from every range: the calibration of a '
                                     'range bias (UWB antenna delay)', 'm', -10.0, 10.0)
     range_noise_std: float = parameter(0.0, 'the range noise the design is sized for: a wider '

@@ -38,7 +38,8 @@ from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.core.xp import SCALAR
 
 LAW, LOOP, TURN, LEG, WAIT = 0, 1, 2, 3, 4
-PHASES = ('law', 'loop', 'turn', 'leg', 'wait')
+START_LOOP, START_TURN = 5, 6  # the start probe's (start_probe_radius), before the law
+PHASES = ('law', 'loop', 'turn', 'leg', 'wait', 'start loop', 'start turn')
 FILTER = 0.5  # s: the time constant of the probe's low-passed range r_p
 SHARE = 0.3  # rho = SHARE * the gap to the annulus's barrier (less 2 sigma of its mean)
 WAIT_SHARE = 0.25  # WAIT ends once 2 sigma of the mean range is within this share of the gap
@@ -55,6 +56,7 @@ LEG_SHARE = 0.25  # the leg's speed, of |linear_speed|
 EXIT_SIGMAS = 2.0  # the leg ends this many range_noise_std inside the law's barrier
 PROGRESS = 0.0  # a segment led back in when the range moved this many sd of it circlewards
 SEGMENT = 0.7  # a leg goes this share of the sure gap at a time, then WAITs: nearer the circle?
+START_SLACK = 0.5  # s: the start probe's hold beyond one loop and a half turn
 SUMS = 9  # n, sum s, c, ss, cc, sc, r, rs, rc
 
 
@@ -141,6 +143,21 @@ def leg_heading(phi: Any, side: Any, v_sign: float) -> Any:
     inner = side < 0.0
     motion = phi + (1.0 - inner) * math.pi + v_sign * BLEND * (2.0 * inner - 1.0)
     return motion + (v_sign < 0.0) * math.pi
+
+
+def start_heading(phi: Any, v_sign: float) -> Any:
+    """
+    Return the heading along the tangent the law circles along, the target's bearing ``phi``.
+
+    The motion's direction is phi + pi/2 for v > 0 (counter-clockwise), phi - pi/2 for
+    v < 0, and a robot driving backwards faces against its motion: phi + pi/2 either way.
+    """
+    return phi + v_sign * 0.5 * math.pi + (v_sign < 0.0) * math.pi
+
+
+def start_time(rate: float) -> float:
+    """Return how long the start probe holds the law back (s): a loop and half a turn."""
+    return 3.0 * math.pi / rate + START_SLACK
 
 
 def turn_step(rest: Any, dt: Any, rate: float, xp: Any = SCALAR) -> Any:

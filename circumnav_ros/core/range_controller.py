@@ -111,6 +111,7 @@ class RangeController:
         self.source: str | None = None
         self.last_range = math.nan  # the last accepted range (the outlier gate's reference)
         self.outliers = 0  # outliers in a row
+        self.aligned = False  # the law has commanded (start_probe_radius: after the start probe)
 
     def retune(self, params: ControllerParams) -> None:
         """Use ``params`` from the next sample on; z and the sample history are kept."""
@@ -125,6 +126,8 @@ class RangeController:
         self._probe = params.range_noise_std > 0.0 and not self.law.moving and not self._rate
         self._probe_turn = probe.turn_rate(params)
         self._v_sign = math.copysign(1.0, params.linear_speed)
+        # the start probe (start_probe_radius): a static target only (the loop's fit needs one)
+        self._start_rho = 0.0 if self.law.moving else params.start_probe_radius
 
     def reset(self) -> None:
         """Forget the sample history: the next sample re-initialises z."""
@@ -138,6 +141,7 @@ class RangeController:
         self._r_p = math.nan
         self._p_dt, self._p_weight = math.nan, 1.0
         self._sent = (0.0, 0.0)  # the last command sent (v, omega): the one in force
+        self._start_phase = probe.LAW  # the start probe's (START_LOOP, START_TURN), LAW: none
 
     def corrected(self, r: float) -> float:
         """Return a range with the calibration ``range_offset`` taken off (m)."""
@@ -223,6 +227,12 @@ class RangeController:
         dt = stamp - self.last_stamp
         z = self.z
         fresh = z != z or dt > p.range_timeout or resync  # z is NaN until started
+        if self._start_rho > 0.0 and not self.aligned:
+            move = self._start_step(r, dt, fresh)
+            if move is True:  # aligned: the law afresh
+                fresh = True
+            else:
+                return self._probe_command(stamp, r, y, dt, fresh, move, self._start_phase)
         if self._probe:
             move = self._probe_step(r, dt)
             if move is True:  # the leg has just ended: the law afresh
@@ -259,6 +269,7 @@ class RangeController:
         self.last_stamp = stamp
         self._last_y = y
         self._sent = (lin, ang)
+        self.aligned = True
         return _new(Command, (stamp, r, lin, ang, left, right, factor, nominal, z,
                               b, r - p.desired_radius, False, lam, escape, probe.LAW))
 
@@ -362,8 +373,55 @@ class RangeController:
         self._sums = (0.0,) * probe.SUMS
         self._known = False
 
+    def _start_step(self, r: float, dt: float, fresh: bool) -> tuple[float, float] | bool:
+        """
+        Advance the start probe (``start_probe_radius``) by one accepted range.
+
+        Return its (v, omega), or True once the robot faces the circling direction (the
+        law then starts afresh). ``fresh``: the first range, or the first after a gap
+        longer than ``range_timeout``: the loop begins (again). The loop, of radius rho at
+        most ``probe.SHARE`` of the gap to the nearer law barrier (and at most the law's
+        speed over the turn rate), keeps the robot within
+        2 rho of where it began; the fit of its ranges (``probe.fit``) gives the target's
+        bearing phi, and the robot turns in place to the tangent the law circles along
+        (``probe.start_heading``). A start beyond a law barrier skips the probe.
+        """
+        p = self.params
+        w = self._probe_turn
+        if fresh or self._start_phase == probe.LAW:
+            room = min(r - self.law.lo, self.law.hi - r)
+            if not room > 0.0:
+                self.aligned = True
+                return True
+            self._start_phase = probe.START_LOOP
+            self._rho = min(self._start_rho, max(probe.SHARE * room, probe.RHO_FLOOR),
+                            abs(p.linear_speed) / w)  # the loop no faster than the law
+            self._need = probe.samples_needed(self._rho, p.range_noise_std)
+            self._theta = 0.0
+            self._sums = (0.0,) * probe.SUMS
+            self._elapsed = 0.0
+        else:
+            self._theta += self._sent[1] * dt
+            self._elapsed += dt
+        if self._start_phase == probe.START_LOOP:
+            lin = self._v_sign * w * self._rho
+            self._sums = probe.accumulate(self._sums, self._theta - w * p.max_delay, r)
+            loops = abs(self._theta) / (2.0 * math.pi)
+            if not (loops >= 1.0 and self._sums[0] >= self._need or loops >= probe.MAX_LOOPS):
+                return lin, w
+            phi, _, _ = probe.fit(self._sums, w, lin)
+            self._goal = probe.start_heading(phi, self._v_sign)
+            self._start_phase = probe.START_TURN
+        rest = probe.wrap(self._goal - self._theta - self._sent[1] * p.max_delay)
+        if abs(rest) > probe.TURN_TOLERANCE:
+            return 0.0, probe.turn_step(rest, dt, w)
+        if self._elapsed < probe.start_time(w):  # every robot of a fleet starts together
+            return 0.0, 0.0
+        self._start_phase = probe.LAW
+        return True
+
     def _probe_command(self, stamp: float, r: float, y: float, dt: float, fresh: bool,
-                       move: tuple[float, float]) -> Command:
+                       move: tuple[float, float], phase: int | None = None) -> Command:
         """Return the probe's command; z is kept on the law's clock meanwhile."""
         p = self.params
         if fresh:
@@ -379,4 +437,4 @@ class RangeController:
         self._sent = move
         return _new(Command, (stamp, r, lin, ang, left, right, 1.0, ang, z,
                               law.beta(z, y, p.kappa), r - p.desired_radius, False, 1.0,
-                              False, self._phase))
+                              False, self._phase if phase is None else phase))

@@ -22,7 +22,7 @@ class ControllerState:
     started: bool = False           # a range was accepted since start
     at_barrier: bool = False        # the last accepted range was at or beyond a barrier
     escaping: str = ''              # moving target: which barrier the range is at or beyond
-    probing: str = ''               # the margin probe's phase (core.probe), '' in the law
+    probing: str = ''               # the margin or start probe's phase (core.probe.PHASES)
     target_speed: float = float('nan')  # estimated target speed (m/s)
     max_target_speed: float = 0.0   # the design's bound (m/s; 0: static)
     silent_for: float = 0.0         # s without an accepted range (node clock)
@@ -50,7 +50,10 @@ def reasons(s: ControllerState) -> list[tuple[int, str]]:
         out.append((ERROR, f'range at or beyond the {s.escaping} barrier: escaping ({way})'))
     elif s.at_barrier:
         out.append((ERROR, 'stopped: range at or beyond a barrier'))
-    if s.probing and not (s.halted or s.timed_out):
+    if s.probing.startswith('start') and not (s.halted or s.timed_out):
+        out.append((OK, f'starting: the start probe\'s {s.probing[6:]} (a loop, then a turn '
+                        f'in place to the circling direction)'))
+    elif s.probing and not (s.halted or s.timed_out):
         out.append((WARN, f'beyond a law barrier: the margin probe ({s.probing})'))
     if not s.halted:
         if s.emergency_stop:

@@ -324,7 +324,7 @@ class Supervisor:
         return 'inner' if last.e_r < 0.0 else 'outer'
 
     def _probing(self) -> str:
-        """Return the margin probe's phase of the last command ('' in the law)."""
+        """Return the margin or start probe's phase of the last command ('' in the law)."""
         last = self.last
         return probe.PHASES[last.probe] if last is not None and last.probe else ''
 
@@ -356,7 +356,8 @@ class Supervisor:
             'linear': last.linear if moving else 0.0,
             'angular': last.angular if moving else 0.0,
             'escaping': self._escaping(),
-            'margin_probe': self._probing(),
+            'margin_probe': '' if self._probing().startswith('start') else self._probing(),
+            'start_probe': self._probing()[6:] if self._probing().startswith('start') else '',
             'speed_factor': self.speed_factor,
             'making_way': self.core.params is not self.params,
             'gap_ahead': gaps[0],

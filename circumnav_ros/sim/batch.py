@@ -95,6 +95,10 @@ def simulate_batch(params: ControllerParams, starts: Starts, sensing: Scenario,
         1 runs in this process. Results do not depend on it.
 
     """
+    if params.start_probe_radius:
+        raise ValueError(f'start_probe_radius: the batch runs the law from its starts and '
+                         f'does not simulate the start probe; set it to 0 (got '
+                         f'{params.start_probe_radius!r})')
     n = len(starts.x)
     if workers > 1 and n > 1:
         chunk = min(chunk, -(-n // workers))

@@ -8,6 +8,7 @@ import pytest
 
 from circumnav_ros.core import probe
 from circumnav_ros.core.params import ControllerParams
+from circumnav_ros.core.law import Law
 from circumnav_ros.core.range_controller import Command, RangeController
 
 # config/khepera_iv.yaml's design with the mocap_wifi envelope: law barriers 3.5 cm in
@@ -142,3 +143,85 @@ def test_a_silence_longer_than_range_timeout_begins_the_probe_afresh():
     _drive(c, lo - 0.01, 0.01, 150)
     after = c.update(1.5 + 2.0 * p.range_timeout, lo - 0.01)
     assert isinstance(after, Command) and after.probe == probe.LAW
+
+
+# the start probe (start_probe_radius): config/fleet_6.yaml's design, a loop of 2 cm
+START = dict(k1=3.0, k2=1.0, kappa=4.0, max_turn_rate=2.0, start_probe_radius=0.02)
+
+
+def _unicycle(c: RangeController, x: float, y: float, yaw: float, seconds: float,
+              dt: float = 0.01, silent: tuple[float, float] = (0.0, 0.0)
+              ) -> list[tuple[float, float, float, float, Command]]:
+    """Drive a unicycle (exact arcs) around a target at the origin by ``c``'s commands."""
+    out = []
+    v = w = 0.0
+    for k in range(int(round(seconds / dt))):
+        t = k * dt
+        if not silent[0] <= t < silent[1]:
+            cmd = c.update(t, math.hypot(x, y))
+            assert isinstance(cmd, Command)
+            out.append((t, x, y, yaw, cmd))
+            v, w = cmd.linear, cmd.angular
+        if abs(w) > 1e-12:
+            x += v / w * (math.sin(yaw + w * dt) - math.sin(yaw))
+            y -= v / w * (math.cos(yaw + w * dt) - math.cos(yaw))
+        else:
+            x, y = x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt
+        yaw += w * dt
+    return out
+
+
+def _tangent_error(x: float, y: float, yaw: float) -> float:
+    """Return the heading's angle from the counter-clockwise tangent at (x, y) (rad)."""
+    return abs(probe.wrap(yaw - math.atan2(y, x) - 0.5 * math.pi))
+
+
+@pytest.mark.parametrize('r0', [0.6, 0.9, 1.3])
+@pytest.mark.parametrize('heading', np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False))
+def test_the_start_probe_turns_the_robot_to_the_circling_direction_from_any_heading(
+        r0, heading):
+    """A loop near where it was set down, a turn in place, then the law: along the tangent."""
+    p = ControllerParams(**START)
+    run = _unicycle(RangeController(p), r0, 0.0, heading, 12.0)
+    law_at = next(k for k, row in enumerate(run) if row[4].probe == probe.LAW)
+    t, x, y, yaw, cmd = run[law_at]
+    assert t >= probe.start_time(probe.turn_rate(p))  # every robot starts the law together
+    assert cmd.linear > 2.0 * probe.turn_rate(p) * 0.02  # the law's speed, not the loop's
+    assert _tangent_error(x, y, yaw) < math.radians(5.0)
+    # until then within 2 rho of the start: the loop, then turns in place
+    assert max(math.hypot(row[1] - r0, row[2]) for row in run[:law_at]) <= 0.04 + 1e-9
+    assert {row[4].probe for row in run[:law_at]} == {probe.START_LOOP, probe.START_TURN}
+
+
+def test_the_start_probe_loop_is_smaller_near_a_barrier():
+    """The loop's radius is at most SHARE of the gap to the nearer law barrier."""
+    p = ControllerParams(**START)
+    lo = Law(p).lo
+    r0 = lo + 0.03
+    run = _unicycle(RangeController(p), r0, 0.0, 1.0, 3.0)
+    assert max(math.hypot(row[1] - r0, row[2]) for row in run) <= 2.0 * probe.SHARE * 0.03 + 1e-9
+    assert min(math.hypot(row[1], row[2]) for row in run) > lo
+
+
+def test_the_start_probe_runs_once_and_not_around_a_moving_target():
+    """Off, around a moving target or beyond a law barrier: the law at once; and only once."""
+    for p, r0 in ((ControllerParams(**dict(START, start_probe_radius=0.0)), 0.9),
+                  (ControllerParams(**dict(START, max_target_speed=0.1)), 0.9),
+                  (ControllerParams(**START), Law(ControllerParams(**START)).lo - 0.002)):
+        cmd = RangeController(p).update(0.0, r0)
+        assert isinstance(cmd, Command) and cmd.probe == probe.LAW
+    c = RangeController(ControllerParams(**START))
+    run = _unicycle(c, 0.9, 0.0, 2.0, 12.0)
+    assert run[-1][4].probe == probe.LAW and c.aligned
+    c.reset()  # as at a barrier: z afresh, the heading is the law's already
+    assert c.update(20.0, 0.9).probe == probe.LAW
+
+
+def test_a_silence_during_the_start_probe_begins_it_afresh():
+    """The dead-reckoned heading is void after range_timeout: the loop again from there."""
+    p = ControllerParams(**START)
+    run = _unicycle(RangeController(p), 0.9, 0.0, 2.5, 16.0, silent=(3.0, 4.0))
+    law_at = next(row[0] for row in run if row[4].probe == probe.LAW)
+    assert law_at >= 4.0 + probe.start_time(probe.turn_rate(p)) - 0.02
+    t, x, y, yaw, _ = next(row for row in run if row[4].probe == probe.LAW)
+    assert _tangent_error(x, y, yaw) < math.radians(5.0)

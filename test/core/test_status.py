@@ -23,6 +23,11 @@ PREFLIGHT = 'preflight: 3 of 48 grid starts cross a barrier at 100 Hz'
      ["second source (frame_id 'robot2'); following 'robot1'"]),
     (ControllerState(halted='SIGTERM received', started=True, warnings=(PREFLIGHT,)), ERROR,
      ['halted: SIGTERM received; zero twist sent', PREFLIGHT]),
+    # the start probe is how a robot set down in any heading starts: no warning
+    (ControllerState(started=True, probing='start loop'), OK, ["start probe's loop"]),
+    (ControllerState(started=True, probing='start turn', warnings=(PREFLIGHT,)), WARN,
+     [PREFLIGHT, "start probe's turn"]),
+    (ControllerState(started=True, probing='loop'), WARN, ['the margin probe (loop)']),
 ])
 def test_every_reason_is_kept_most_severe_first(state, level, parts):
     got_level, message = summary(state)

@@ -7,7 +7,7 @@ import pytest
 
 from circumnav_ros.core.range_controller import Command, Rejection
 from circumnav_ros.core.params import ControllerParams
-from circumnav_ros.core.status import ERROR, summary, WARN
+from circumnav_ros.core.status import ERROR, OK, summary, WARN
 from circumnav_ros.core.supervisor import SIM_TIME_BACKSTOP, Supervisor
 
 
@@ -178,6 +178,18 @@ def test_the_margin_probe_is_named_in_the_diagnostics_and_warns():
     exact = started()
     exact.on_range(0.0, 0.9, 0.0, 0.0, '', 0.0, 100.0)
     assert exact.values()['margin_probe'] == ''
+
+
+def test_the_start_probe_is_named_in_the_diagnostics_without_a_warning():
+    """start_probe_radius: the loop, then the turn, named; the status stays OK."""
+    s = started(ControllerParams(start_probe_radius=0.02))
+    s.on_range(0.0, 0.9, 0.0, 0.0, '', 0.0, 100.0)
+    assert s.values()['start_probe'] == 'loop' and s.values()['margin_probe'] == ''
+    level, message = summary(s.state(0.0, 100.0))
+    assert level == OK and "start probe's loop" in message
+    plain = started()
+    plain.on_range(0.0, 0.9, 0.0, 0.0, '', 0.0, 100.0)
+    assert plain.values()['start_probe'] == ''
 
 
 def test_a_hold_ends_the_margin_probe_and_the_release_begins_with_the_law():

@@ -162,6 +162,7 @@ def test_preflight_cli_set_overrides_the_file(capsys):
     (['--modes', 'magic'], 'unknown mode'),
     (['--ranges', '0'], '--ranges'),
     (['--rate', '0'], '--rate'),
+    (['--set', 'start_probe_radius=0.02'], 'does not simulate the start probe'),
 ])
 def test_preflight_cli_errors(capsys, args, message):
     assert main(['preflight', '--config', str(CONFIG / 'khepera_iv.yaml'), *args]) == 2
@@ -542,3 +543,11 @@ def test_the_preflights_modes_run_through_the_margin_probe(mode):
     base = ControllerParams(**EXPERIMENT_GAINS, range_noise_std=0.01, max_delay=0.13)
     params, limit = preflight.mode_params(base, mode)
     probe_runs_agree(params, Scenario(noise_std=0.01, duration=10.0, limit_wheels=limit))
+
+
+def test_the_batch_refuses_a_start_probe_it_does_not_simulate():
+    """start_probe_radius > 0: an error, not a run that differs from the scalar loop."""
+    params = ControllerParams(start_probe_radius=0.02)
+    starts = grid_starts(0.7, 0.8, 1, 2)
+    with pytest.raises(ValueError, match='start_probe_radius'):
+        simulate_batch(params, starts, Scenario(duration=1.0))

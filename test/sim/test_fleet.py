@@ -227,3 +227,27 @@ def test_around_a_moving_target_a_robot_held_back_waits_below_the_floor_in_the_b
     assert min(np.nanmin(tr.factor) for tr in floored.robots) >= floor * (1.0 - 1e-12)
     assert min(np.nanmin(tr.factor) for tr in waited.robots) < floor
     assert summarize_fleet(waited, waits)['barrier_held']
+
+
+def test_set_down_in_any_heading_the_start_probe_keeps_every_pair_apart():
+    """
+    ``start_probe_radius``: six robots set down in any heading (seed 12, docs/fleet.md).
+
+    Without it a robot that starts clockwise runs into its neighbour in the first seconds;
+    with it every robot first loops near where it was set down and turns to the tangent,
+    and the law starts for all together, as from the starts facing counter-clockwise.
+    """
+    run = config.load_run(CONFIG / 'fleet_6.yaml', dict(
+        start_heading_spread=math.pi, fleet_seed=12, duration=30.0))
+    plain = simulate_fleet(run.params, run.scenario, run.fleet)
+    probing = run.params.with_changes(start_probe_radius=0.02)
+    probed = simulate_fleet(probing, run.scenario, run.fleet)
+    assert plain.min_distance.min() < 0.15 <= probed.min_distance.min()
+    assert summarize_fleet(probed, probing)['barrier_held']
+    # until the law starts (9.9 s) no robot leaves 2 rho around where it was set down
+    t = probed.robots[0].t
+    early = t < 9.9
+    for traj in probed.robots:
+        moved = np.hypot(traj.x[early] - traj.x[0], traj.y[early] - traj.y[0])
+        assert moved.max() <= 0.04 + 1e-9
+        assert np.abs(traj.linear[~early]).max() > 0.2  # then the law, at its speed
