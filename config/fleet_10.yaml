@@ -37,6 +37,7 @@ controller:
     spacing_wait_band: 0.0  # moving target: near the circle a robot may wait below the floor (0: off)
     inter_range_noise_std: 0.0  # m, the inter-robot range noise the spacing is sized for (0: raw)
     make_way_offset: 0.3     # m, with peers: past a robot that left, this much further out (0: off)
+    make_way_hop: true       # with peers: make way by a radial hop from the circle (false: the law's path)
     make_way_speed: 0.07     # m/s, making way: a slower law leaves the circle in a shorter arc
     start_probe_radius: 0.0  # m, a loop and a turn to the circling direction before the law (0: off)
     range_offset: 0.0       # m, subtracted from every range (a UWB bias's calibration)

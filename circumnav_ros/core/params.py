@@ -316,6 +316,10 @@ class ControllerParams(Parameters):
                                        'silent (it left: stopped where it was), circle this '
                                        'much further out (< 0: further in) to pass it (0: '
                                        'off)', 'm', -2.0, 2.0)
+    make_way_hop: bool = parameter(False, 'fleet with peers: make way by a radial hop from '
+                                   'near the circle (turn in place, straight out '
+                                   'make_way_offset, turn back, the law afresh) instead of '
+                                   'the law\'s path; false: the law\'s path')
     make_way_speed: float = parameter(0.07, 'fleet with peers: |linear_speed| while making '
                                       'way (a slower law turns off the circle in a shorter '
                                       'arc)', 'm/s', 0.001, 10.0)

@@ -28,6 +28,12 @@ section 7). The probe replaces the law there by four moves, each safe whatever t
 
 Every function takes floats or arrays (``xp``); the per-sample state machine that calls them
 has a scalar form (``range_controller.RangeController``) and a vector one (``sim.batch``).
+
+The same moves serve two more of ``RangeController``'s, before and beside the law: the start
+probe (``START_LOOP``, ``START_TURN``; ``start_probe_radius``: a loop where the robot was set
+down, the fit's bearing, a turn in place to the circling direction: starts in any heading)
+and a fleet's radial hop (``HOP_TURN``, ``HOP_LEG``, ``HOP_BACK``; ``make_way_hop``: a
+quarter turn from the circle, straight out, a quarter turn back), docs/design.md, section 6.
 """
 from __future__ import annotations
 
@@ -39,7 +45,13 @@ from circumnav_ros.core.xp import SCALAR
 
 LAW, LOOP, TURN, LEG, WAIT = 0, 1, 2, 3, 4
 START_LOOP, START_TURN = 5, 6  # the start probe's (start_probe_radius), before the law
-PHASES = ('law', 'loop', 'turn', 'leg', 'wait', 'start loop', 'start turn')
+HOP_TURN, HOP_LEG, HOP_BACK = 7, 8, 9  # a fleet's radial hop (make_way_hop)
+PHASES = ('law', 'loop', 'turn', 'leg', 'wait', 'start loop', 'start turn', 'hop turn',
+          'hop leg', 'hop back')
+MARGIN_PHASES = PHASES[1:5]  # the margin probe's
+HOP_NEAR = 0.05  # m: a hop only from this near the circle, where the heading is the tangent
+HOP_SPEED = 0.5  # the hop's leg speed, of |linear_speed|
+HOP_TRAVEL = 1.5  # the leg ends after this many times the hop's length whatever the range
 FILTER = 0.5  # s: the time constant of the probe's low-passed range r_p
 SHARE = 0.3  # rho = SHARE * the gap to the annulus's barrier (less 2 sigma of its mean)
 WAIT_SHARE = 0.25  # WAIT ends once 2 sigma of the mean range is within this share of the gap
@@ -58,6 +70,11 @@ PROGRESS = 0.0  # a segment led back in when the range moved this many sd of it 
 SEGMENT = 0.7  # a leg goes this share of the sure gap at a time, then WAITs: nearer the circle?
 START_SLACK = 0.5  # s: the start probe's hold beyond one loop and a half turn
 SUMS = 9  # n, sum s, c, ss, cc, sc, r, rs, rc
+
+
+def margin(phase: str) -> bool:
+    """Tell whether a phase's name (``PHASES``) is the margin probe's."""
+    return phase in MARGIN_PHASES
 
 
 def turn_rate(p: ControllerParams) -> float:

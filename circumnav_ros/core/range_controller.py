@@ -142,6 +142,7 @@ class RangeController:
         self._p_dt, self._p_weight = math.nan, 1.0
         self._sent = (0.0, 0.0)  # the last command sent (v, omega): the one in force
         self._start_phase = probe.LAW  # the start probe's (START_LOOP, START_TURN), LAW: none
+        self._hop_phase = probe.LAW  # a radial hop's (HOP_TURN, HOP_LEG, HOP_BACK), LAW: none
 
     def corrected(self, r: float) -> float:
         """Return a range with the calibration ``range_offset`` taken off (m)."""
@@ -227,6 +228,12 @@ class RangeController:
         dt = stamp - self.last_stamp
         z = self.z
         fresh = z != z or dt > p.range_timeout or resync  # z is NaN until started
+        if self._hop_phase != probe.LAW:
+            move = self._hop_step(r, dt, fresh)
+            if move is True:  # back along the tangent: the law afresh
+                fresh = True
+            else:
+                return self._probe_command(stamp, r, y, dt, fresh, move, self._hop_phase)
         if self._start_rho > 0.0 and not self.aligned:
             move = self._start_step(r, dt, fresh)
             if move is True:  # aligned: the law afresh
@@ -372,6 +379,67 @@ class RangeController:
         self._theta = 0.0
         self._sums = (0.0,) * probe.SUMS
         self._known = False
+
+    @property
+    def hopping(self) -> bool:
+        """Tell whether a radial hop is under way (``hop``)."""
+        return self._hop_phase != probe.LAW
+
+    def hop(self, r: float, length: float) -> bool:
+        """
+        Begin a radial hop of ``length`` m (> 0: outwards) at the range ``r``; tell if begun.
+
+        Only from within ``probe.HOP_NEAR`` of the circle, where the law has the robot
+        along the tangent: it turns in place a quarter turn (away from the target for an
+        outward hop), drives straight on at ``probe.HOP_SPEED`` of the law's speed until the
+        range has changed by ``length`` (at most ``probe.HOP_TRAVEL`` times it of travel,
+        never up to a law barrier; a retune meanwhile, the making-way set, does not change
+        the hop's speed),
+        turns back and starts the law afresh (a fleet making way: docs/design.md, section 6).
+        """
+        r = self.corrected(r)
+        if length == 0.0 or not abs(r - self.params.desired_radius) <= probe.HOP_NEAR \
+                or not self.started or not self.aligned:
+            return False
+        self._hop_phase = probe.HOP_TURN
+        self._hop_to, self._hop_length = r + length, abs(length)
+        self._hop_speed = probe.HOP_SPEED * self.params.linear_speed  # the set as it was
+        self._hop_side = math.copysign(1.0, length)
+        self._hop_goal = -self._v_sign * self._hop_side * 0.5 * math.pi
+        self._theta = self._travel = 0.0
+        return True
+
+    def _hop_step(self, r: float, dt: float, fresh: bool) -> tuple[float, float] | bool:
+        """
+        Advance the radial hop by one accepted range; True once done (the law afresh).
+
+        ``fresh`` (a gap longer than ``range_timeout``: the dead-reckoned heading is void)
+        ends it at once: the law keeps the barrier from any heading.
+        """
+        p = self.params
+        w = self._probe_turn
+        if fresh:
+            self._hop_phase = probe.LAW
+            return True
+        self._theta += self._sent[1] * dt
+        self._travel += abs(self._sent[0]) * dt
+        if self._hop_phase == probe.HOP_TURN:
+            rest = probe.wrap(self._hop_goal - self._theta - self._sent[1] * p.max_delay)
+            if abs(rest) > probe.TURN_TOLERANCE:
+                return 0.0, probe.turn_step(rest, dt, w)
+            self._hop_phase = probe.HOP_LEG
+            self._travel = 0.0
+        if self._hop_phase == probe.HOP_LEG:
+            if self._hop_side * (r - self._hop_to) < 0.0 and \
+                    self._travel < probe.HOP_TRAVEL * self._hop_length and \
+                    self.law.lo < r < self.law.hi:  # never up to a law barrier
+                return self._hop_speed, 0.0
+            self._hop_phase = probe.HOP_BACK
+        rest = probe.wrap(-self._theta - self._sent[1] * p.max_delay)
+        if abs(rest) > probe.TURN_TOLERANCE:
+            return 0.0, probe.turn_step(rest, dt, w)
+        self._hop_phase = probe.LAW
+        return True
 
     def _start_step(self, r: float, dt: float, fresh: bool) -> tuple[float, float] | bool:
         """

@@ -42,6 +42,15 @@ NOISE_BAND = 2.0  # the low gain's band (``noise_shaped``), in gap noises
 # s: making way (``make_way_offset``), a peer ahead this long silent holds the robot still
 HOLD_AGE = 0.2
 MADE_WAY = 0.5  # making way: at full speed again once this share of the offset off the circle
+# a ring of two (``PairSide``): the leader's factor while it does not know which side the
+# other is on, the window over which it compares the gap's change with its own doing, and
+# the least change of the gap (rad) its own doing must cause in a window to tell
+PAIR_PROBE = 1.25
+PAIR_WINDOW = 0.5  # s
+PAIR_MIN_CHANGE = math.radians(1.0)
+# ... and the band below pi (rad) of the window's mean gap in which the pair counts as
+# spaced (factor 1): near pi the gap's noise folds into a bias below pi (3 deg at 1 mm)
+PAIR_BAND = math.radians(4.0)
 
 
 def namespace(i: int) -> str:
@@ -142,9 +151,14 @@ def spaced(spacing: 'Spacing', core: Any, r: float, now: float) -> float:
 
     ``core`` (a ``RangeController``) is retuned to ``Spacing.law_params`` where that
     changed (making way, or back): the one fleet step of the node and the offline loop.
+    With ``make_way_hop`` making way begins with a radial hop (``RangeController.hop``)
+    where the robot is near the circle.
     """
     way = spacing.law_params(r, now)
     if core.params is not way:
+        base = core.params
+        if base is spacing.params and base.make_way_hop:  # making way begins: a hop?
+            core.hop(r, base.make_way_offset)
         core.retune(way)
     return spacing.factor(r, now)
 
@@ -171,9 +185,12 @@ def ahead_half(active: Sequence[str], own: str) -> list[str]:
     Of n robots on the ring (``active`` and this one), the one k places ahead is ahead when
     k < n / 2; at k = n / 2 (opposite, n even) the pair is settled by name, this robot
     yielding when its own name is the greater. Of every pair exactly one yields to the
-    other.
+    other, but in a ring of two: there the gap to the other robot is the same whichever
+    is ahead, so each yields to the other (a pair that closes slows on both sides).
     """
     n = len(active) + 1
+    if n == 2:  # which of two is ahead no range tells (the gap is the same either way)
+        return list(active)
     return [name for k, name in enumerate(active, start=1)
             if 2 * k < n or (2 * k == n and own > name)]
 
@@ -220,6 +237,7 @@ class Spacing:
         self.seen: set[str] = set()  # the peers heard at some time (``making_way``)
         self._way: tuple[Any, ...] = (None,)  # params, its making-way sets: slow, on
         self._made = False  # making way: off the circle far enough to run at full speed
+        self.pair = PairSide()  # a ring of two: which side the other robot is on
 
     def neighbour_range(self, side: str, stamp: float, r: float) -> None:
         """Take the target range of the neighbour ``ahead`` or ``behind``, or of a peer (m)."""
@@ -328,7 +346,21 @@ class Spacing:
             # them it is silent, and they make way past it as past a robot that stopped
             return 0.0 if self.seen and p.make_way_offset != 0.0 else 1.0
         sigma = p.inter_range_noise_std
-        if sigma > 0.0:
+        lead = len(active) == 1 and self.own > active[0]  # a ring of two: this robot spaces it
+        if lead:
+            side = self.pair.side(now, ahead, abs(p.linear_speed) / self.target_ranges[
+                active[0]][1], abs(p.linear_speed) / r)
+            if side == 0.0:  # not known yet: faster than the other, to learn it
+                f = min(PAIR_PROBE, p.max_speed_factor)
+            elif self.pair.mean >= math.pi - PAIR_BAND:  # spaced as well as the gap tells
+                f = 1.0
+            else:  # the angle counter-clockwise to the other, and the rest of the circle
+                alpha = ahead if side > 0.0 else 2.0 * math.pi - ahead
+                f = spacing_factor(alpha, 2.0 * math.pi - alpha, p.spacing_gain,
+                                   p.min_speed_factor, p.max_speed_factor)
+        elif len(active) == 1:  # the other robot of a ring of two spaces it
+            f = 1.0
+        elif sigma > 0.0:
             noise = gap_noise(sigma, r, ahead, behind)
             f = spacing_factor(noise_shaped(ahead - behind, p.spacing_gain,
                                             effective_gain(p, noise), NOISE_BAND * noise),
@@ -345,6 +377,8 @@ class Spacing:
                 f = min(f, p.min_speed_factor)
             if p.overtake_gap > 0.0:
                 f = min(f, self._held_back(r, key, self._gap(key, r)))
+        if lead:
+            self.pair.sent(f)
         return f
 
     def _held_back(self, r: float, key: str, ahead: float) -> float:
@@ -368,3 +402,58 @@ class Spacing:
         if near >= p.overtake_gap:
             return math.inf
         return p.min_speed_factor * near / p.overtake_gap
+
+
+class PairSide:
+    """
+    Which side the other robot of a ring of two is on, learnt from this robot's own speed.
+
+    Two robots give one unsigned gap theta in [0, pi], the same whichever is ahead (the
+    mirror image). The robot that spaces the pair (the greater name) knows its own factor:
+    over each ``PAIR_WINDOW`` it adds up what its own and the other's angular rates round
+    the target change the counter-clockwise angle alpha to the other by (the other at
+    factor 1: ``|v| / r_j - f |v| / r``), and averages theta (near pi the law of cosines
+    is steep: one gap is several degrees noisy there). Where that change is at least
+    ``min_change`` and the mean theta moved from the last window's by at least half of it
+    (no fold at 0 or pi), theta moved with alpha (the other is within half a circle ahead:
+    +1) or against it (-1). Otherwise the last answer stands (0: none yet).
+    """
+
+    def __init__(self) -> None:
+        self.sign = 0.0
+        self._start = math.nan  # when the window began
+        self._sum = self._n = 0.0  # theta summed over the window, and how many
+        self.mean = math.nan  # the last window's mean theta (rad)
+        self._last = math.nan  # time of the last call
+        self._expected = 0.0  # alpha's change over the window by the rates (rad)
+        self._rate = 0.0  # the own angular rate f |v| / r, f the last sent
+        self._own = 0.0  # |v| / r of the last call
+
+    def side(self, now: float, theta: float, other_rate: float, own_rate: float,
+             min_change: float = PAIR_MIN_CHANGE) -> float:
+        """
+        Return +1, -1 or 0 (unknown) for the gap ``theta`` (rad) at ``now`` (s).
+
+        ``other_rate``, ``own_rate``: |v| / r_j and |v| / r (rad/s, at factor 1).
+        """
+        if not now - self._last <= PAIR_WINDOW:  # the first call, or the pair is new
+            self._start, self.mean = now, math.nan
+            self._sum = self._n = self._expected = 0.0
+        else:
+            self._expected += (other_rate - self._rate) * (now - self._last)
+        self._sum += theta
+        self._n += 1.0
+        if now - self._start >= PAIR_WINDOW:
+            mean, expected = self._sum / self._n, self._expected
+            change = mean - self.mean  # NaN in the first window: no answer
+            if abs(expected) >= min_change and abs(change) >= 0.5 * abs(expected):
+                self.sign = math.copysign(1.0, change * expected)
+            self._start, self.mean = now, mean
+            self._sum = self._n = self._expected = 0.0
+        self._last = now
+        self._own = own_rate
+        return self.sign
+
+    def sent(self, factor: float) -> None:
+        """Take the factor this robot runs at until the next call."""
+        self._rate = factor * self._own

@@ -53,6 +53,8 @@ def reasons(s: ControllerState) -> list[tuple[int, str]]:
     if s.probing.startswith('start') and not (s.halted or s.timed_out):
         out.append((OK, f'starting: the start probe\'s {s.probing[6:]} (a loop, then a turn '
                         f'in place to the circling direction)'))
+    elif s.probing.startswith('hop') and not (s.halted or s.timed_out):
+        out.append((OK, f'making way: a radial hop ({s.probing[4:]})'))
     elif s.probing and not (s.halted or s.timed_out):
         out.append((WARN, f'beyond a law barrier: the margin probe ({s.probing})'))
     if not s.halted:

@@ -356,7 +356,7 @@ class Supervisor:
             'linear': last.linear if moving else 0.0,
             'angular': last.angular if moving else 0.0,
             'escaping': self._escaping(),
-            'margin_probe': '' if self._probing().startswith('start') else self._probing(),
+            'margin_probe': self._probing() if probe.margin(self._probing()) else '',
             'start_probe': self._probing()[6:] if self._probing().startswith('start') else '',
             'speed_factor': self.speed_factor,
             'making_way': self.core.params is not self.params,

@@ -162,13 +162,17 @@ def _unicycle(c: RangeController, x: float, y: float, yaw: float, seconds: float
             assert isinstance(cmd, Command)
             out.append((t, x, y, yaw, cmd))
             v, w = cmd.linear, cmd.angular
-        if abs(w) > 1e-12:
-            x += v / w * (math.sin(yaw + w * dt) - math.sin(yaw))
-            y -= v / w * (math.cos(yaw + w * dt) - math.cos(yaw))
-        else:
-            x, y = x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt
-        yaw += w * dt
+        x, y, yaw = _arc(x, y, yaw, v, w, dt)
     return out
+
+
+def _arc(x: float, y: float, yaw: float, v: float, w: float, dt: float
+         ) -> tuple[float, float, float]:
+    """Return the pose after dt at (v, w): the exact arc."""
+    if abs(w) > 1e-12:
+        return (x + v / w * (math.sin(yaw + w * dt) - math.sin(yaw)),
+                y - v / w * (math.cos(yaw + w * dt) - math.cos(yaw)), yaw + w * dt)
+    return x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt, yaw + w * dt
 
 
 def _tangent_error(x: float, y: float, yaw: float) -> float:
@@ -225,3 +229,56 @@ def test_a_silence_during_the_start_probe_begins_it_afresh():
     assert law_at >= 4.0 + probe.start_time(probe.turn_rate(p)) - 0.02
     t, x, y, yaw, _ = next(row for row in run if row[4].probe == probe.LAW)
     assert _tangent_error(x, y, yaw) < math.radians(5.0)
+
+
+def _drive_on(c: RangeController, state: list[float], t0: float, seconds: float,
+              dt: float = 0.01) -> list[tuple[float, float, float, float, Command]]:
+    """Go on driving the unicycle ``state`` ([x, y, yaw, v, w]) from ``t0`` by ``c``."""
+    out = []
+    x, y, yaw, v, w = state
+    for k in range(int(round(seconds / dt))):
+        t = t0 + k * dt
+        cmd = c.update(t, math.hypot(x, y))
+        assert isinstance(cmd, Command)
+        out.append((t, x, y, yaw, cmd))
+        v, w = cmd.linear, cmd.angular
+        x, y, yaw = _arc(x, y, yaw, v, w, dt)
+    state[:] = [x, y, yaw, v, w]
+    return out
+
+
+def test_a_radial_hop_turns_drives_straight_out_and_turns_back_to_the_tangent():
+    """make_way_hop: from the circle a quarter turn, 0.3 m out along the radial, back."""
+    p = ControllerParams(k1=3.0, k2=1.0, kappa=4.0, max_turn_rate=2.0, make_way_offset=0.3)
+    c = RangeController(p)
+    state = [p.desired_radius, 0.0, 0.5 * math.pi, 0.0, 0.0]
+    _drive_on(c, state, 0.0, 10.0)  # on the circle, along the tangent
+    x0, y0 = state[0], state[1]
+    assert c.hop(math.hypot(x0, y0), 0.3) and c.hopping
+    run = _drive_on(c, state, 10.0, 8.0)
+    law_at = next(k for k, row in enumerate(run) if row[4].probe == probe.LAW)
+    phases = [row[4].probe for row in run[:law_at]]
+    assert phases[0] == probe.HOP_TURN and set(phases) == {probe.HOP_TURN, probe.HOP_LEG,
+                                                           probe.HOP_BACK}
+    t, x, y, yaw, _ = run[law_at]
+    assert math.hypot(x, y) >= p.desired_radius + 0.3 - 1e-3
+    # along the radial: the polar angle hardly moved; back along the tangent
+    assert abs(probe.wrap(math.atan2(y, x) - math.atan2(y0, x0))) < math.radians(3.0)
+    assert _tangent_error(x, y, yaw) < math.radians(5.0)
+    assert not c.hopping
+
+
+def test_a_hop_only_from_near_the_circle_and_a_silence_ends_it():
+    """Away from the circle the heading is not the tangent: no hop; a gap ends it."""
+    p = ControllerParams(k1=3.0, k2=1.0, kappa=4.0, max_turn_rate=2.0, make_way_offset=0.3)
+    c = RangeController(p)
+    assert not c.hop(p.desired_radius, 0.3)  # not started: no heading known
+    state = [p.desired_radius + 0.2, 0.0, 0.5 * math.pi, 0.0, 0.0]
+    _drive_on(c, state, 0.0, 0.5)
+    assert not c.hop(p.desired_radius + 0.2, 0.3)
+    _drive_on(c, state, 0.5, 15.0)
+    assert c.hop(math.hypot(state[0], state[1]), 0.3)
+    _drive_on(c, state, 15.5, 0.5)
+    assert c.hopping
+    after = c.update(17.0, math.hypot(state[0], state[1]))  # 1 s silent: the law afresh
+    assert isinstance(after, Command) and after.probe == probe.LAW and not c.hopping

@@ -204,7 +204,7 @@ def test_the_ring_order_starts_after_the_robot_itself_or_with_the_list():
     assert ring.ring_order(['b', 'c', 'a'], 'x') == ('b', 'c', 'a')  # not in it: the others
 
 
-@pytest.mark.parametrize('robots', [2, 3, 4, 5, 6, 10])
+@pytest.mark.parametrize('robots', [3, 4, 5, 6, 10])
 def test_of_every_pair_exactly_one_yields_to_the_other(robots):
     names = NAMES[:robots] if robots <= 6 else [f'robot{i}' for i in range(robots)]
     yields = {own: set(ring.ahead_half(ring.ring_order(names, own), own)) for own in names}
@@ -217,6 +217,12 @@ def test_of_every_pair_exactly_one_yields_to_the_other(robots):
         for own in names:
             order = ring.ring_order(names, own)
             assert order[0] in yields[own] and order[-1] not in yields[own]
+
+
+def test_in_a_ring_of_two_each_robot_yields_to_the_other():
+    """Which of two is ahead no range tells: both keep clear (a join of three, seed 45)."""
+    assert ring.ahead_half(['robot2'], 'robot0') == ['robot2']
+    assert ring.ahead_half(['robot0'], 'robot2') == ['robot0']
 
 
 def test_peers_give_the_gaps_to_the_nearest_active_robots_in_ring_order():
@@ -349,3 +355,39 @@ class _Core:
 
     def retune(self, params) -> None:
         self.params = params
+
+
+@pytest.mark.parametrize('alpha, side', [(1.0, 1.0), (2.0 * math.pi - 1.0, -1.0),
+                                         (3.0, 1.0), (3.4, -1.0)])
+def test_in_a_ring_of_two_the_leader_learns_the_side_from_its_own_speed(alpha, side):
+    """The unsigned gap moves with the angle counter-clockwise to the other, or against it."""
+    pair = ring.PairSide()
+    v, r, dt = 0.5, 0.75, 0.01
+    assert pair.side(0.0, min(alpha, 2.0 * math.pi - alpha), v / r, v / r) == 0.0
+    for k in range(1, 200):
+        pair.sent(ring.PAIR_PROBE)  # faster than the other: alpha closes
+        alpha -= (ring.PAIR_PROBE - 1.0) * v / r * dt
+        got = pair.side(k * dt, min(alpha, 2.0 * math.pi - alpha), v / r, v / r)
+    assert got == side
+
+
+def test_in_a_ring_of_two_the_side_is_kept_where_the_gap_does_not_tell():
+    """Both at one speed, or the gap folding at pi within the window: the last answer stands."""
+    pair = ring.PairSide()
+    v, r, dt = 0.5, 0.75, 0.01
+    alpha = 1.0
+    for k in range(160):
+        pair.sent(1.3)
+        alpha -= 0.3 * v / r * dt
+        pair.side(k * dt, alpha, v / r, v / r)
+    assert pair.sign == 1.0
+    for k in range(160, 300):  # the same speed: no change of the gap, no evidence
+        pair.sent(1.0)
+        pair.side(k * dt, alpha, v / r, v / r)
+    assert pair.sign == 1.0
+    alpha = math.pi - 0.05  # slower across the fold at pi: theta rises, then falls back
+    for k in range(300, 351):  # one window
+        pair.sent(0.7)
+        alpha += 0.3 * v / r * dt
+        pair.side(k * dt, min(alpha, 2.0 * math.pi - alpha), v / r, v / r)
+    assert pair.sign == 1.0

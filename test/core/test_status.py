@@ -28,6 +28,7 @@ PREFLIGHT = 'preflight: 3 of 48 grid starts cross a barrier at 100 Hz'
     (ControllerState(started=True, probing='start turn', warnings=(PREFLIGHT,)), WARN,
      [PREFLIGHT, "start probe's turn"]),
     (ControllerState(started=True, probing='loop'), WARN, ['the margin probe (loop)']),
+    (ControllerState(started=True, probing='hop leg'), OK, ['a radial hop (leg)']),
 ])
 def test_every_reason_is_kept_most_severe_first(state, level, parts):
     got_level, message = summary(state)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from circumnav_ros import config
 from circumnav_ros.cli import main
 from circumnav_ros.core.params import ControllerParams
 from circumnav_ros.figures.panels import even_gap_deg
@@ -157,3 +158,45 @@ def test_the_fleet_plot_draws_the_even_gap_of_the_robots_in_the_ring(tmp_path):
           'all_pairs=true', '--set', 'leave_robot=1', '--set', 'leave_time=2', '--plot',
           str(plot)])
     assert plot.stat().st_size > 0
+
+
+def test_a_ring_of_two_is_spaced_by_the_robot_that_learns_which_side_the_other_is_on():
+    """
+    Three robots, one leaves: the two left re-space to 180 deg (``core.ring.PairSide``).
+
+    One gap is the same whichever of two is ahead; the robot with the greater name spaces
+    the pair, from how the gap answers its own speed. Without it the pair kept its gap.
+    """
+    run = config.load_run(CONFIG / 'fleet_3.yaml', dict(
+        all_pairs=True, leave_robot=1, leave_time=20.0, duration=70.0))
+    result = simulate_fleet(run.params, run.scenario, run.fleet)
+    summary = summarize_fleet(result, run.params)
+    assert summary['active_robots'] == [0, 2] and summary['barrier_held']
+    assert summary['min_robot_distance'] >= 0.15
+    assert summary['respaced_time'] is not None and summary['spacing_error_deg'] < 5.0
+    np.testing.assert_allclose(np.degrees(result.ring.gaps[[0, 2], -1]), 180.0, atol=5.0)
+    # the greater name (robot 2) spaced it; robot 0 ran at factor 1 after the leave
+    after = result.robots[0].t > 21.0
+    assert np.nanmax(np.abs(result.robots[0].factor[after] - 1.0)) < 1e-9
+    assert np.nanmax(np.abs(result.robots[2].factor[after] - 1.0)) > 0.1
+
+
+def test_ten_robots_make_way_by_a_radial_hop_and_keep_clear_of_the_one_that_left():
+    """
+    ``make_way_hop`` (fleet_10.yaml): the robot just behind passes at 0.28 m, not 0.12.
+
+    The law's path needs about 43 deg of the ring to get the robot behind 0.15 m clear of
+    the one that stopped, and ten robots leave 28; a hop straight out needs none.
+    """
+    run = config.load_run(CONFIG / 'fleet_10.yaml', dict(
+        all_pairs=True, leave_robot=4, leave_time=20.0, duration=40.0))
+    assert run.params.make_way_hop
+    hopped = simulate_fleet(run.params, run.scenario, run.fleet)
+    path = run.params.with_changes(make_way_hop=False)
+    followed = simulate_fleet(path, run.scenario, run.fleet)
+    assert followed.min_distance.min() < 0.15 <= hopped.min_distance.min()
+    summary = summarize_fleet(hopped, run.params)
+    assert summary['barrier_held'] and summary['respaced_time'] is not None
+    # every robot left is on the circle 0.3 m further out by the end
+    for i in summary['active_robots']:
+        assert abs(hopped.robots[i].range[-1] - 1.05) < 0.02, i
