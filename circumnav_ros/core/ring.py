@@ -185,12 +185,10 @@ def ahead_half(active: Sequence[str], own: str) -> list[str]:
     Of n robots on the ring (``active`` and this one), the one k places ahead is ahead when
     k < n / 2; at k = n / 2 (opposite, n even) the pair is settled by name, this robot
     yielding when its own name is the greater. Of every pair exactly one yields to the
-    other, but in a ring of two: there the gap to the other robot is the same whichever
-    is ahead, so each yields to the other (a pair that closes slows on both sides).
+    other. In a ring of two the other robot is both (n / 2 = 1 place ahead): the name
+    settles it, and the pair's spacing (``PairSide``) keeps the two half a circle apart.
     """
     n = len(active) + 1
-    if n == 2:  # which of two is ahead no range tells (the gap is the same either way)
-        return list(active)
     return [name for k, name in enumerate(active, start=1)
             if 2 * k < n or (2 * k == n and own > name)]
 

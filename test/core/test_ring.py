@@ -204,7 +204,7 @@ def test_the_ring_order_starts_after_the_robot_itself_or_with_the_list():
     assert ring.ring_order(['b', 'c', 'a'], 'x') == ('b', 'c', 'a')  # not in it: the others
 
 
-@pytest.mark.parametrize('robots', [3, 4, 5, 6, 10])
+@pytest.mark.parametrize('robots', [2, 3, 4, 5, 6, 10])
 def test_of_every_pair_exactly_one_yields_to_the_other(robots):
     names = NAMES[:robots] if robots <= 6 else [f'robot{i}' for i in range(robots)]
     yields = {own: set(ring.ahead_half(ring.ring_order(names, own), own)) for own in names}
@@ -217,12 +217,6 @@ def test_of_every_pair_exactly_one_yields_to_the_other(robots):
         for own in names:
             order = ring.ring_order(names, own)
             assert order[0] in yields[own] and order[-1] not in yields[own]
-
-
-def test_in_a_ring_of_two_each_robot_yields_to_the_other():
-    """Which of two is ahead no range tells: both keep clear (a join of three, seed 45)."""
-    assert ring.ahead_half(['robot2'], 'robot0') == ['robot2']
-    assert ring.ahead_half(['robot0'], 'robot2') == ['robot0']
 
 
 def test_peers_give_the_gaps_to_the_nearest_active_robots_in_ring_order():
