@@ -243,6 +243,69 @@ class _Link:
         return [(offset, arrived, v, w) for offset, _, arrived, v, w in out]
 
 
+class _Periods:
+    """
+    Every run's sample period of a step (dtk, s): one number, or an array mostly of one value.
+
+    A run live at the previous sample has the usual period, ``usual``; the others (a range
+    lost, rejected or beyond a barrier before, or none yet) are ``odd``, few: the runs whose
+    last stamp is not the previous sample's (their indices, or a superset). What the step
+    computes of
+    the periods elementwise (the filters' weights, the comparisons with a timeout) is
+    computed once for the usual one and by index for the odd ones: the same values, as
+    numpy evaluates each element alike wherever it is.
+    """
+
+    def __init__(self, m: int) -> None:
+        self.m = m
+        self.dtk: Any = 0.0
+        self.usual = 0.0
+        self.odd: Any = None
+        self._weights: dict[float, np.ndarray] = {}
+        self._done: dict[float, Any] = {}
+        self._over: dict[float, Any] = {}
+
+    def set(self, dtk: Any, usual: float, odd: Any) -> None:
+        """
+        Take the step's periods: ``dtk`` (one number, or an array), ``usual`` the common one.
+
+        ``odd``: the indices of the runs whose period may not be ``usual`` (an array dtk).
+        """
+        self.dtk, self.usual = dtk, usual
+        self.odd = odd if np.ndim(dtk) else None
+        self._done.clear()
+        self._over.clear()
+
+    def over(self, limit: float) -> Any:
+        """Return the indices of the runs whose period exceeds ``limit``."""
+        if limit not in self._over:
+            dtk, odd = self.dtk, self.odd
+            if odd is None:
+                over = np.arange(self.m) if dtk > limit else np.zeros(0, dtype=int)
+            elif self.usual > limit:
+                over = np.flatnonzero(dtk > limit)
+            else:
+                over = odd[dtk[odd] > limit]
+            self._over[limit] = over
+        return self._over[limit]
+
+    def weight(self, tau: float) -> Any:
+        """
+        Return ``law.filter_weight`` of the periods for ``tau``, an array (numpy's expm1).
+
+        Only for an array of periods; the array is the step's (kept for the next step).
+        """
+        if tau not in self._done:
+            if tau not in self._weights:
+                self._weights[tau] = np.empty(self.m)
+            weight, odd = self._weights[tau], self.odd
+            weight.fill(law.filter_weight(np.full(1, self.usual), tau, np)[0])
+            if len(odd):
+                weight[odd] = law.filter_weight(self.dtk[odd], tau, np)
+            self._done[tau] = weight
+        return self._done[tau]
+
+
 def _any(mask: Any) -> bool:
     """Return whether any element of a boolean array is set (``any`` at a fraction of its cost)."""
     return bool(np.count_nonzero(mask))
@@ -311,6 +374,24 @@ class _ProbeRuns:
         np.copyto(self.sums, 0.0, where=where)
         np.copyto(self.known, 0.0, where=where)
 
+    def _accumulate(self, theta: Any, r: Any, where: Any) -> None:
+        """
+        Add the ranges ``r`` taken at headings ``theta`` to the fit's sums where ``where``.
+
+        ``probe.accumulate``'s sums, each the same addition, its terms made as one array;
+        elsewhere the terms are 0, and a sum plus 0 is the sum (a sum that began at 0 is
+        never -0).
+        """
+        s, c = np.sin(theta), np.cos(theta)
+        terms = np.empty((probe.SUMS, len(theta)))  # 1, s, c, ss, cc, sc, r, rs, rc
+        terms[0] = 1.0
+        terms[1], terms[2] = s, c
+        np.multiply(terms[1:3], terms[1:3], out=terms[3:5])
+        np.multiply(s, c, out=terms[5])
+        terms[6] = r
+        np.multiply(r, terms[1:3], out=terms[7:9])
+        np.add(self.sums, np.where(where, terms, 0.0), out=self.sums)
+
     def step(self, mask: Any, r: Any, dt: Any, r_p: Any, fresh: Any
              ) -> tuple[Any, Any, Any, Any]:
         """
@@ -378,8 +459,7 @@ class _ProbeRuns:
         if _any(looping):
             turn = side * w
             loop_lin = self.v_sign * w * self.rho
-            np.copyto(self.sums, probe.accumulate(self.sums, self.theta - turn * delay, r, np),
-                      where=looping)
+            self._accumulate(self.theta - turn * delay, r, looping)
             loops = np.abs(self.theta) / (2.0 * math.pi)
             done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
                               | (loops >= probe.MAX_LOOPS))
@@ -426,29 +506,36 @@ class _Probe:
 
     def forget(self, where: Any) -> None:
         """Reset the runs ``where`` (a stop at a barrier in the law): no r_p."""
-        if _any(where):
-            self.r_p = np.where(where, np.nan, self.r_p)
+        np.copyto(self.r_p, np.nan, where=where)
 
-    def step(self, mask: Any, held: Any, r: Any, dt: Any
+    def step(self, mask: Any, held: Any, r: Any, periods: _Periods
              ) -> tuple[Any, Any, Any, Any] | None:
         """
         Advance the runs of ``mask`` by one range (``held``: stopped at a barrier, in the probe).
 
-        ``dt``: each run's period, or one for all.
+        ``periods``: each run's period (``_Periods``). r_p and the age are updated in place.
 
         Return (moved, lin, ang, back): the run indices the probe commands and the
         commands, and the indices that have just left it; None where nothing moved or left.
         """
         p, lw = self.p, self.lw
-        restart = mask & ((dt > p.range_timeout) | np.isnan(self.r_p))
+        dt = periods.dtk
+        r_p, age = self.r_p, self.age
+        restart = mask & np.isnan(r_p)
+        late = periods.over(p.range_timeout)
+        if len(late):
+            restart[late] = mask[late]
         if np.ndim(dt):
-            weight = law.filter_weight(dt, probe.FILTER, np)
+            weight = periods.weight(probe.FILTER)
         else:  # a uniform period: its weight once
             if dt != self.weight_dt:
                 self.weight_dt, self.weight = dt, law.filter_weight(dt, probe.FILTER)
             weight = self.weight
-        r_p = np.where(mask, law.lowpass(self.r_p, r, weight), self.r_p)
-        age = np.where(mask, self.age + dt, self.age)
+        # law.lowpass(r_p, r, weight) where mask, in place
+        step = r - r_p
+        np.multiply(weight, step, out=step)
+        np.add(r_p, step, out=r_p, where=mask)
+        np.add(age, dt, out=age, where=mask)
         runs = self.runs
         if _any(restart):
             again = np.flatnonzero(restart)
@@ -459,10 +546,10 @@ class _Probe:
                 self.member[self.at[gone]] = False
                 self.at = self.at[~gone]
                 runs.keep(~gone)
-        self.r_p, self.age = r_p, age
-        enter = mask & ~self.member & (age >= probe.SETTLE) & ((r_p >= lw.hi) | (r_p <= lw.lo))
-        if _any(enter):  # beyond a law barrier (probe.beyond): the probe begins
-            new = np.flatnonzero(enter)
+        # beyond a law barrier (probe.beyond), settled, not in the probe: the probe begins
+        beyond = np.flatnonzero((r_p >= lw.hi) | (r_p <= lw.lo))
+        new = beyond[mask[beyond] & ~self.member[beyond] & (age[beyond] >= probe.SETTLE)]
+        if len(new):
             self.at = np.concatenate([self.at, new])
             self.member[new] = True
             runs.add(probe.beyond(r_p[new], lw.lo, lw.hi))
@@ -473,19 +560,20 @@ class _Probe:
         if not _any(sub):
             return None
         step_dt = dt[at] if np.ndim(dt) else dt
-        fresh = enter[at]
+        fresh = np.zeros(len(at), dtype=bool)
+        fresh[len(at) - len(new):] = True  # the runs that entered now, last
         move, back, lin, ang = runs.step(sub, r[at], step_dt, r_p[at], fresh)
         if held is not None:
             stopped = held[at]
             np.copyto(runs.v, 0.0, where=stopped)
             np.copyto(runs.w, 0.0, where=stopped)
-        moved = move & ~held[at] if held is not None else move
+            move &= ~stopped
         left = at[back]
         if _any(back):
             self.member[left] = False
             self.at = at[~back]
             runs.keep(~back)
-        return at[moved], lin[moved], ang[moved], left
+        return at[move], lin[move], ang[move], left
 
 
 def _at(a: Any, which: Any) -> Any:
@@ -561,6 +649,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     v_cmd: Any = np.zeros(m)  # the latest sent
     w_cmd: Any = np.zeros(m)
     no_spike = np.zeros(m, dtype=bool)
+    sending = np.ones(m, dtype=bool)  # which runs send a command (a step's, written in place)
     r_min = np.full(m, np.inf)
     r_max = np.full(m, -np.inf)
     last_out = np.full(m, -1)
@@ -568,6 +657,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     max_w = np.zeros(m)
     r = np.zeros(m)
     prev_all_live = False
+    periods = _Periods(m)
+    no_runs = np.zeros(0, dtype=int)
+    behind = np.arange(m)  # the runs whose last stamp is not the previous sample's
     old = np.seterr(all='ignore')
     try:
         for k in range(n_steps):
@@ -593,11 +685,22 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 meas = meas - range_offset
             # steady: every run was live at the previous sample, (k - 1) dt ago
             steady = k > 0 and prev_all_live and dt <= timeout
-            dtk = stamp - ((k - 1) * dt - latency) if steady else stamp - last_stamp
+            usual = stamp - ((k - 1) * dt - latency)  # the period since the previous sample
+            dtk = usual if steady else stamp - last_stamp
+            periods.set(dtk, usual, behind)
             resync = None
             if gate_width < math.inf:  # the outlier gate (RangeController.update)
-                jump = accepted & (dtk <= timeout) & (
-                    np.abs(meas - last_range) > gate_speed * dtk + gate_width)
+                # |meas - last| > gate_speed dtk + gate_width within the timeout, accepted:
+                # at the usual period for all, then the odd periods' runs by index
+                if usual <= timeout:
+                    jump = accepted & (np.abs(meas - last_range) > gate_speed * usual + gate_width)
+                else:
+                    jump = np.zeros(m, dtype=bool)
+                odd = periods.odd
+                if odd is not None and len(odd):
+                    odd_dt = dtk[odd]
+                    jump[odd] = accepted[odd] & (odd_dt <= timeout) & (
+                        np.abs(meas[odd] - last_range[odd]) > gate_speed * odd_dt + gate_width)
                 if _any(jump):  # few: counted; a run of them resynchronises
                     jumped = np.flatnonzero(jump)
                     count = outliers[jumped] + 1
@@ -606,8 +709,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     resync = np.zeros(m, dtype=bool)
                     resync[jumped[over]] = True
                     outliers[jumped] = count
-                np.multiply(outliers, ~accepted, out=outliers)  # 0 where accepted
-                last_range = np.where(accepted, meas, last_range)
+                np.copyto(outliers, 0, where=accepted)
+                np.copyto(last_range, meas, where=accepted)
             # a moving target's law runs on at and beyond a barrier (escape)
             live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
             all_live = bool(live.all())
@@ -615,7 +718,10 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             at_law_barrier = at_barrier  # a stop at a barrier that resets the law
             y_out = law.output(meas)
             z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
-            fresh = None if steady else ~started | (dtk > timeout)
+            fresh = None
+            if not steady:
+                fresh = ~started
+                fresh[periods.over(timeout)] = True
             if resync is not None and _any(resync):
                 fresh = resync if fresh is None else fresh | resync
             moved: Any = None  # the runs the probe commands (indices)
@@ -624,7 +730,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if not all_live:
                     held = at_barrier & prb.member  # the probe goes on, stopped
                     at_law_barrier = at_barrier & ~held
-                stepped = prb.step(live if held is None else live | held, held, meas, dtk)
+                stepped = prb.step(live if held is None else live | held, held, meas, periods)
                 if held is not None:
                     prb.forget(at_law_barrier)
                 if stepped is not None:
@@ -644,7 +750,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 b = law.beta(z_new, y_out, kappa)
                 arg = b
                 if boost:
-                    smoothed = law.lowpass(r_f, meas, law.filter_weight(dtk, tau, np))
+                    weight = periods.weight(tau) if np.ndim(dtk) else \
+                        law.filter_weight(dtk, tau, np)
+                    smoothed = law.lowpass(r_f, meas, weight)
                     r_f_new = smoothed
                     if again is not None:
                         r_f_new[again] = meas[again]
@@ -656,16 +764,15 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     arg = lam * b
             period = dtk
             if again is not None:
-                period = _own(dtk, m).copy()
+                period = _copy(dtk, m)
                 period[again] = timeout
             lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
             if moved is not None and len(moved):  # the probe's; z on the law's clock, r_f kept
-                lin, ang, z_new = _copy(lin, m), _copy(ang, m), _copy(z_new, m)
+                # (the law's arrays are the step's own, written in place)
+                lin, ang, z_new, clock = _own(lin, m), _own(ang, m), _own(z_new, m), _own(clock, m)
                 lin[moved], ang[moved], z_new[moved] = p_lin, p_ang, z_plain[moved]
-                clock = _copy(clock, m)
                 clock[moved] = 1.0
                 if boost:
-                    r_f_new, lam = r_f_new.copy(), lam.copy()
                     r_f_new[moved], lam[moved] = r_f[moved], last_lam[moved]
             # the robot takes each command wheel-limited (plant.executed, as Robot.command)
             lin, ang = plant.executed(lin, ang, s.limit_wheels, s.wheel_base,
@@ -676,14 +783,12 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if boost:
                     r_f, last_lam = r_f_new, lam
                 if not steady:
-                    started = np.ones(m, dtype=bool)
-                    last_stamp = np.full(m, stamp)
-                v_cmd, w_cmd = lin, ang
+                    started.fill(True)
+                    last_stamp.fill(stamp)
+                behind = no_runs
                 sent: Any = True
                 last_ok = t
             else:
-                if steady:
-                    last_stamp = np.full(m, (k - 1) * dt - latency)
                 # the runs not live (few): each keeps its state, or loses it at a law barrier;
                 # the arrays of this step are its own, so they are written in place
                 out = np.flatnonzero(~live)
@@ -699,27 +804,32 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     lam[out] = np.where(reset, 1.0, _at(last_lam, out))
                     r_f, last_lam = r_f_new, lam
                 was_started = started[out]
-                started = np.ones(m, dtype=bool)
+                started.fill(True)
                 started[out] = ~reset & was_started
-                stamps = np.full(m, stamp)
-                stamps[kept] = last_stamp[kept]
-                last_stamp = stamps
+                # (steady: every stamp was the previous sample's, not written since)
+                kept_stamps = (k - 1) * dt - latency if steady else last_stamp[kept]
+                last_stamp.fill(stamp)
+                last_stamp[kept] = kept_stamps
+                behind = kept
                 # at a barrier a zero twist; a rejected range sends nothing, the watchdog a zero
                 # twist (as simulate_world)
                 lin, ang = _own(lin, m), _own(ang, m)
                 lin[out] = 0.0
                 ang[out] = 0.0
                 sent_out = took | (t - _at(last_ok, out) > timeout)
-                sent = np.ones(m, dtype=bool)
+                sent = sending
+                sent.fill(True)
                 sent[out] = sent_out
                 v_out, w_out = _at(v_cmd, out), _at(w_cmd, out)
-                v_cmd, w_cmd = lin.copy(), ang.copy()
+                kept_ok = _at(last_ok, kept)
+                last_ok = _own(last_ok, m)
+                last_ok.fill(t)
+                last_ok[kept] = kept_ok
+            link.send(k, sent, lin, ang, spiked)  # (copied: lin and ang are v_cmd, w_cmd now)
+            v_cmd, w_cmd = lin, ang
+            if not all_live:  # the runs not live: 0 where they sent (a zero twist), else kept
                 v_cmd[out] = np.where(sent_out, 0.0, v_out)
                 w_cmd[out] = np.where(sent_out, 0.0, w_out)
-                oks = np.full(m, t)
-                oks[kept] = _at(last_ok, kept)
-                last_ok = oks
-            link.send(k, sent, lin, ang, spiked)
             # the robot: stopped once stale (Robot.stale), then the step's arrivals
             stale = t - last_arrival > cmd_timeout
             if np.any(stale):
