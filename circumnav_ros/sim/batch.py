@@ -504,16 +504,18 @@ class _Probe:
         self.runs = _ProbeRuns(p, self.lw)
         self.weight_dt, self.weight = math.nan, 1.0
 
-    def forget(self, where: Any) -> None:
-        """Reset the runs ``where`` (a stop at a barrier in the law): no r_p."""
-        np.copyto(self.r_p, np.nan, where=where)
+    def forget(self, which: Any) -> None:
+        """Reset the runs ``which`` (indices; a stop at a barrier in the law): no r_p."""
+        self.r_p[which] = np.nan
 
-    def step(self, mask: Any, held: Any, r: Any, periods: _Periods
+    def step(self, live: Any, held: Any, idle: Any, r: Any, periods: _Periods
              ) -> tuple[Any, Any, Any, Any] | None:
         """
-        Advance the runs of ``mask`` by one range (``held``: stopped at a barrier, in the probe).
+        Advance the live runs and the ``held`` by one range (``held``: stopped at a barrier).
 
-        ``periods``: each run's period (``_Periods``). r_p and the age are updated in place.
+        ``held`` and ``idle`` (the runs neither live nor held) are indices, None when every
+        run is live; ``periods``: each run's period (``_Periods``). r_p and the age are
+        updated in place (for every run, then the idle ones' put back).
 
         Return (moved, lin, ang, back): the run indices the probe commands and the
         commands, and the indices that have just left it; None where nothing moved or left.
@@ -521,6 +523,11 @@ class _Probe:
         p, lw = self.p, self.lw
         dt = periods.dtk
         r_p, age = self.r_p, self.age
+        mask = live
+        if held is not None:
+            mask = live.copy()
+            mask[held] = True
+            idle_r_p, idle_age = r_p[idle], age[idle]
         restart = mask & np.isnan(r_p)
         late = periods.over(p.range_timeout)
         if len(late):
@@ -531,11 +538,13 @@ class _Probe:
             if dt != self.weight_dt:
                 self.weight_dt, self.weight = dt, law.filter_weight(dt, probe.FILTER)
             weight = self.weight
-        # law.lowpass(r_p, r, weight) where mask, in place
+        # law.lowpass(r_p, r, weight) and the age, in place
         step = r - r_p
         np.multiply(weight, step, out=step)
-        np.add(r_p, step, out=r_p, where=mask)
-        np.add(age, dt, out=age, where=mask)
+        np.add(r_p, step, out=r_p)
+        np.add(age, dt, out=age)
+        if held is not None:
+            r_p[idle], age[idle] = idle_r_p, idle_age
         runs = self.runs
         if _any(restart):
             again = np.flatnonzero(restart)
@@ -564,7 +573,9 @@ class _Probe:
         fresh[len(at) - len(new):] = True  # the runs that entered now, last
         move, back, lin, ang = runs.step(sub, r[at], step_dt, r_p[at], fresh)
         if held is not None:
-            stopped = held[at]
+            stopped = np.zeros(len(mask), dtype=bool)
+            stopped[held] = True
+            stopped = stopped[at]
             np.copyto(runs.v, 0.0, where=stopped)
             np.copyto(runs.w, 0.0, where=stopped)
             move &= ~stopped
@@ -657,6 +668,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     max_w = np.zeros(m)
     r = np.zeros(m)
     prev_all_live = False
+    recorded: Any = None  # the next step's true range, when the step recorded it already
     periods = _Periods(m)
     no_runs = np.zeros(0, dtype=int)
     behind = np.arange(m)  # the runs whose last stamp is not the previous sample's
@@ -666,7 +678,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             t = k * dt
             stamp = t - latency  # when the step's range was taken (Reading.stamp)
             tx, ty, tc, ts = goal
-            r = plant.sensed_range(x, y, tx, ty, np)
+            r = plant.sensed_range(x, y, tx, ty, np) if recorded is None else recorded
             np.minimum(r_min, r, out=r_min)
             np.maximum(r_max, r, out=r_max)
             error = np.abs(r - d)
@@ -706,33 +718,39 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     count = outliers[jumped] + 1
                     over = count > OUTLIER_RESYNC
                     accepted[jumped[~over]] = False
-                    resync = np.zeros(m, dtype=bool)
-                    resync[jumped[over]] = True
+                    if _any(over):
+                        resync = np.zeros(m, dtype=bool)
+                        resync[jumped[over]] = True
                     outliers[jumped] = count
                 np.copyto(outliers, 0, where=accepted)
                 np.copyto(last_range, meas, where=accepted)
             # a moving target's law runs on at and beyond a barrier (escape)
             live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
             all_live = bool(live.all())
-            at_barrier = accepted & ~live
-            at_law_barrier = at_barrier  # a stop at a barrier that resets the law
+            out: Any = None  # the runs not live (indices), few
+            if not all_live:
+                out = np.flatnonzero(~live)
+                took = accepted[out]  # at a barrier; else no range (rejected, lost)
+                reset = took  # a stop at a barrier that resets the law
             y_out = law.output(meas)
             z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
             fresh = None
             if not steady:
                 fresh = ~started
                 fresh[periods.over(timeout)] = True
-            if resync is not None and _any(resync):
+            if resync is not None:
                 fresh = resync if fresh is None else fresh | resync
             moved: Any = None  # the runs the probe commands (indices)
-            held: Any = None
             if prb is not None:
-                if not all_live:
-                    held = at_barrier & prb.member  # the probe goes on, stopped
-                    at_law_barrier = at_barrier & ~held
-                stepped = prb.step(live if held is None else live | held, held, meas, periods)
-                if held is not None:
-                    prb.forget(at_law_barrier)
+                held = idle = None
+                if out is not None:
+                    member = prb.member[out]
+                    held = out[took & member]  # the probe goes on, stopped
+                    idle = out[~(took & member)]
+                    reset = took & ~member
+                stepped = prb.step(live, held, idle, meas, periods)
+                if out is not None:
+                    prb.forget(out[reset])
                 if stepped is not None:
                     moved, p_lin, p_ang, left = stepped
                     if len(left):  # back from the probe: the law afresh
@@ -791,8 +809,6 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             else:
                 # the runs not live (few): each keeps its state, or loses it at a law barrier;
                 # the arrays of this step are its own, so they are written in place
-                out = np.flatnonzero(~live)
-                reset, took = at_law_barrier[out], accepted[out]
                 kept = out[~took]  # rejected or lost: no range this step
                 z_new[out] = np.where(reset, np.nan, z[out])
                 y_out[out] = np.where(reset, np.nan, last_y[out])
@@ -832,7 +848,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 w_cmd[out] = np.where(sent_out, 0.0, w_out)
             # the robot: stopped once stale (Robot.stale), then the step's arrivals
             stale = t - last_arrival > cmd_timeout
-            if np.any(stale):
+            if _any(stale):
                 v_held, w_held = np.where(stale, 0.0, v_held), np.where(stale, 0.0, w_held)
                 v_cmd, w_cmd = np.where(stale, 0.0, v_cmd), np.where(stale, 0.0, w_cmd)
             np.maximum(max_wheel, peak_wheel_speed(v_cmd, w_cmd, s.wheel_base), out=max_wheel)
@@ -851,6 +867,10 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     sx, sy, sc, ss, sv, sg[0], sg[1], sr, mover.speed * sg[2],
                     mover.speed * sg[3]) if rate_law else None))
             goal = target.step(mover, goal, dt, turn, np)
+            # a range recorded at the period's end of a target that stands is the next step's
+            # true range: the same operations on the same arrays (neither is written in place)
+            recorded = sr if seen is not None and sx is x and sy is y and \
+                sg[0] is goal[0] and sg[1] is goal[1] else None
     finally:
         np.seterr(**old)
     t_conv = np.where(last_out < n_steps - 1, (last_out + 1) * dt, np.nan)
