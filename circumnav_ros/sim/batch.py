@@ -112,7 +112,8 @@ def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
     Return every run's draws of a step (``sim.streams``' keys), each as the step uses it.
 
     The sensor's noise (times its sigma), loss (the comparisons ``sensing.lost`` makes),
-    outlier (``sensing.outlier``'s extra range) and the link's delay spike (whether one),
+    outlier (``sensing.outlier``'s extra range, sparse: the runs that have one and theirs)
+    and the link's delay spike (whether one),
     and a random target's turn; None when the model draws nothing.
     """
     sources: dict[str, Any] = {}
@@ -151,7 +152,7 @@ def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
             out['turn'] = rows['turn']
         return out
 
-    return BatchDraws(sources, derive)
+    return BatchDraws(sources, derive, sparse=('extra',))
 
 
 class _Sensor:
@@ -187,7 +188,6 @@ class _Sensor:
         if 'stay' in draws:
             self.lost = sensing.lost_after(self.lost, draws['stay'], draws['enter'], np)
             usable = ~self.lost
-        extra = draws.get('extra', 0.0)
         if self.record is None:
             taken, rate = now
         elif len(self.measured) >= self.late:
@@ -196,7 +196,11 @@ class _Sensor:
             return now[0], now[1], False
         if noise is None and s.range_bias == 0.0 and 'extra' not in draws:
             return taken, rate, usable
-        return taken + s.range_bias + self.state + extra, rate, usable
+        meas = taken + s.range_bias + self.state  # an array of its own
+        if 'extra' in draws:  # + extra, by index: elsewhere it is 0 (and meas is never -0)
+            runs, extra = draws['extra']
+            meas[runs] = meas[runs] + extra
+        return meas, rate, usable
 
 
 class _Link:
@@ -262,6 +266,7 @@ class _Periods:
         self.usual = 0.0
         self.odd: Any = None
         self._weights: dict[float, np.ndarray] = {}
+        self._usual: dict[tuple[float, float], float] = {}  # (tau, usual period): its weight
         self._done: dict[float, Any] = {}
         self._over: dict[float, Any] = {}
 
@@ -299,7 +304,10 @@ class _Periods:
             if tau not in self._weights:
                 self._weights[tau] = np.empty(self.m)
             weight, odd = self._weights[tau], self.odd
-            weight.fill(law.filter_weight(np.full(1, self.usual), tau, np)[0])
+            key = (tau, self.usual)
+            if key not in self._usual:  # (the usual period takes a few values, an ulp apart)
+                self._usual[key] = law.filter_weight(np.full(1, self.usual), tau, np)[0]
+            weight.fill(self._usual[key])
             if len(odd):
                 weight[odd] = law.filter_weight(self.dtk[odd], tau, np)
             self._done[tau] = weight
@@ -854,8 +862,11 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             np.maximum(max_wheel, peak_wheel_speed(v_cmd, w_cmd, s.wheel_base), out=max_wheel)
             np.maximum(max_w, np.abs(w_cmd), out=max_w)
             events = link.events(k)
+            arrivals: dict[float, Any] = {}  # which runs a command reaches at each offset
             for offset, arrived, _, _ in events:
-                last_arrival = np.where(arrived, t + offset, last_arrival)
+                arrivals[offset] = arrivals[offset] | arrived if offset in arrivals else arrived
+            for offset, arrived in arrivals.items():
+                np.copyto(last_arrival, t + offset, where=arrived)
             turn = drawn.get('turn')
             (x, y, c, sn), (v_held, w_held), seen = plant.advance(
                 (x, y, c, sn), (v_held, w_held), events, dt, sensor.record, np)

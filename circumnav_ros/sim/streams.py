@@ -16,7 +16,7 @@ each.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Collection, Sequence
 
 import numpy as np
 from numpy.random.bit_generator import ISeedSequence
@@ -207,13 +207,20 @@ class BatchDraws:
         A stream of each run (``kind``: as ``Draws``).
     derive : callable
         From {name: (n, block) draws} to {name: (n, block) array}: what a step needs.
+    sparse : collection of str
+        Derived names whose values are mostly 0 (a rare outlier's extra range): a step gives
+        them as (indices, values), the runs whose value is not 0 in increasing order.
 
     """
 
     def __init__(self, sources: dict[str, Source],
-                 derive: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]) -> None:
+                 derive: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]],
+                 sparse: Collection[str] = ()) -> None:
         self.sources = {name: (list(gens), kind) for name, (gens, kind) in sources.items()}
         self.derive = derive
+        self.sparse = frozenset(sparse)
+        # a sparse name's block: its runs and values ordered by step, and each step's bounds
+        self._sparse: dict[str, tuple[np.ndarray, np.ndarray, list[int]]] = {}
         self.m = len(next(iter(self.sources.values()))[0]) if sources else 0
         self.block = min(max(BATCH_DRAWS // max(self.m, 1), BLOCK), MAX_BLOCK)
         n = min(self.m, TILE)
@@ -222,6 +229,8 @@ class BatchDraws:
         self.index = self.block  # the next step's place in the buffers (block: draw anew)
 
     def _refill(self) -> None:
+        found: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
+            name: [] for name in self.sparse}
         for lo in range(0, self.m, TILE):
             hi = min(lo + TILE, self.m)
             rows = {}
@@ -231,14 +240,30 @@ class BatchDraws:
                     getattr(g, kind)(row.shape, out=row)
                 rows[name] = tile
             for name, values in self.derive(rows).items():
+                if name in self.sparse:
+                    run, step = np.nonzero(values)
+                    found[name].append((step, run + lo, values[run, step]))
+                    continue
                 if name not in self.buffers:
                     self.buffers[name] = np.empty((self.block, self.m), dtype=values.dtype)
                 np.copyto(self.buffers[name][:, lo:hi], values.swapaxes(0, 1))
+        for name, parts in found.items():
+            if not parts:  # not derived
+                continue
+            step, run, values = (np.concatenate(a) for a in zip(*parts))
+            order = np.argsort(step, kind='stable')  # by step, each step's runs in order
+            bounds = np.searchsorted(step[order], np.arange(self.block + 1)).tolist()
+            self._sparse[name] = run[order], values[order], bounds
         self.index = 0
 
-    def next(self) -> dict[str, np.ndarray]:
-        """Return the next step's values by name, each an array of m."""
+    def next(self) -> dict[str, Any]:
+        """Return the next step's values by name: an array of m, or a sparse (indices, values)."""
         if self.index == self.block:
             self._refill()
+        i = self.index
         self.index += 1
-        return {name: b[self.index - 1] for name, b in self.buffers.items()}
+        out: dict[str, Any] = {name: b[i] for name, b in self.buffers.items()}
+        for name, (run, values, bounds) in self._sparse.items():
+            lo, hi = bounds[i], bounds[i + 1]
+            out[name] = run[lo:hi], values[lo:hi]
+        return out

@@ -63,6 +63,25 @@ def test_a_batch_draws_each_runs_streams_in_order_and_derives_them(m):
     assert np.array_equal(np.array([step['lost'] for step in steps]), lost)
 
 
+@pytest.mark.parametrize('m', [1, 37])
+def test_a_batch_draws_sparse_name_gives_the_runs_not_0_and_their_values(m):
+    """A sparse name's step is (indices, values): the dense array's non-zeros, in order."""
+    def derive(rows):
+        return {'extra': (rows['drop'] < 0.05) * 2.0, 'lost': rows['drop'] < 0.3}
+
+    def draws(sparse):
+        return BatchDraws({'drop': ([stream(seed, DROPOUT) for seed in range(m)], 'random')},
+                          derive, sparse)
+
+    dense, sparse = draws(()), draws(('extra',))
+    for _ in range(2 * dense.block + 10):
+        a, b = dense.next(), sparse.next()
+        runs, values = b['extra']
+        assert np.array_equal(runs, np.flatnonzero(a['extra']))
+        assert np.array_equal(values, a['extra'][runs])
+        assert np.array_equal(a['lost'], b['lost'])
+
+
 def test_a_step_sent_again_reads_the_same_draws():
     world = World.single(SCENARIO)
     first = world.sense()
