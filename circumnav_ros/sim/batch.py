@@ -471,18 +471,20 @@ class _ProbeRuns:
             loops = np.abs(self.theta) / (2.0 * math.pi)
             done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
                               | (loops >= probe.MAX_LOOPS))
-            if _any(done):
-                phi, _, r_c = probe.fit(self.sums, turn, loop_lin, np)
-                sd_c = sigma / np.sqrt(self.sums[0])
-                ref = r_c + side * self.rho  # at worst rho nearer the barrier
-                np.copyto(self.ref, ref, where=done)
-                np.copyto(self.ref_sd, sd_c, where=done)
-                np.copyto(self.segment, probe.segment(ref, side, sd_c, p, np), where=done)
-                np.copyto(self.known, 1.0, where=done)
-                np.copyto(self.goal, probe.leg_heading(phi, side, self.v_sign), where=done)
-                np.copyto(phase, probe.TURN, where=done)
-                rest = probe.wrap(self.goal - self.theta - turn * delay, np)
-                np.copyto(ang, probe.turn_step(rest, dt, w, np), where=done)
+            if _any(done):  # the fit, of the few runs whose loop is done (by index)
+                i = np.flatnonzero(done)
+                sums, turn_i, side_i = self.sums[:, i], turn[i], side[i]
+                phi, _, r_c = probe.fit(sums, turn_i, loop_lin[i], np)
+                sd_c = sigma / np.sqrt(sums[0])
+                ref = r_c + side_i * self.rho[i]  # at worst rho nearer the barrier
+                self.ref[i], self.ref_sd[i] = ref, sd_c
+                self.segment[i] = probe.segment(ref, side_i, sd_c, p, np)
+                self.known[i] = 1.0
+                goal = probe.leg_heading(phi, side_i, self.v_sign)
+                self.goal[i] = goal
+                phase[i] = probe.TURN
+                rest = probe.wrap(goal - self.theta[i] - turn_i * delay, np)
+                ang[i] = probe.turn_step(rest, _at(dt, i), w, np)
             circling = looping & ~done
             np.copyto(lin, loop_lin, where=circling)
             np.copyto(ang, turn, where=circling)
@@ -712,15 +714,16 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
             if gate_width < math.inf:  # the outlier gate (RangeController.update)
                 # |meas - last| > gate_speed dtk + gate_width within the timeout, accepted:
                 # at the usual period for all, then the odd periods' runs by index
+                step = np.abs(meas - last_range)
                 if usual <= timeout:
-                    jump = accepted & (np.abs(meas - last_range) > gate_speed * usual + gate_width)
+                    jump = accepted & (step > gate_speed * usual + gate_width)
                 else:
                     jump = np.zeros(m, dtype=bool)
                 odd = periods.odd
                 if odd is not None and len(odd):
                     odd_dt = dtk[odd]
                     jump[odd] = accepted[odd] & (odd_dt <= timeout) & (
-                        np.abs(meas[odd] - last_range[odd]) > gate_speed * odd_dt + gate_width)
+                        step[odd] > gate_speed * odd_dt + gate_width)
                 if _any(jump):  # few: counted; a run of them resynchronises
                     jumped = np.flatnonzero(jump)
                     count = outliers[jumped] + 1
