@@ -116,7 +116,8 @@ def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
     Return every run's draws of a step (``sim.streams``' keys), each as the step uses it.
 
     The sensor's noise (times its sigma), loss (the comparisons ``sensing.lost`` makes),
-    outlier (``sensing.outlier``'s extra range) and the link's delay spike (whether one),
+    outlier (``sensing.outlier``'s extra range, sparse: the runs that have one and theirs)
+    and the link's delay spike (whether one),
     and a random target's turn; None when the model draws nothing.
     """
     sources: dict[str, Any] = {}
@@ -155,7 +156,7 @@ def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
             out['turn'] = rows['turn']
         return out
 
-    return BatchDraws(sources, derive)
+    return BatchDraws(sources, derive, sparse=('extra',))
 
 
 class _Sensor:
@@ -191,7 +192,6 @@ class _Sensor:
         if 'stay' in draws:
             self.lost = sensing.lost_after(self.lost, draws['stay'], draws['enter'], np)
             usable = ~self.lost
-        extra = draws.get('extra', 0.0)
         if self.record is None:
             taken, rate = now
         elif len(self.measured) >= self.late:
@@ -200,7 +200,11 @@ class _Sensor:
             return now[0], now[1], False
         if noise is None and s.range_bias == 0.0 and 'extra' not in draws:
             return taken, rate, usable
-        return taken + s.range_bias + self.state + extra, rate, usable
+        meas = taken + s.range_bias + self.state  # an array of its own
+        if 'extra' in draws:  # + extra, by index: elsewhere it is 0 (and meas is never -0)
+            runs, extra = draws['extra']
+            meas[runs] = meas[runs] + extra
+        return meas, rate, usable
 
 
 class _Link:
@@ -245,6 +249,73 @@ class _Link:
             out.append((offset, -periods, arrived, self.v[i], self.w[i]))
         out.sort(key=lambda e: (e[0], e[1]))  # equal offsets: the older first, the newer wins
         return [(offset, arrived, v, w) for offset, _, arrived, v, w in out]
+
+
+class _Periods:
+    """
+    Every run's sample period of a step (dtk, s): one number, or an array mostly of one value.
+
+    A run live at the previous sample has the usual period, ``usual``; the others (a range
+    lost, rejected or beyond a barrier before, or none yet) are ``odd``, few: the runs whose
+    last stamp is not the previous sample's (their indices, or a superset). What the step
+    computes of
+    the periods elementwise (the filters' weights, the comparisons with a timeout) is
+    computed once for the usual one and by index for the odd ones: the same values, as
+    numpy evaluates each element alike wherever it is.
+    """
+
+    def __init__(self, m: int) -> None:
+        self.m = m
+        self.dtk: Any = 0.0
+        self.usual = 0.0
+        self.odd: Any = None
+        self._weights: dict[float, np.ndarray] = {}
+        self._usual: dict[tuple[float, float], float] = {}  # (tau, usual period): its weight
+        self._done: dict[float, Any] = {}
+        self._over: dict[float, Any] = {}
+
+    def set(self, dtk: Any, usual: float, odd: Any) -> None:
+        """
+        Take the step's periods: ``dtk`` (one number, or an array), ``usual`` the common one.
+
+        ``odd``: the indices of the runs whose period may not be ``usual`` (an array dtk).
+        """
+        self.dtk, self.usual = dtk, usual
+        self.odd = odd if np.ndim(dtk) else None
+        self._done.clear()
+        self._over.clear()
+
+    def over(self, limit: float) -> Any:
+        """Return the indices of the runs whose period exceeds ``limit``."""
+        if limit not in self._over:
+            dtk, odd = self.dtk, self.odd
+            if odd is None:
+                over = np.arange(self.m) if dtk > limit else np.zeros(0, dtype=int)
+            elif self.usual > limit:
+                over = np.flatnonzero(dtk > limit)
+            else:
+                over = odd[dtk[odd] > limit]
+            self._over[limit] = over
+        return self._over[limit]
+
+    def weight(self, tau: float) -> Any:
+        """
+        Return ``law.filter_weight`` of the periods for ``tau``, an array (numpy's expm1).
+
+        Only for an array of periods; the array is the step's (kept for the next step).
+        """
+        if tau not in self._done:
+            if tau not in self._weights:
+                self._weights[tau] = np.empty(self.m)
+            weight, odd = self._weights[tau], self.odd
+            key = (tau, self.usual)
+            if key not in self._usual:  # (the usual period takes a few values, an ulp apart)
+                self._usual[key] = law.filter_weight(np.full(1, self.usual), tau, np)[0]
+            weight.fill(self._usual[key])
+            if len(odd):
+                weight[odd] = law.filter_weight(self.dtk[odd], tau, np)
+            self._done[tau] = weight
+        return self._done[tau]
 
 
 def _any(mask: Any) -> bool:
@@ -315,6 +386,24 @@ class _ProbeRuns:
         np.copyto(self.sums, 0.0, where=where)
         np.copyto(self.known, 0.0, where=where)
 
+    def _accumulate(self, theta: Any, r: Any, where: Any) -> None:
+        """
+        Add the ranges ``r`` taken at headings ``theta`` to the fit's sums where ``where``.
+
+        ``probe.accumulate``'s sums, each the same addition, its terms made as one array;
+        elsewhere the terms are 0, and a sum plus 0 is the sum (a sum that began at 0 is
+        never -0).
+        """
+        s, c = np.sin(theta), np.cos(theta)
+        terms = np.empty((probe.SUMS, len(theta)))  # 1, s, c, ss, cc, sc, r, rs, rc
+        terms[0] = 1.0
+        terms[1], terms[2] = s, c
+        np.multiply(terms[1:3], terms[1:3], out=terms[3:5])
+        np.multiply(s, c, out=terms[5])
+        terms[6] = r
+        np.multiply(r, terms[1:3], out=terms[7:9])
+        np.add(self.sums, np.where(where, terms, 0.0), out=self.sums)
+
     def step(self, mask: Any, r: Any, dt: Any, r_p: Any, fresh: Any
              ) -> tuple[Any, Any, Any, Any]:
         """
@@ -382,23 +471,24 @@ class _ProbeRuns:
         if _any(looping):
             turn = side * w
             loop_lin = self.v_sign * w * self.rho
-            np.copyto(self.sums, probe.accumulate(self.sums, self.theta - turn * delay, r, np),
-                      where=looping)
+            self._accumulate(self.theta - turn * delay, r, looping)
             loops = np.abs(self.theta) / (2.0 * math.pi)
             done = looping & (((loops >= 1.0) & (self.sums[0] >= self.need))
                               | (loops >= probe.MAX_LOOPS))
-            if _any(done):
-                phi, _, r_c = probe.fit(self.sums, turn, loop_lin, np)
-                sd_c = sigma / np.sqrt(self.sums[0])
-                ref = r_c + side * self.rho  # at worst rho nearer the barrier
-                np.copyto(self.ref, ref, where=done)
-                np.copyto(self.ref_sd, sd_c, where=done)
-                np.copyto(self.segment, probe.segment(ref, side, sd_c, p, np), where=done)
-                np.copyto(self.known, 1.0, where=done)
-                np.copyto(self.goal, probe.leg_heading(phi, side, self.v_sign), where=done)
-                np.copyto(phase, probe.TURN, where=done)
-                rest = probe.wrap(self.goal - self.theta - turn * delay, np)
-                np.copyto(ang, probe.turn_step(rest, dt, w, np), where=done)
+            if _any(done):  # the fit, of the few runs whose loop is done (by index)
+                i = np.flatnonzero(done)
+                sums, turn_i, side_i = self.sums[:, i], turn[i], side[i]
+                phi, _, r_c = probe.fit(sums, turn_i, loop_lin[i], np)
+                sd_c = sigma / np.sqrt(sums[0])
+                ref = r_c + side_i * self.rho[i]  # at worst rho nearer the barrier
+                self.ref[i], self.ref_sd[i] = ref, sd_c
+                self.segment[i] = probe.segment(ref, side_i, sd_c, p, np)
+                self.known[i] = 1.0
+                goal = probe.leg_heading(phi, side_i, self.v_sign)
+                self.goal[i] = goal
+                phase[i] = probe.TURN
+                rest = probe.wrap(goal - self.theta[i] - turn_i * delay, np)
+                ang[i] = probe.turn_step(rest, _at(dt, i), w, np)
             circling = looping & ~done
             np.copyto(lin, loop_lin, where=circling)
             np.copyto(ang, turn, where=circling)
@@ -428,31 +518,47 @@ class _Probe:
         self.runs = _ProbeRuns(p, self.lw)
         self.weight_dt, self.weight = math.nan, 1.0
 
-    def forget(self, where: Any) -> None:
-        """Reset the runs ``where`` (a stop at a barrier in the law): no r_p."""
-        if _any(where):
-            self.r_p = np.where(where, np.nan, self.r_p)
+    def forget(self, which: Any) -> None:
+        """Reset the runs ``which`` (indices; a stop at a barrier in the law): no r_p."""
+        self.r_p[which] = np.nan
 
-    def step(self, mask: Any, held: Any, r: Any, dt: Any
+    def step(self, live: Any, held: Any, idle: Any, r: Any, periods: _Periods
              ) -> tuple[Any, Any, Any, Any] | None:
         """
-        Advance the runs of ``mask`` by one range (``held``: stopped at a barrier, in the probe).
+        Advance the live runs and the ``held`` by one range (``held``: stopped at a barrier).
 
-        ``dt``: each run's period, or one for all.
+        ``held`` and ``idle`` (the runs neither live nor held) are indices, None when every
+        run is live; ``periods``: each run's period (``_Periods``). r_p and the age are
+        updated in place (for every run, then the idle ones' put back).
 
         Return (moved, lin, ang, back): the run indices the probe commands and the
         commands, and the indices that have just left it; None where nothing moved or left.
         """
         p, lw = self.p, self.lw
-        restart = mask & ((dt > p.range_timeout) | np.isnan(self.r_p))
+        dt = periods.dtk
+        r_p, age = self.r_p, self.age
+        mask = live
+        if held is not None:
+            mask = live.copy()
+            mask[held] = True
+            idle_r_p, idle_age = r_p[idle], age[idle]
+        restart = mask & np.isnan(r_p)
+        late = periods.over(p.range_timeout)
+        if len(late):
+            restart[late] = mask[late]
         if np.ndim(dt):
-            weight = law.filter_weight(dt, probe.FILTER, np)
+            weight = periods.weight(probe.FILTER)
         else:  # a uniform period: its weight once
             if dt != self.weight_dt:
                 self.weight_dt, self.weight = dt, law.filter_weight(dt, probe.FILTER)
             weight = self.weight
-        r_p = np.where(mask, law.lowpass(self.r_p, r, weight), self.r_p)
-        age = np.where(mask, self.age + dt, self.age)
+        # law.lowpass(r_p, r, weight) and the age, in place
+        step = r - r_p
+        np.multiply(weight, step, out=step)
+        np.add(r_p, step, out=r_p)
+        np.add(age, dt, out=age)
+        if held is not None:
+            r_p[idle], age[idle] = idle_r_p, idle_age
         runs = self.runs
         if _any(restart):
             again = np.flatnonzero(restart)
@@ -463,10 +569,10 @@ class _Probe:
                 self.member[self.at[gone]] = False
                 self.at = self.at[~gone]
                 runs.keep(~gone)
-        self.r_p, self.age = r_p, age
-        enter = mask & ~self.member & (age >= probe.SETTLE) & ((r_p >= lw.hi) | (r_p <= lw.lo))
-        if _any(enter):  # beyond a law barrier (probe.beyond): the probe begins
-            new = np.flatnonzero(enter)
+        # beyond a law barrier (probe.beyond), settled, not in the probe: the probe begins
+        beyond = np.flatnonzero((r_p >= lw.hi) | (r_p <= lw.lo))
+        new = beyond[mask[beyond] & ~self.member[beyond] & (age[beyond] >= probe.SETTLE)]
+        if len(new):
             self.at = np.concatenate([self.at, new])
             self.member[new] = True
             runs.add(probe.beyond(r_p[new], lw.lo, lw.hi))
@@ -477,19 +583,22 @@ class _Probe:
         if not _any(sub):
             return None
         step_dt = dt[at] if np.ndim(dt) else dt
-        fresh = enter[at]
+        fresh = np.zeros(len(at), dtype=bool)
+        fresh[len(at) - len(new):] = True  # the runs that entered now, last
         move, back, lin, ang = runs.step(sub, r[at], step_dt, r_p[at], fresh)
         if held is not None:
-            stopped = held[at]
+            stopped = np.zeros(len(mask), dtype=bool)
+            stopped[held] = True
+            stopped = stopped[at]
             np.copyto(runs.v, 0.0, where=stopped)
             np.copyto(runs.w, 0.0, where=stopped)
-        moved = move & ~held[at] if held is not None else move
+            move &= ~stopped
         left = at[back]
         if _any(back):
             self.member[left] = False
             self.at = at[~back]
             runs.keep(~back)
-        return at[moved], lin[moved], ang[moved], left
+        return at[move], lin[move], ang[move], left
 
 
 def _at(a: Any, which: Any) -> Any:
@@ -565,6 +674,7 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     v_cmd: Any = np.zeros(m)  # the latest sent
     w_cmd: Any = np.zeros(m)
     no_spike = np.zeros(m, dtype=bool)
+    sending = np.ones(m, dtype=bool)  # which runs send a command (a step's, written in place)
     r_min = np.full(m, np.inf)
     r_max = np.full(m, -np.inf)
     last_out = np.full(m, -1)
@@ -572,13 +682,17 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
     max_w = np.zeros(m)
     r = np.zeros(m)
     prev_all_live = False
+    recorded: Any = None  # the next step's true range, when the step recorded it already
+    periods = _Periods(m)
+    no_runs = np.zeros(0, dtype=int)
+    behind = np.arange(m)  # the runs whose last stamp is not the previous sample's
     old = np.seterr(all='ignore')
     try:
         for k in range(n_steps):
             t = k * dt
             stamp = t - latency  # when the step's range was taken (Reading.stamp)
             tx, ty, tc, ts = goal
-            r = plant.sensed_range(x, y, tx, ty, np)
+            r = plant.sensed_range(x, y, tx, ty, np) if recorded is None else recorded
             np.minimum(r_min, r, out=r_min)
             np.maximum(r_max, r, out=r_max)
             error = np.abs(r - d)
@@ -597,40 +711,61 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 meas = meas - range_offset
             # steady: every run was live at the previous sample, (k - 1) dt ago
             steady = k > 0 and prev_all_live and dt <= timeout
-            dtk = stamp - ((k - 1) * dt - latency) if steady else stamp - last_stamp
+            usual = stamp - ((k - 1) * dt - latency)  # the period since the previous sample
+            dtk = usual if steady else stamp - last_stamp
+            periods.set(dtk, usual, behind)
             resync = None
             if gate_width < math.inf:  # the outlier gate (RangeController.update)
-                jump = accepted & (dtk <= timeout) & (
-                    np.abs(meas - last_range) > gate_speed * dtk + gate_width)
+                # |meas - last| > gate_speed dtk + gate_width within the timeout, accepted:
+                # at the usual period for all, then the odd periods' runs by index
+                step = np.abs(meas - last_range)
+                if usual <= timeout:
+                    jump = accepted & (step > gate_speed * usual + gate_width)
+                else:
+                    jump = np.zeros(m, dtype=bool)
+                odd = periods.odd
+                if odd is not None and len(odd):
+                    odd_dt = dtk[odd]
+                    jump[odd] = accepted[odd] & (odd_dt <= timeout) & (
+                        step[odd] > gate_speed * odd_dt + gate_width)
                 if _any(jump):  # few: counted; a run of them resynchronises
                     jumped = np.flatnonzero(jump)
                     count = outliers[jumped] + 1
                     over = count > OUTLIER_RESYNC
                     accepted[jumped[~over]] = False
-                    resync = np.zeros(m, dtype=bool)
-                    resync[jumped[over]] = True
+                    if _any(over):
+                        resync = np.zeros(m, dtype=bool)
+                        resync[jumped[over]] = True
                     outliers[jumped] = count
-                np.multiply(outliers, ~accepted, out=outliers)  # 0 where accepted
-                last_range = np.where(accepted, meas, last_range)
+                np.copyto(outliers, 0, where=accepted)
+                np.copyto(last_range, meas, where=accepted)
             # a moving target's law runs on at and beyond a barrier (escape)
             live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
             all_live = bool(live.all())
-            at_barrier = accepted & ~live
-            at_law_barrier = at_barrier  # a stop at a barrier that resets the law
+            out: Any = None  # the runs not live (indices), few
+            if not all_live:
+                out = np.flatnonzero(~live)
+                took = accepted[out]  # at a barrier; else no range (rejected, lost)
+                reset = took  # a stop at a barrier that resets the law
             y_out = law.output(meas)
             z_new = law.z_hold(z, last_y, kappa, dtk * last_clock, np)
-            fresh = None if steady else ~started | (dtk > timeout)
-            if resync is not None and _any(resync):
+            fresh = None
+            if not steady:
+                fresh = ~started
+                fresh[periods.over(timeout)] = True
+            if resync is not None:
                 fresh = resync if fresh is None else fresh | resync
             moved: Any = None  # the runs the probe commands (indices)
-            held: Any = None
             if prb is not None:
-                if not all_live:
-                    held = at_barrier & prb.member  # the probe goes on, stopped
-                    at_law_barrier = at_barrier & ~held
-                stepped = prb.step(live if held is None else live | held, held, meas, dtk)
-                if held is not None:
-                    prb.forget(at_law_barrier)
+                held = idle = None
+                if out is not None:
+                    member = prb.member[out]
+                    held = out[took & member]  # the probe goes on, stopped
+                    idle = out[~(took & member)]
+                    reset = took & ~member
+                stepped = prb.step(live, held, idle, meas, periods)
+                if out is not None:
+                    prb.forget(out[reset])
                 if stepped is not None:
                     moved, p_lin, p_ang, left = stepped
                     if len(left):  # back from the probe: the law afresh
@@ -648,7 +783,9 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 b = law.beta(z_new, y_out, kappa)
                 arg = b
                 if boost:
-                    smoothed = law.lowpass(r_f, meas, law.filter_weight(dtk, tau, np))
+                    weight = periods.weight(tau) if np.ndim(dtk) else \
+                        law.filter_weight(dtk, tau, np)
+                    smoothed = law.lowpass(r_f, meas, weight)
                     r_f_new = smoothed
                     if again is not None:
                         r_f_new[again] = meas[again]
@@ -660,16 +797,15 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     arg = lam * b
             period = dtk
             if again is not None:
-                period = _own(dtk, m).copy()
+                period = _copy(dtk, m)
                 period[again] = timeout
             lin, ang, factor, _, clock = lw.command(meas, arg, period, np)
             if moved is not None and len(moved):  # the probe's; z on the law's clock, r_f kept
-                lin, ang, z_new = _copy(lin, m), _copy(ang, m), _copy(z_new, m)
+                # (the law's arrays are the step's own, written in place)
+                lin, ang, z_new, clock = _own(lin, m), _own(ang, m), _own(z_new, m), _own(clock, m)
                 lin[moved], ang[moved], z_new[moved] = p_lin, p_ang, z_plain[moved]
-                clock = _copy(clock, m)
                 clock[moved] = 1.0
                 if boost:
-                    r_f_new, lam = r_f_new.copy(), lam.copy()
                     r_f_new[moved], lam[moved] = r_f[moved], last_lam[moved]
             # the robot takes each command wheel-limited (plant.executed, as Robot.command)
             lin, ang = plant.executed(lin, ang, s.limit_wheels, s.wheel_base,
@@ -680,18 +816,14 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                 if boost:
                     r_f, last_lam = r_f_new, lam
                 if not steady:
-                    started = np.ones(m, dtype=bool)
-                    last_stamp = np.full(m, stamp)
-                v_cmd, w_cmd = lin, ang
+                    started.fill(True)
+                    last_stamp.fill(stamp)
+                behind = no_runs
                 sent: Any = True
                 last_ok = t
             else:
-                if steady:
-                    last_stamp = np.full(m, (k - 1) * dt - latency)
                 # the runs not live (few): each keeps its state, or loses it at a law barrier;
                 # the arrays of this step are its own, so they are written in place
-                out = np.flatnonzero(~live)
-                reset, took = at_law_barrier[out], accepted[out]
                 kept = out[~took]  # rejected or lost: no range this step
                 z_new[out] = np.where(reset, np.nan, z[out])
                 y_out[out] = np.where(reset, np.nan, last_y[out])
@@ -703,37 +835,45 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     lam[out] = np.where(reset, 1.0, _at(last_lam, out))
                     r_f, last_lam = r_f_new, lam
                 was_started = started[out]
-                started = np.ones(m, dtype=bool)
+                started.fill(True)
                 started[out] = ~reset & was_started
-                stamps = np.full(m, stamp)
-                stamps[kept] = last_stamp[kept]
-                last_stamp = stamps
+                # (steady: every stamp was the previous sample's, not written since)
+                kept_stamps = (k - 1) * dt - latency if steady else last_stamp[kept]
+                last_stamp.fill(stamp)
+                last_stamp[kept] = kept_stamps
+                behind = kept
                 # at a barrier a zero twist; a rejected range sends nothing, the watchdog a zero
                 # twist (as simulate_world)
                 lin, ang = _own(lin, m), _own(ang, m)
                 lin[out] = 0.0
                 ang[out] = 0.0
                 sent_out = took | (t - _at(last_ok, out) > timeout)
-                sent = np.ones(m, dtype=bool)
+                sent = sending
+                sent.fill(True)
                 sent[out] = sent_out
                 v_out, w_out = _at(v_cmd, out), _at(w_cmd, out)
-                v_cmd, w_cmd = lin.copy(), ang.copy()
+                kept_ok = _at(last_ok, kept)
+                last_ok = _own(last_ok, m)
+                last_ok.fill(t)
+                last_ok[kept] = kept_ok
+            link.send(k, sent, lin, ang, spiked)  # (copied: lin and ang are v_cmd, w_cmd now)
+            v_cmd, w_cmd = lin, ang
+            if not all_live:  # the runs not live: 0 where they sent (a zero twist), else kept
                 v_cmd[out] = np.where(sent_out, 0.0, v_out)
                 w_cmd[out] = np.where(sent_out, 0.0, w_out)
-                oks = np.full(m, t)
-                oks[kept] = _at(last_ok, kept)
-                last_ok = oks
-            link.send(k, sent, lin, ang, spiked)
             # the robot: stopped once stale (Robot.stale), then the step's arrivals
             stale = t - last_arrival > cmd_timeout
-            if np.any(stale):
+            if _any(stale):
                 v_held, w_held = np.where(stale, 0.0, v_held), np.where(stale, 0.0, w_held)
                 v_cmd, w_cmd = np.where(stale, 0.0, v_cmd), np.where(stale, 0.0, w_cmd)
             np.maximum(max_wheel, peak_wheel_speed(v_cmd, w_cmd, s.wheel_base), out=max_wheel)
             np.maximum(max_w, np.abs(w_cmd), out=max_w)
             events = link.events(k)
+            arrivals: dict[float, Any] = {}  # which runs a command reaches at each offset
             for offset, arrived, _, _ in events:
-                last_arrival = np.where(arrived, t + offset, last_arrival)
+                arrivals[offset] = arrivals[offset] | arrived if offset in arrivals else arrived
+            for offset, arrived in arrivals.items():
+                np.copyto(last_arrival, t + offset, where=arrived)
             turn = drawn.get('turn')
             (x, y, c, sn), (v_held, w_held), seen = plant.advance(
                 (x, y, c, sn), (v_held, w_held), events, dt, sensor.record, np)
@@ -745,6 +885,10 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     sx, sy, sc, ss, sv, sg[0], sg[1], sr, mover.speed * sg[2],
                     mover.speed * sg[3]) if rate_law else None))
             goal = target.step(mover, goal, dt, turn, np)
+            # a range recorded at the period's end of a target that stands is the next step's
+            # true range: the same operations on the same arrays (neither is written in place)
+            recorded = sr if seen is not None and sx is x and sy is y and \
+                sg[0] is goal[0] and sg[1] is goal[1] else None
     finally:
         np.seterr(**old)
     t_conv = np.where(last_out < n_steps - 1, (last_out + 1) * dt, np.nan)
