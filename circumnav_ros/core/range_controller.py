@@ -394,8 +394,8 @@ class RangeController:
         outward hop), drives straight on at ``probe.HOP_SPEED`` of the law's speed until the
         range has changed by ``length`` (at most ``probe.HOP_TRAVEL`` times it of travel,
         never up to a law barrier; a retune meanwhile, the making-way set, does not change
-        the hop's speed),
-        turns back and starts the law afresh (a fleet making way: docs/design.md, section 6).
+        the hop's speed), turns back and starts the law afresh (a fleet making way:
+        docs/design.md, section 6). The spacing factor does not scale the hop.
         """
         r = self.corrected(r)
         if length == 0.0 or not abs(r - self.params.desired_radius) <= probe.HOP_NEAR \
@@ -449,10 +449,11 @@ class RangeController:
         law then starts afresh). ``fresh``: the first range, or the first after a gap
         longer than ``range_timeout``: the loop begins (again). The loop, of radius rho at
         most ``probe.SHARE`` of the gap to the nearer law barrier (and at most the law's
-        speed over the turn rate), keeps the robot within
-        2 rho of where it began; the fit of its ranges (``probe.fit``) gives the target's
-        bearing phi, and the robot turns in place to the tangent the law circles along
-        (``probe.start_heading``). A start beyond a law barrier skips the probe.
+        speed over the turn rate), keeps the robot within 2 rho of where it began; the fit
+        of its ranges (``probe.fit``) gives the target's bearing phi, and the robot turns in
+        place to the tangent the law circles along (``probe.start_heading``), then stands
+        until ``probe.start_time`` after the loop began. A start beyond a law barrier skips
+        the probe; the spacing factor does not scale it.
         """
         p = self.params
         w = self._probe_turn
