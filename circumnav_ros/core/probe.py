@@ -48,7 +48,6 @@ START_LOOP, START_TURN = 5, 6  # the start probe's (start_probe_radius), before 
 HOP_TURN, HOP_LEG, HOP_BACK = 7, 8, 9  # a fleet's radial hop (make_way_hop)
 PHASES = ('law', 'loop', 'turn', 'leg', 'wait', 'start loop', 'start turn', 'hop turn',
           'hop leg', 'hop back')
-MARGIN_PHASES = PHASES[1:5]  # the margin probe's
 HOP_NEAR = 0.05  # m: a hop only from this near the circle, where the heading is the tangent
 HOP_SPEED = 0.5  # the hop's leg speed, of |linear_speed|
 HOP_TRAVEL = 1.5  # the leg ends after this many times the hop's length whatever the range
@@ -72,9 +71,17 @@ START_SLACK = 0.5  # s: the start probe's hold beyond one loop and a half turn
 SUMS = 9  # n, sum s, c, ss, cc, sc, r, rs, rc
 
 
-def margin(phase: str) -> bool:
-    """Tell whether a phase's name (``PHASES``) is the margin probe's."""
-    return phase in MARGIN_PHASES
+def split(name: str) -> tuple[str, str]:
+    """
+    Return (move, step) of a phase's name (``PHASES``): ``margin``, ``start`` or ``hop``.
+
+    ('margin', 'loop') for ``loop``, ('start', 'turn') for ``start turn``; ('', '') for
+    the law (``law`` or '').
+    """
+    if name in ('', 'law'):
+        return '', ''
+    move, _, step = name.rpartition(' ')
+    return move or 'margin', step
 
 
 def turn_rate(p: ControllerParams) -> float:

@@ -312,9 +312,9 @@ class RangeController:
         side = self._side
         w = self._probe_turn
         if phase == probe.TURN:
-            rest = probe.wrap(self._goal - self._theta - self._sent[1] * p.max_delay)
-            if abs(rest) > probe.TURN_TOLERANCE:
-                return 0.0, probe.turn_step(rest, dt, w)
+            turning = self._turn_to(self._goal, dt)
+            if turning is not None:
+                return turning
             self._phase = phase = probe.LEG
             self._travel = 0.0
         if phase == probe.LEG:
@@ -380,6 +380,18 @@ class RangeController:
         self._sums = (0.0,) * probe.SUMS
         self._known = False
 
+    def _turn_to(self, goal: float, dt: float) -> tuple[float, float] | None:
+        """
+        Return the command that turns in place towards the dead-reckoned heading ``goal``.
+
+        The turn in flight (the last sent, ``max_delay`` long) counted; None once within
+        ``probe.TURN_TOLERANCE`` (the turn is done).
+        """
+        rest = probe.wrap(goal - self._theta - self._sent[1] * self.params.max_delay)
+        if abs(rest) > probe.TURN_TOLERANCE:
+            return 0.0, probe.turn_step(rest, dt, self._probe_turn)
+        return None
+
     @property
     def hopping(self) -> bool:
         """Tell whether a radial hop is under way (``hop``)."""
@@ -399,7 +411,7 @@ class RangeController:
         """
         r = self.corrected(r)
         if length == 0.0 or not abs(r - self.params.desired_radius) <= probe.HOP_NEAR \
-                or not self.started or not self.aligned:
+                or not self.started or not self.aligned or self._phase != probe.LAW:
             return False
         self._hop_phase = probe.HOP_TURN
         self._hop_to, self._hop_length = r + length, abs(length)
@@ -416,17 +428,15 @@ class RangeController:
         ``fresh`` (a gap longer than ``range_timeout``: the dead-reckoned heading is void)
         ends it at once: the law keeps the barrier from any heading.
         """
-        p = self.params
-        w = self._probe_turn
         if fresh:
             self._hop_phase = probe.LAW
             return True
         self._theta += self._sent[1] * dt
         self._travel += abs(self._sent[0]) * dt
         if self._hop_phase == probe.HOP_TURN:
-            rest = probe.wrap(self._hop_goal - self._theta - self._sent[1] * p.max_delay)
-            if abs(rest) > probe.TURN_TOLERANCE:
-                return 0.0, probe.turn_step(rest, dt, w)
+            turning = self._turn_to(self._hop_goal, dt)
+            if turning is not None:
+                return turning
             self._hop_phase = probe.HOP_LEG
             self._travel = 0.0
         if self._hop_phase == probe.HOP_LEG:
@@ -435,9 +445,9 @@ class RangeController:
                     self.law.lo < r < self.law.hi:  # never up to a law barrier
                 return self._hop_speed, 0.0
             self._hop_phase = probe.HOP_BACK
-        rest = probe.wrap(-self._theta - self._sent[1] * p.max_delay)
-        if abs(rest) > probe.TURN_TOLERANCE:
-            return 0.0, probe.turn_step(rest, dt, w)
+        turning = self._turn_to(0.0, dt)
+        if turning is not None:
+            return turning
         self._hop_phase = probe.LAW
         return True
 
@@ -481,9 +491,9 @@ class RangeController:
             phi, _, _ = probe.fit(self._sums, w, lin)
             self._goal = probe.start_heading(phi, self._v_sign)
             self._start_phase = probe.START_TURN
-        rest = probe.wrap(self._goal - self._theta - self._sent[1] * p.max_delay)
-        if abs(rest) > probe.TURN_TOLERANCE:
-            return 0.0, probe.turn_step(rest, dt, w)
+        turning = self._turn_to(self._goal, dt)
+        if turning is not None:
+            return turning
         if self._elapsed < probe.start_time(w):  # every robot of a fleet starts together
             return 0.0, 0.0
         self._start_phase = probe.LAW

@@ -412,9 +412,10 @@ class PairSide:
     the target change the counter-clockwise angle alpha to the other by (the other at
     factor 1: ``|v| / r_j - f |v| / r``), and averages theta (near pi the law of cosines
     is steep: one gap is several degrees noisy there). Where that change is at least
-    ``min_change`` and the mean theta moved from the last window's by at least half of it
+    ``PAIR_MIN_CHANGE`` and the mean theta moved from the last window's by at least half of it
     (no fold at 0 or pi), theta moved with alpha (the other is within half a circle ahead:
-    +1) or against it (-1). Otherwise the last answer stands (0: none yet).
+    +1) or against it (-1). Otherwise the last answer stands (0: none yet, or the pair is
+    new: no call for ``PAIR_WINDOW``).
     """
 
     def __init__(self) -> None:
@@ -427,14 +428,14 @@ class PairSide:
         self._rate = 0.0  # the own angular rate f |v| / r, f the last sent
         self._own = 0.0  # |v| / r of the last call
 
-    def side(self, now: float, theta: float, other_rate: float, own_rate: float,
-             min_change: float = PAIR_MIN_CHANGE) -> float:
+    def side(self, now: float, theta: float, other_rate: float, own_rate: float) -> float:
         """
         Return +1, -1 or 0 (unknown) for the gap ``theta`` (rad) at ``now`` (s).
 
         ``other_rate``, ``own_rate``: |v| / r_j and |v| / r (rad/s, at factor 1).
         """
         if not now - self._last <= PAIR_WINDOW:  # the first call, or the pair is new
+            self.sign = 0.0  # what an earlier pair told is void
             self._start, self.mean = now, math.nan
             self._sum = self._n = self._expected = 0.0
         else:
@@ -444,7 +445,7 @@ class PairSide:
         if now - self._start >= PAIR_WINDOW:
             mean, expected = self._sum / self._n, self._expected
             change = mean - self.mean  # NaN in the first window: no answer
-            if abs(expected) >= min_change and abs(change) >= 0.5 * abs(expected):
+            if abs(expected) >= PAIR_MIN_CHANGE and abs(change) >= 0.5 * abs(expected):
                 self.sign = math.copysign(1.0, change * expected)
             self._start, self.mean = now, mean
             self._sum = self._n = self._expected = 0.0

@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from circumnav_ros.core.probe import split
+
 OK, WARN, ERROR = 0, 1, 2
 
 
@@ -22,7 +24,7 @@ class ControllerState:
     started: bool = False           # a range was accepted since start
     at_barrier: bool = False        # the last accepted range was at or beyond a barrier
     escaping: str = ''              # moving target: which barrier the range is at or beyond
-    probing: str = ''               # the margin or start probe's phase (core.probe.PHASES)
+    probing: str = ''               # a probe's or a hop's phase (core.probe.PHASES), '' in the law
     target_speed: float = float('nan')  # estimated target speed (m/s)
     max_target_speed: float = 0.0   # the design's bound (m/s; 0: static)
     silent_for: float = 0.0         # s without an accepted range (node clock)
@@ -50,13 +52,15 @@ def reasons(s: ControllerState) -> list[tuple[int, str]]:
         out.append((ERROR, f'range at or beyond the {s.escaping} barrier: escaping ({way})'))
     elif s.at_barrier:
         out.append((ERROR, 'stopped: range at or beyond a barrier'))
-    if s.probing.startswith('start') and not (s.halted or s.timed_out):
-        out.append((OK, f'starting: the start probe\'s {s.probing[6:]} (a loop, then a turn '
-                        f'in place to the circling direction)'))
-    elif s.probing.startswith('hop') and not (s.halted or s.timed_out):
-        out.append((OK, f'making way: a radial hop ({s.probing[4:]})'))
-    elif s.probing and not (s.halted or s.timed_out):
-        out.append((WARN, f'beyond a law barrier: the margin probe ({s.probing})'))
+    move, step = split(s.probing)
+    if move and not (s.halted or s.timed_out):
+        if move == 'start':
+            out.append((OK, f'starting: the start probe\'s {step} (a loop, then a turn in '
+                            f'place to the circling direction)'))
+        elif move == 'hop':
+            out.append((OK, f'making way: a radial hop ({step})'))
+        else:
+            out.append((WARN, f'beyond a law barrier: the margin probe ({step})'))
     if not s.halted:
         if s.emergency_stop:
             out.append((ERROR, 'emergency stop: zero twist until released and a fresh range'))

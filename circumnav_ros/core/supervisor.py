@@ -324,7 +324,7 @@ class Supervisor:
         return 'inner' if last.e_r < 0.0 else 'outer'
 
     def _probing(self) -> str:
-        """Return the margin or start probe's phase of the last command ('' in the law)."""
+        """Return the probe's or the hop's phase of the last command ('' in the law)."""
         last = self.last
         return probe.PHASES[last.probe] if last is not None and last.probe else ''
 
@@ -347,6 +347,7 @@ class Supervisor:
                   and self.gate.commanding)
         now = last.stamp if last is not None else math.nan
         gaps = self.spacing.gaps(last.range, now) if last is not None else (math.nan,) * 2
+        move, step = probe.split(self._probing())
         values: dict[str, Any] = {
             'z': last.z if last else math.nan,
             'beta': last.beta if last else math.nan,
@@ -356,8 +357,8 @@ class Supervisor:
             'linear': last.linear if moving else 0.0,
             'angular': last.angular if moving else 0.0,
             'escaping': self._escaping(),
-            'margin_probe': self._probing() if probe.margin(self._probing()) else '',
-            'start_probe': self._probing()[6:] if self._probing().startswith('start') else '',
+            'margin_probe': step if move == 'margin' else '',
+            'start_probe': step if move == 'start' else '',
             'speed_factor': self.speed_factor,
             'making_way': self.core.params is not self.params,
             'gap_ahead': gaps[0],

@@ -117,8 +117,8 @@ def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
 
     The sensor's noise (times its sigma), loss (the comparisons ``sensing.lost`` makes),
     outlier (``sensing.outlier``'s extra range, sparse: the runs that have one and theirs)
-    and the link's delay spike (whether one),
-    and a random target's turn; None when the model draws nothing.
+    and the link's delay spike (whether one), and a random target's turn; None when the
+    model draws nothing.
     """
     sources: dict[str, Any] = {}
 
@@ -258,10 +258,9 @@ class _Periods:
     A run live at the previous sample has the usual period, ``usual``; the others (a range
     lost, rejected or beyond a barrier before, or none yet) are ``odd``, few: the runs whose
     last stamp is not the previous sample's (their indices, or a superset). What the step
-    computes of
-    the periods elementwise (the filters' weights, the comparisons with a timeout) is
-    computed once for the usual one and by index for the odd ones: the same values, as
-    numpy evaluates each element alike wherever it is.
+    computes of the periods elementwise (the filters' weights, the comparisons with a
+    timeout) is computed once for the usual one and by index for the odd ones: the same
+    values, as numpy evaluates each element alike wherever it is.
     """
 
     def __init__(self, m: int) -> None:

@@ -282,3 +282,12 @@ def test_a_hop_only_from_near_the_circle_and_a_silence_ends_it():
     assert c.hopping
     after = c.update(17.0, math.hypot(state[0], state[1]))  # 1 s silent: the law afresh
     assert isinstance(after, Command) and after.probe == probe.LAW and not c.hopping
+
+
+@pytest.mark.parametrize('name, parts', [('', ('', '')), ('law', ('', '')),
+                                         ('loop', ('margin', 'loop')),
+                                         ('start turn', ('start', 'turn')),
+                                         ('hop leg', ('hop', 'leg'))])
+def test_every_phase_name_splits_into_its_move_and_step(name, parts):
+    assert probe.split(name) == parts
+    assert all(probe.split(n)[0] for n in probe.PHASES[1:])  # only the law is no move

@@ -385,3 +385,15 @@ def test_in_a_ring_of_two_the_side_is_kept_where_the_gap_does_not_tell():
         alpha += 0.3 * v / r * dt
         pair.side(k * dt, min(alpha, 2.0 * math.pi - alpha), v / r, v / r)
     assert pair.sign == 1.0
+
+
+def test_a_new_pair_forgets_the_side_an_earlier_one_told():
+    """A silence longer than PAIR_WINDOW (another ring of two later): the side is unknown."""
+    pair = ring.PairSide()
+    v, r, dt, alpha = 0.5, 0.75, 0.01, 1.0
+    for k in range(160):
+        pair.sent(1.3)
+        alpha -= 0.3 * v / r * dt
+        pair.side(k * dt, alpha, v / r, v / r)
+    assert pair.sign == 1.0
+    assert pair.side(10.0, alpha, v / r, v / r) == 0.0
