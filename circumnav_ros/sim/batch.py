@@ -116,7 +116,7 @@ def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
     Return every run's draws of a step (``sim.streams``' keys), each as the step uses it.
 
     The sensor's noise (times its sigma), loss (the comparisons ``sensing.lost`` makes),
-    outlier (``sensing.outlier``'s extra range, sparse: the runs that have one and theirs)
+    outlier (``sensing.is_outlier`` and the size, sparse: the runs that have one and theirs)
     and the link's delay spike (whether one), and a random target's turn; None when the
     model draws nothing.
     """
@@ -147,16 +147,16 @@ def _draws(s: Scenario, seeds: list[int]) -> BatchDraws | None:
         if 'drop' in rows:
             out.update(zip(('stay', 'enter'), sensing.loss_chances(
                 rows['drop'], s.dropout, s.dropout_burst, stay, enter)))
-        if 'outlier' in rows:
-            out['extra'] = sensing.outlier(rows['outlier'], rows['size'],
-                                           s.outlier_probability, s.outlier_scale, np)
+        if 'outlier' in rows:  # which ranges are outliers, and their sizes
+            out['outlier'] = (sensing.is_outlier(rows['outlier'], s.outlier_probability),
+                              rows['size'])
         if 'delay' in rows:
             out['spiked'] = rows['delay'] < s.delay_spike_probability
         if 'turn' in rows:
             out['turn'] = rows['turn']
         return out
 
-    return BatchDraws(sources, derive, sparse=('extra',))
+    return BatchDraws(sources, derive, sparse=('outlier',))
 
 
 class _Sensor:
@@ -198,12 +198,12 @@ class _Sensor:
             taken, rate = self.measured.popleft()
         else:  # nothing measured that long ago yet
             return now[0], now[1], False
-        if noise is None and s.range_bias == 0.0 and 'extra' not in draws:
+        if noise is None and s.range_bias == 0.0 and 'outlier' not in draws:
             return taken, rate, usable
         meas = taken + s.range_bias + self.state  # an array of its own
-        if 'extra' in draws:  # + extra, by index: elsewhere it is 0 (and meas is never -0)
-            runs, extra = draws['extra']
-            meas[runs] = meas[runs] + extra
+        if 'outlier' in draws:  # + the extra range, by index: elsewhere it is 0 (and meas is
+            runs, size = draws['outlier']  # never -0)
+            meas[runs] = meas[runs] + sensing.outlier_range(size, s.outlier_scale)
         return meas, rate, usable
 
 

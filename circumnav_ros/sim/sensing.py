@@ -117,9 +117,20 @@ def lost_after(previous: Any, after_loss: Any, after_range: Any, xp: Any = SCALA
     return xp.where(previous, after_loss, after_range)
 
 
+def is_outlier(draw: Any, probability: float) -> Any:
+    """Return whether a range is an NLOS outlier: its uniform ``draw`` < the probability."""
+    return draw < probability
+
+
+def outlier_range(size: Any, scale: float) -> Any:
+    """Return an NLOS outlier's extra range (m): ``scale`` times its exponential ``size``."""
+    return scale * size
+
+
 def outlier(draw: Any, size: Any, probability: float, scale: float, xp: Any = SCALAR) -> Any:
-    """Return the extra range of an NLOS outlier: ``scale * size`` when draw < p, else 0."""
-    return (draw < probability) * (scale * size)  # size >= 0: the same as a where, cheaper
+    """Return the extra range of an NLOS outlier: ``outlier_range`` when one, else 0."""
+    # size >= 0: the same as a where, cheaper
+    return is_outlier(draw, probability) * outlier_range(size, scale)
 
 
 def errors(noise: float, was_lost: bool, draw: float, u: float, outlier_draw: float | None,

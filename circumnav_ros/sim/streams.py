@@ -206,10 +206,12 @@ class BatchDraws:
     sources : dict of name -> (generators, kind)
         A stream of each run (``kind``: as ``Draws``).
     derive : callable
-        From {name: (n, block) draws} to {name: (n, block) array}: what a step needs.
+        From {name: (n, block) draws} to {name: (n, block) array}: what a step needs; a
+        sparse name's value is a pair of them, (which, values): which elements it has (a
+        boolean array), and their values where it has them.
     sparse : collection of str
-        Derived names whose values are mostly 0 (a rare outlier's extra range): a step gives
-        them as (indices, values), the runs whose value is not 0 in increasing order.
+        Derived names that few runs have at a step (a rare outlier and its size): a step
+        gives them as (indices, values), the runs that have one in increasing order.
 
     """
 
@@ -240,9 +242,11 @@ class BatchDraws:
                     getattr(g, kind)(row.shape, out=row)
                 rows[name] = tile
             for name, values in self.derive(rows).items():
-                if name in self.sparse:
-                    run, step = np.nonzero(values)
-                    found[name].append((step, run + lo, values[run, step]))
+                if name in self.sparse:  # (a flat index of a boolean array: a fraction of
+                    which, values = values  # nonzero's cost on two axes)
+                    at = np.flatnonzero(which)
+                    run, step = np.divmod(at, self.block)
+                    found[name].append((step, run + lo, values.ravel()[at]))
                     continue
                 if name not in self.buffers:
                     self.buffers[name] = np.empty((self.block, self.m), dtype=values.dtype)

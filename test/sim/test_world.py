@@ -64,16 +64,20 @@ def test_a_batch_draws_each_runs_streams_in_order_and_derives_them(m):
 
 
 @pytest.mark.parametrize('m', [1, 37])
-def test_a_batch_draws_sparse_name_gives_the_runs_not_0_and_their_values(m):
-    """A sparse name's step is (indices, values): the dense array's non-zeros, in order."""
-    def derive(rows):
-        return {'extra': (rows['drop'] < 0.05) * 2.0, 'lost': rows['drop'] < 0.3}
+def test_a_batch_draws_sparse_name_gives_the_runs_that_have_one_and_their_values(m):
+    """A sparse name's step is (indices, values): where the dense array has one, in order."""
+    def dense_draws(rows):
+        return {'extra': np.where(rows['drop'] < 0.05, rows['drop'] * 7.0, 0.0),
+                'lost': rows['drop'] < 0.3}
 
-    def draws(sparse):
+    def sparse_draws(rows):
+        return {'extra': (rows['drop'] < 0.05, rows['drop'] * 7.0), 'lost': rows['drop'] < 0.3}
+
+    def draws(derive, sparse):
         return BatchDraws({'drop': ([stream(seed, DROPOUT) for seed in range(m)], 'random')},
                           derive, sparse)
 
-    dense, sparse = draws(()), draws(('extra',))
+    dense, sparse = draws(dense_draws, ()), draws(sparse_draws, ('extra',))
     for _ in range(2 * dense.block + 10):
         a, b = dense.next(), sparse.next()
         runs, values = b['extra']
