@@ -439,6 +439,13 @@ class FleetRun(NamedTuple):
         return self.ring.min_distance
 
 
+# a robot that joins a running ring must not run the start probe (docs/fleet.md, leave and join)
+JOIN_PROBE = ('join_robot: the start probe (start_probe_radius) is for a fleet set down '
+              'together; a robot joining a running ring stands in it for the probe\'s 10 s '
+              'and the others wait behind it (0 % collision-free); set start_probe_radius '
+              'to 0 with join_robot')
+
+
 def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
                    start: Start | None = None) -> FleetRun:
     """
@@ -447,8 +454,11 @@ def simulate_fleet(params: ControllerParams, scenario: Scenario, fleet: Fleet,
     The world of ``world(params, scenario, fleet)``, stepped by ``closed_loop.simulate_world`` with
     spacing: each robot's target range with the scenario's noise and dropout (its own
     streams), the inter-robot ranges of the fleet's ``Radio``; the target moves as
-    ``sim.target`` says.
+    ``sim.target`` says. A ``join_robot`` with the start probe on is refused (ValueError:
+    ``JOIN_PROBE``).
     """
+    if fleet.join_robot >= 0 and params.start_probe_radius > 0.0:
+        raise ValueError(JOIN_PROBE + f' (got {params.start_probe_radius!r})')
     steps = scenario.steps
     return FleetRun.of(simulate_world(params, world(params, scenario, fleet, start), steps,
                                       spacing=True), fleet)

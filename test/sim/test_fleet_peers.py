@@ -200,3 +200,16 @@ def test_ten_robots_make_way_by_a_radial_hop_and_keep_clear_of_the_one_that_left
     # every robot left is on the circle 0.3 m further out by the end
     for i in summary['active_robots']:
         assert abs(hopped.robots[i].range[-1] - 1.05) < 0.02, i
+
+
+def test_a_join_with_the_start_probe_is_refused_with_a_clear_message(capsys):
+    """The probe's 10 s in place would stand the joiner in the running ring: exit 2."""
+    assert main(['sim', '--config', str(CONFIG / 'fleet_3.yaml'), '--duration', '12', '--set',
+                 'all_pairs=true', '--set', 'join_robot=1', '--set', 'join_time=5', '--set',
+                 'start_probe_radius=0.02']) == 2
+    err = capsys.readouterr().err
+    assert 'join_robot: the start probe' in err and 'set start_probe_radius to 0' in err
+    # without the join the probe runs (and without the probe the join: the test above)
+    main(['sim', '--config', str(CONFIG / 'fleet_3.yaml'), '--duration', '2', '--set',
+          'start_probe_radius=0.02', '--json'])
+    assert json.loads(capsys.readouterr().out)['barrier_held']
