@@ -514,6 +514,7 @@ class _Probe:
         self.age: Any = np.zeros(m)
         self.at: Any = np.zeros(0, dtype=int)  # the runs in the probe, in _ProbeRuns' order
         self.member: Any = np.zeros(m, dtype=bool)
+        self.flag: Any = np.zeros(m, dtype=bool)  # scratch: a set of runs as a mask
         self.runs = _ProbeRuns(p, self.lw)
         self.weight_dt, self.weight = math.nan, 1.0
 
@@ -541,10 +542,12 @@ class _Probe:
             mask = live.copy()
             mask[held] = True
             idle_r_p, idle_age = r_p[idle], age[idle]
-        restart = mask & np.isnan(r_p)
+        # the members whose r_p is none (NaN) or whose period is over the timeout: r_p anew
+        again = np.flatnonzero(np.isnan(r_p))
+        again = again[mask[again]]
         late = periods.over(p.range_timeout)
         if len(late):
-            restart[late] = mask[late]
+            again = np.union1d(again, late[mask[late]])
         if np.ndim(dt):
             weight = periods.weight(probe.FILTER)
         else:  # a uniform period: its weight once
@@ -559,11 +562,13 @@ class _Probe:
         if held is not None:
             r_p[idle], age[idle] = idle_r_p, idle_age
         runs = self.runs
-        if _any(restart):
-            again = np.flatnonzero(restart)
+        if len(again):
             r_p[again] = r[again]
             age[again] = 0.0
-            gone = restart[self.at]
+            flag = self.flag
+            flag[again] = True
+            gone = flag[self.at]
+            flag[again] = False
             if _any(gone):  # the robot was stopped: the probe begins afresh
                 self.member[self.at[gone]] = False
                 self.at = self.at[~gone]
@@ -727,8 +732,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                     odd_dt = dtk[odd]
                     jump[odd] = accepted[odd] & (odd_dt <= timeout) & (
                         step[odd] > gate_speed * odd_dt + gate_width)
-                if _any(jump):  # few: counted; a run of them resynchronises
-                    jumped = np.flatnonzero(jump)
+                jumped = np.flatnonzero(jump)
+                if len(jumped):  # few: counted; a run of them resynchronises
                     count = outliers[jumped] + 1
                     over = count > OUTLIER_RESYNC
                     accepted[jumped[~over]] = False
@@ -736,7 +741,8 @@ def _simulate_chunk(p: ControllerParams, starts: Starts, s: Scenario) -> Outcome
                         resync = np.zeros(m, dtype=bool)
                         resync[jumped[over]] = True
                     outliers[jumped] = count
-                np.copyto(outliers, 0, where=accepted)
+                counted = np.flatnonzero(outliers)  # (few): an accepted range ends the run
+                outliers[counted[accepted[counted]]] = 0
                 np.copyto(last_range, meas, where=accepted)
             # a moving target's law runs on at and beyond a barrier (escape)
             live = accepted if lw.moving else accepted & inside(meas, r_i, r_o)
