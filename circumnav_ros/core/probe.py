@@ -184,6 +184,18 @@ def start_time(rate: float) -> float:
     return 3.0 * math.pi / rate + START_SLACK
 
 
+def turn_rest(goal: Any, theta: Any, xp: Any = SCALAR) -> Any:
+    """
+    Return the turn left to the heading ``goal`` (rad, wrapped) from the dead-reckoned ``theta``.
+
+    ``theta`` sums every command sent, those still in flight too: it is the heading the robot
+    comes to once they have acted, so no delay is added. (Counting the last turn rate over
+    ``max_delay`` once more, as before, left a turn that began within rate x max_delay of
+    its goal switching between +-rate for seconds: at 1 rad/s and 0.13 s, within 0.13 rad.)
+    """
+    return wrap(goal - theta, xp)
+
+
 def turn_step(rest: Any, dt: Any, rate: float, xp: Any = SCALAR) -> Any:
     """Return the turn rate that covers ``rest`` (rad) in ``dt``, at most ``rate``."""
     return xp.clip(rest / xp.maximum(dt, 1e-9), -rate, rate)

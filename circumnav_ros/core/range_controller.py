@@ -357,8 +357,7 @@ class RangeController:
             self._known = True
             self._goal = probe.leg_heading(phi, side, self._v_sign)
             self._phase = probe.TURN
-            rest = probe.wrap(self._goal - self._theta - turn * p.max_delay)
-            return 0.0, probe.turn_step(rest, dt, w)
+            return 0.0, probe.turn_step(probe.turn_rest(self._goal, self._theta), dt, w)
         return lin, turn
 
     def _start_wait(self, side: float, known: bool = False) -> None:
@@ -384,10 +383,12 @@ class RangeController:
         """
         Return the command that turns in place towards the dead-reckoned heading ``goal``.
 
-        The turn in flight (the last sent, ``max_delay`` long) counted; None once within
-        ``probe.TURN_TOLERANCE`` (the turn is done).
+        ``_theta`` sums the commands sent, those in flight too, so it is the heading the
+        robot comes to once they have acted: the turn ends when it reaches ``goal``, a
+        delay or none (``probe.turn_rest``). None once within ``probe.TURN_TOLERANCE``
+        (the turn is done).
         """
-        rest = probe.wrap(goal - self._theta - self._sent[1] * self.params.max_delay)
+        rest = probe.turn_rest(goal, self._theta)
         if abs(rest) > probe.TURN_TOLERANCE:
             return 0.0, probe.turn_step(rest, dt, self._probe_turn)
         return None

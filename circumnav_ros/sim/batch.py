@@ -423,7 +423,7 @@ class _ProbeRuns:
         # TURN
         turning = mask & (phase == probe.TURN)
         if _any(turning):
-            rest = probe.wrap(self.goal - self.theta - w_sent * delay, np)
+            rest = probe.turn_rest(self.goal, self.theta, np)
             turns = turning & (np.abs(rest) > probe.TURN_TOLERANCE)
             np.copyto(ang, probe.turn_step(rest, dt, w, np), where=turns)
             to_leg = turning & ~turns
@@ -486,7 +486,7 @@ class _ProbeRuns:
                 goal = probe.leg_heading(phi, side_i, self.v_sign)
                 self.goal[i] = goal
                 phase[i] = probe.TURN
-                rest = probe.wrap(goal - self.theta[i] - turn_i * delay, np)
+                rest = probe.turn_rest(goal, self.theta[i], np)
                 ang[i] = probe.turn_step(rest, _at(dt, i), w, np)
             circling = looping & ~done
             np.copyto(lin, loop_lin, where=circling)

@@ -197,6 +197,32 @@ def test_the_start_probe_turns_the_robot_to_the_circling_direction_from_any_head
     assert {row[4].probe for row in run[:law_at]} == {probe.START_LOOP, probe.START_TURN}
 
 
+@pytest.mark.parametrize('heading', np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False))
+def test_under_a_delay_the_start_probe_turn_ends_and_the_law_starts_on_time(heading):
+    """
+    Commands that act 50 ms late, the design sized for 130 ms: the turn in place ends.
+
+    The dead-reckoned heading counts the commands in flight already; counting the last
+    turn over max_delay once more left turns that began within 0.13 rad of their goal
+    switching between +-1 rad/s for seconds (a fleet's robots then started apart).
+    """
+    p = ControllerParams(**dict(START, max_delay=0.13))
+    c, dt, late = RangeController(p), 0.01, 5
+    x, y, yaw = 0.9, 0.0, heading
+    sent = [(0.0, 0.0)] * late
+    law_at = None
+    for k in range(int(round(13.0 / dt))):
+        cmd = c.update(k * dt, math.hypot(x, y))
+        if cmd.probe == probe.LAW:
+            law_at = k * dt
+            break
+        sent.append((cmd.linear, cmd.angular))
+        x, y, yaw = _arc(x, y, yaw, *sent.pop(0), dt)
+    assert law_at is not None
+    assert law_at <= probe.start_time(probe.turn_rate(p)) + 0.05
+    assert _tangent_error(x, y, yaw) < math.radians(8.0)
+
+
 def test_the_start_probe_loop_is_smaller_near_a_barrier():
     """The loop's radius is at most SHARE of the gap to the nearer law barrier."""
     p = ControllerParams(**START)
