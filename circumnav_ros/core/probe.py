@@ -189,9 +189,8 @@ def turn_rest(goal: Any, theta: Any, xp: Any = SCALAR) -> Any:
     Return the turn left to the heading ``goal`` (rad, wrapped) from the dead-reckoned ``theta``.
 
     ``theta`` sums every command sent, those still in flight too: it is the heading the robot
-    comes to once they have acted, so no delay is added. (Counting the last turn rate over
-    ``max_delay`` once more, as before, left a turn that began within rate x max_delay of
-    its goal switching between +-rate for seconds: at 1 rad/s and 0.13 s, within 0.13 rad.)
+    comes to once they have acted, so no delay is added (docs/design.md, section 7: the
+    probe's turn).
     """
     return wrap(goal - theta, xp)
 
